@@ -88,7 +88,7 @@ class RobotSpec:
     def urdf_sha256(self) -> str:
         return hashlib.sha256(self.urdf_path.read_bytes()).hexdigest()
 
-    def pinocchio_model(self) -> "pinocchio.Model":
+    def pinocchio_model(self) -> pinocchio.Model:
         """Pinocchio model with a free-flyer root (q = [x y z qx qy qz qw, joints])."""
         import pinocchio as pin
 
@@ -101,7 +101,7 @@ class RobotSpec:
             )
         return model
 
-    def mujoco_model(self, terrain: str = "flat", visual: bool = True) -> "mujoco.MjModel":
+    def mujoco_model(self, terrain: str = "flat", visual: bool = True) -> mujoco.MjModel:
         """Compiled MuJoCo model: free base, floor, sphere feet, PD actuators, sensors (cached)."""
         from robots.mjcf import compiled_model
 
