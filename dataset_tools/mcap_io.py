@@ -604,8 +604,10 @@ def load_clip(path: str | Path) -> Clip:
     cf = read_clip_file(path)
     rec = cf.record
     if rec is None:
-        hint = f"; it has a JointState topic: convert it as a robot log" if _channel_kind(
-            cf.scan, TOPIC_JOINT_STATES, JOINT_STATE_TYPES) else ""
+        has_js = any(
+            (sch := cf.scan.schema_of(c)) is not None and sch.name in JOINT_STATE_TYPES for c in cf.scan.channels.values()
+        )
+        hint = "; it has a JointState topic: convert it as a robot log" if has_js else " and no JointState topic"
         raise InputError(f"not an smsl clip: no '{METADATA_NAME}' metadata record{hint}", path)
     for topic, problem in cf.decode_problems:
         raise InputError(f"{topic}: {problem}", path)

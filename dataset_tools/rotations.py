@@ -1,0 +1,29 @@
+"""Quaternion helpers (x y z w order, as in clips and ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def roll_pitch_yaw(quat_xyzw: np.ndarray) -> np.ndarray:
+    """(T, 3) rad: intrinsic Z-Y-X (yaw, pitch, roll) angles of (T, 4) x y z w quaternions, as
+    roll about x, pitch about y, yaw about z (the ROS convention). Quaternions need not be unit."""
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
+    """(T, 4) x y z w from (T, 3) roll, pitch, yaw (inverse of roll_pitch_yaw)."""
+    r, p, y = (np.asarray(rpy, dtype=np.float64)[..., i] / 2 for i in range(3))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.stack([
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ], axis=-1)
