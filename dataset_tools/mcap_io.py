@@ -524,9 +524,9 @@ def _generic_base(scan: McapScan, channel, base_frame: str) -> BaseLog:
     )
 
 
-def read_clip_file(path: str | Path, scanned: McapScan | None = None) -> ClipFile:
+def read_clip_file(path: str | Path, scanned: McapScan | None = None, fast: bool = True) -> ClipFile:
     """Decode a clip file's topics and metadata without judging them (raises InputError only when
-    the container cannot be read at all)."""
+    the container cannot be read at all). ``fast=False`` forces the generic per-message path."""
     path = Path(path)
     s = scanned if scanned is not None else scan(path)
     if s.fatal:
@@ -538,14 +538,14 @@ def read_clip_file(path: str | Path, scanned: McapScan | None = None) -> ClipFil
     ch = _channel_kind(s, TOPIC_JOINT_STATES, JOINT_STATE_TYPES)
     if ch is not None:
         try:
-            js = _fast_joint_states(s, ch, TOPIC_JOINT_STATES) or _generic_joint_states(s, ch, TOPIC_JOINT_STATES)
+            js = (fast and _fast_joint_states(s, ch, TOPIC_JOINT_STATES)) or _generic_joint_states(s, ch, TOPIC_JOINT_STATES)
         except InputError as exc:
             problems.append((TOPIC_JOINT_STATES, exc.problem))
     ch = _channel_kind(s, TOPIC_TF, TF_TYPES)
     if ch is not None:
         try:
-            fast = _fast_base(s, ch)
-            base = fast if fast is not None and fast.child == base_frame else _generic_base(s, ch, base_frame)
+            quick = _fast_base(s, ch) if fast else None
+            base = quick if quick is not None and quick.child == base_frame else _generic_base(s, ch, base_frame)
         except InputError as exc:
             problems.append((TOPIC_TF, exc.problem))
     ch = _channel_kind(s, TOPIC_ROBOT_DESCRIPTION, STRING_TYPES)
@@ -595,13 +595,14 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> JointStateL
         raise InputError(exc.problem, path) from None
 
 
-def load_clip(path: str | Path) -> Clip:
+def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
     """Read a clip written by ``save_clip`` (or any file in the clip layout).
 
     Raises InputError naming the file and the problem when it cannot be used as a clip; run
-    ``smsl-dataset validate`` for the full list of findings."""
+    ``smsl-dataset validate`` for the full list of findings. ``fast=False`` decodes message by
+    message (the generic path; same result, for comparison and benchmarks)."""
     path = Path(path)
-    cf = read_clip_file(path)
+    cf = read_clip_file(path, fast=fast)
     rec = cf.record
     if rec is None:
         has_js = any(

@@ -9,6 +9,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+# A git worktree sits elsewhere than the main clone: SMSL_SHARED_DIR points at shared/ then.
+SHARED = Path(os.environ.get("SMSL_SHARED_DIR", SHARED))
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
