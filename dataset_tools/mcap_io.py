@@ -624,6 +624,16 @@ def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
         raise InputError(f"clip schema version {version} is not supported (this reader knows 1..{SCHEMA_VERSION})", path)
     if rec.get("quaternion_order", QUATERNION_ORDER) != QUATERNION_ORDER:
         raise InputError(f"quaternion order '{rec['quaternion_order']}' is not {QUATERNION_ORDER}", path)
+    import robots
+
+    try:
+        spec = robots.load(robot)
+    except robots.RobotDescriptionError as exc:
+        raise InputError(str(exc), path) from None
+    if joint_names != spec.joint_names:
+        match = match_joint_names(joint_names, spec.joint_names)
+        raise InputError(
+            f"clip joint names are not {spec.name}'s {len(spec.joint_names)} joints in order: {match.describe()}", path)
     js, base = cf.joint_states, cf.base
     if js is None:
         raise InputError(f"no {TOPIC_JOINT_STATES} topic (sensor_msgs/msg/JointState, cdr)", path)

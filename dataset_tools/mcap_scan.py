@@ -56,6 +56,7 @@ class MessageTable:
     log_time: np.ndarray  # int64 ns
     data_offset: np.ndarray  # int64, into buf
     data_length: np.ndarray  # int64
+    other_offsets: np.ndarray  # int64, starts of the chunk's non-message records (schemas, channels)
 
 
 @dataclass
@@ -142,6 +143,11 @@ def scan(path: str | Path) -> McapScan:
             if _record(s, opcode, body, pos, data, in_summary):
                 break  # footer
         except (McapError, struct.error, UnicodeDecodeError, ValueError, EOFError) as exc:
+            if in_summary and opcode != Opcode.FOOTER:  # the data section is intact: report, read on
+                s.problems.append(Problem(
+                    "container.summary_corrupt", f"summary record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}", pos))
+                pos = body_start + length
+                continue
             s.problems.append(Problem(
                 "container.bad_record", f"record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}",
                 pos, True))
@@ -223,10 +229,28 @@ def _chunk(s: McapScan, chunk: Chunk, pos: int) -> None:
     data = ChunkData(pos, chunk.message_start_time, chunk.message_end_time, records)
     try:
         data.table = message_table(data)
-    except McapError as exc:
+        _chunk_definitions(s, data)
+    except (McapError, struct.error, UnicodeDecodeError, ValueError, EOFError) as exc:
         s.problems.append(Problem("container.chunk_records", f"chunk at byte {pos}: {exc}", pos, True))
         return
     s.chunks.append(data)
+
+
+def _chunk_definitions(s: McapScan, chunk: ChunkData) -> None:
+    """Schema and channel records inside a chunk (the Python writer puts them there)."""
+    buf = chunk.records
+    view = memoryview(buf)
+    for off in chunk.table.other_offsets.tolist():
+        opcode = buf[off]
+        if opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            (length,) = struct.unpack_from("<Q", buf, off + 1)
+            body = view[off + RECORD_HEADER : off + RECORD_HEADER + length]
+            if opcode == Opcode.SCHEMA:
+                sch = _parse(Schema, body)
+                s.schemas.setdefault(sch.id, sch)
+            else:
+                ch = _parse(Channel, body)
+                s.channels.setdefault(ch.id, ch)
 
 
 def _check_summary(s: McapScan, data: bytes, footer_pos: int) -> None:
@@ -335,9 +359,9 @@ def message_table(chunk: ChunkData) -> MessageTable:
     """The messages of a chunk as arrays (no Python object per message)."""
     buf = chunk.records
     arr = np.frombuffer(buf, dtype=np.uint8)
-    off = record_offsets(buf)
-    if off.size:
-        off = off[arr[off] == Opcode.MESSAGE]
+    every = record_offsets(buf)
+    is_message = arr[every] == Opcode.MESSAGE
+    off, other = every[is_message], every[~is_message]
     length = _gather_uint(arr, off + 1, 8, "<u8").astype(np.int64)
     if np.any(length < MESSAGE_HEADER):
         raise McapError("message record shorter than its header")
@@ -348,4 +372,5 @@ def message_table(chunk: ChunkData) -> MessageTable:
         log_time=_gather_uint(arr, body + 6, 8, "<u8").astype(np.int64),
         data_offset=body + MESSAGE_HEADER,
         data_length=length - MESSAGE_HEADER,
+        other_offsets=other,
     )
