@@ -30,7 +30,11 @@ def synthetic_clip(frames: int, fps: float = 50.0) -> Clip:
     phase = 2 * np.pi * 2.0 * t[:, None] + np.array([0, 0, np.pi, np.pi, np.pi, np.pi, 0, 0])
     q = spec.default_pose + np.where(np.arange(8) % 2 == 0, 0.3 * np.sin(phase), 0.4 * np.cos(phase))
     rpy = np.stack([0.05 * np.sin(phase[:, 0]), 0.03 * np.cos(phase[:, 0]), 0.1 * t], axis=1)
-    meta = {"licence": "CC0-1.0", "converter": "bench_clip_load", "source": {"format": "synthetic", "file": "-", "sha256": "-"}}
+    meta = {
+        "licence": "CC0-1.0",
+        "converter": "bench_clip_load",
+        "source": {"format": "synthetic", "file": "-", "sha256": "-"},
+    }
     return Clip("solo8", spec.joint_names, fps, np.round(t * 1e9).astype(np.int64), q, quat_from_rpy(rpy), "trot", meta)
 
 
@@ -78,12 +82,18 @@ def main() -> None:
         assert np.array_equal(loaded.base_quat_xyzw, quat_ref)
     assert report.usable and report.frames == args.frames and not report.count("error"), report.findings
     n = args.frames
-    print(f"clip_load_fast: {t_fast:.4f} s (reference: mcap_ros2 message-by-message decode {t_ref:.3f} s, "
-          f"ratio {t_ref / t_fast:.1f})")
-    print(f"clip_load_generic: {t_generic:.4f} s (reference: mcap_ros2 message-by-message decode {t_ref:.3f} s, "
-          f"ratio {t_ref / t_generic:.1f})")
-    print(f"clip_validate: {n / t_val:,.0f} frames/s (reference: fast load {n / t_fast:,.0f} frames/s, "
-          f"ratio {t_fast / t_val:.2f})")
+    print(
+        f"clip_load_fast: {t_fast:.4f} s (reference: mcap_ros2 message-by-message decode {t_ref:.3f} s, "
+        f"ratio {t_ref / t_fast:.1f})"
+    )
+    print(
+        f"clip_load_generic: {t_generic:.4f} s (reference: mcap_ros2 message-by-message decode {t_ref:.3f} s, "
+        f"ratio {t_ref / t_generic:.1f})"
+    )
+    print(
+        f"clip_validate: {n / t_val:,.0f} frames/s (reference: fast load {n / t_fast:,.0f} frames/s, "
+        f"ratio {t_fast / t_val:.2f})"
+    )
 
 
 if __name__ == "__main__":

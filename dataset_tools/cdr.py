@@ -135,9 +135,7 @@ def joint_state_layout(names: tuple[str, ...] | list[str], frame_id: str = "") -
     return JointStateLayout(bytes(w.buf), stamp, pos, len(names))
 
 
-def encode_joint_state(
-    sec: int, nanosec: int, names, position, velocity=(), effort=(), frame_id: str = ""
-) -> bytes:
+def encode_joint_state(sec: int, nanosec: int, names, position, velocity=(), effort=(), frame_id: str = "") -> bytes:
     """One JointState message (general form, used by tests and foreign-file fixtures)."""
     w = _Writer()
     w.i32(sec)

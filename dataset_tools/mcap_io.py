@@ -91,9 +91,7 @@ def _version() -> str:
 # ---------------------------------------------------------------- metadata record
 
 
-def clip_record(
-    *, robot, joint_names, fps, t_ns, skill, meta, urdf_sha256, base_frame
-) -> dict[str, str]:
+def clip_record(*, robot, joint_names, fps, t_ns, skill, meta, urdf_sha256, base_frame) -> dict[str, str]:
     """The ``smsl.clip`` metadata record (all values strings; JSON where structured)."""
     meta = dict(meta or {})
     for key in ("licence", "converter", "converter_version"):
@@ -187,14 +185,22 @@ def write_clip(
     quat = np.asarray(base_quat_xyzw, dtype=np.float64)
     T, n = q.shape
     if t_ns.shape != (T,) or quat.shape != (T, 4) or len(joint_names) != n:
-        raise InputError(f"clip arrays disagree: t_ns {t_ns.shape}, q {q.shape}, quat {quat.shape}, {len(joint_names)} names")
+        raise InputError(
+            f"clip arrays disagree: t_ns {t_ns.shape}, q {q.shape}, quat {quat.shape}, {len(joint_names)} names"
+        )
     if T and (t_ns.min() < 0 or t_ns.max() >= 2**31 * 1_000_000_000):
         raise InputError("clip timestamps must lie in [0, 2^31) s (ROS time, int32 seconds)")
     urdf_bytes = urdf_text.encode()
     digest = urdf_sha256 or hashlib.sha256(urdf_bytes).hexdigest()
     record = clip_record(
-        robot=robot, joint_names=joint_names, fps=fps, t_ns=t_ns, skill=skill, meta=meta,
-        urdf_sha256=digest, base_frame=base_frame,
+        robot=robot,
+        joint_names=joint_names,
+        fps=fps,
+        t_ns=t_ns,
+        skill=skill,
+        meta=meta,
+        urdf_sha256=digest,
+        base_frame=base_frame,
     )
     js_layout = cdr.joint_state_layout(tuple(joint_names))
     tf_layout = cdr.transform_layout(ODOM_FRAME, base_frame)
@@ -210,15 +216,21 @@ def write_clip(
             w.start(profile="ros2", library=f"smsl-dataset {_version()}")
             ids = {name: w.register_schema(name, "ros2msg", text.encode()) for name, text in SCHEMAS.items()}
             ch_desc = w.register_channel(
-                TOPIC_ROBOT_DESCRIPTION, "cdr", ids["std_msgs/msg/String"],
+                TOPIC_ROBOT_DESCRIPTION,
+                "cdr",
+                ids["std_msgs/msg/String"],
                 {"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
             )
             ch_js = w.register_channel(
-                TOPIC_JOINT_STATES, "cdr", ids["sensor_msgs/msg/JointState"],
+                TOPIC_JOINT_STATES,
+                "cdr",
+                ids["sensor_msgs/msg/JointState"],
                 {"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
             )
             ch_tf = w.register_channel(
-                TOPIC_TF, "cdr", ids["tf2_msgs/msg/TFMessage"],
+                TOPIC_TF,
+                "cdr",
+                ids["tf2_msgs/msg/TFMessage"],
                 {"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
             )
             w.add_metadata(METADATA_NAME, record)
@@ -262,9 +274,19 @@ def save_clip(clip: Clip, path: str | Path) -> None:
             f"clip joint names {list(clip.joint_names)} are not {spec.name}'s joint order {list(spec.joint_names)}"
         )
     write_clip(
-        path, robot=clip.robot, joint_names=clip.joint_names, fps=clip.fps, t_ns=clip.t_ns, q=clip.q,
-        base_quat_xyzw=clip.base_quat_xyzw, urdf_text=spec.urdf_text, urdf_name=spec.urdf_path.name,
-        urdf_sha256=spec.urdf_sha256, skill=clip.skill, meta=clip.meta, base_frame=spec.base_link,
+        path,
+        robot=clip.robot,
+        joint_names=clip.joint_names,
+        fps=clip.fps,
+        t_ns=clip.t_ns,
+        q=clip.q,
+        base_quat_xyzw=clip.base_quat_xyzw,
+        urdf_text=spec.urdf_text,
+        urdf_name=spec.urdf_path.name,
+        urdf_sha256=spec.urdf_sha256,
+        skill=clip.skill,
+        meta=clip.meta,
+        base_frame=spec.base_link,
     )
 
 
@@ -391,7 +413,8 @@ def _fixed_rows(scan: McapScan, channel_id: int) -> tuple[list[np.ndarray], np.n
         step = np.diff(off)
         if off.size > 1 and np.all(step == step[0]):
             view = np.lib.stride_tricks.as_strided(
-                t.buf[off[0]:], shape=(off.size, length), strides=(int(step[0]), 1), writeable=False)
+                t.buf[off[0] :], shape=(off.size, length), strides=(int(step[0]), 1), writeable=False
+            )
         else:
             view = t.buf[off[:, None] + np.arange(length)]
         blocks.append(view)
@@ -480,8 +503,16 @@ def _generic_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog:
         if e.size and eff is not None:
             eff[i, cols] = e
     return JointStateLog(
-        topic, np.array(stamps, dtype=np.int64), np.array(logs, dtype=np.int64), tuple(index), pos, vel, eff,
-        names_vary=first_change is not None, first_name_change=first_change, reader="generic",
+        topic,
+        np.array(stamps, dtype=np.int64),
+        np.array(logs, dtype=np.int64),
+        tuple(index),
+        pos,
+        vel,
+        eff,
+        names_vary=first_change is not None,
+        first_name_change=first_change,
+        reader="generic",
     )
 
 
@@ -519,8 +550,11 @@ def _generic_base(scan: McapScan, channel, base_frame: str) -> BaseLog:
                 quats.append(tr.rotation_xyzw)
                 trans.append(tr.translation)
     return BaseLog(
-        np.array(stamps, dtype=np.int64), np.array(quats, dtype=np.float64).reshape(-1, 4),
-        np.array(trans, dtype=np.float64).reshape(-1, 3), parent, base_frame,
+        np.array(stamps, dtype=np.int64),
+        np.array(quats, dtype=np.float64).reshape(-1, 4),
+        np.array(trans, dtype=np.float64).reshape(-1, 3),
+        parent,
+        base_frame,
     )
 
 
@@ -538,7 +572,9 @@ def read_clip_file(path: str | Path, scanned: McapScan | None = None, fast: bool
     ch = _channel_kind(s, TOPIC_JOINT_STATES, JOINT_STATE_TYPES)
     if ch is not None:
         try:
-            js = (fast and _fast_joint_states(s, ch, TOPIC_JOINT_STATES)) or _generic_joint_states(s, ch, TOPIC_JOINT_STATES)
+            js = (fast and _fast_joint_states(s, ch, TOPIC_JOINT_STATES)) or _generic_joint_states(
+                s, ch, TOPIC_JOINT_STATES
+            )
         except InputError as exc:
             problems.append((TOPIC_JOINT_STATES, exc.problem))
     ch = _channel_kind(s, TOPIC_TF, TF_TYPES)
@@ -574,9 +610,12 @@ def read_joint_states(path: str | Path, topic: str | None = None) -> JointStateL
         if sch is not None and sch.name in JOINT_STATE_TYPES and (topic is None or ch.topic == topic):
             found.append(ch)
     if not found:
-        listing = ", ".join(
-            f"{c.topic} ({s.schema_of(c).name if s.schema_of(c) else 'no schema'})" for c in s.channels.values()
-        ) or "none"
+        listing = (
+            ", ".join(
+                f"{c.topic} ({s.schema_of(c).name if s.schema_of(c) else 'no schema'})" for c in s.channels.values()
+            )
+            or "none"
+        )
         want = f"topic {topic}" if topic else "sensor_msgs/msg/JointState topic"
         raise InputError(f"no {want}; topics: {listing}", path)
     if len(found) > 1:
@@ -606,7 +645,8 @@ def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
     rec = cf.record
     if rec is None:
         has_js = any(
-            (sch := cf.scan.schema_of(c)) is not None and sch.name in JOINT_STATE_TYPES for c in cf.scan.channels.values()
+            (sch := cf.scan.schema_of(c)) is not None and sch.name in JOINT_STATE_TYPES
+            for c in cf.scan.channels.values()
         )
         hint = "; it has a JointState topic: convert it as a robot log" if has_js else " and no JointState topic"
         raise InputError(f"not an smsl clip: no '{METADATA_NAME}' metadata record{hint}", path)
@@ -621,7 +661,9 @@ def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"'{METADATA_NAME}' metadata record is incomplete or malformed ({exc!r})", path) from None
     if not 1 <= version <= SCHEMA_VERSION:
-        raise InputError(f"clip schema version {version} is not supported (this reader knows 1..{SCHEMA_VERSION})", path)
+        raise InputError(
+            f"clip schema version {version} is not supported (this reader knows 1..{SCHEMA_VERSION})", path
+        )
     if rec.get("quaternion_order", QUATERNION_ORDER) != QUATERNION_ORDER:
         raise InputError(f"quaternion order '{rec['quaternion_order']}' is not {QUATERNION_ORDER}", path)
     import robots
@@ -633,7 +675,8 @@ def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
     if joint_names != spec.joint_names:
         match = match_joint_names(joint_names, spec.joint_names)
         raise InputError(
-            f"clip joint names are not {spec.name}'s {len(spec.joint_names)} joints in order: {match.describe()}", path)
+            f"clip joint names are not {spec.name}'s {len(spec.joint_names)} joints in order: {match.describe()}", path
+        )
     js, base = cf.joint_states, cf.base
     if js is None:
         raise InputError(f"no {TOPIC_JOINT_STATES} topic (sensor_msgs/msg/JointState, cdr)", path)
@@ -645,9 +688,19 @@ def load_clip(path: str | Path, *, fast: bool = True) -> Clip:
     if base.t_ns.shape != js.t_ns.shape or np.any(base.t_ns != js.t_ns):
         raise InputError(
             f"{TOPIC_TF} has {base.t_ns.size} {base.parent}->{base.child} transforms that do not match the "
-            f"{js.t_ns.size} joint states one to one", path)
+            f"{js.t_ns.size} joint states one to one",
+            path,
+        )
     try:
-        return Clip(robot=robot, joint_names=joint_names, fps=fps, t_ns=js.t_ns, q=q,
-                    base_quat_xyzw=base.quat_xyzw, skill=rec.get("skill"), meta=meta)
+        return Clip(
+            robot=robot,
+            joint_names=joint_names,
+            fps=fps,
+            t_ns=js.t_ns,
+            q=q,
+            base_quat_xyzw=base.quat_xyzw,
+            skill=rec.get("skill"),
+            meta=meta,
+        )
     except InputError as exc:
         raise InputError(exc.problem, path) from None

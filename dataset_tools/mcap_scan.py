@@ -123,20 +123,28 @@ def scan(path: str | Path) -> McapScan:
     in_summary = False
     while True:
         if pos + RECORD_HEADER > len(data):
-            s.problems.append(Problem(
-                "container.truncated",
-                f"file ends at byte {len(data)} inside a record header, before the footer: truncated",
-                pos, True))
+            s.problems.append(
+                Problem(
+                    "container.truncated",
+                    f"file ends at byte {len(data)} inside a record header, before the footer: truncated",
+                    pos,
+                    True,
+                )
+            )
             return s
         opcode = data[pos]
         (length,) = struct.unpack_from("<Q", data, pos + 1)
         body_start = pos + RECORD_HEADER
         if body_start + length > len(data):
-            s.problems.append(Problem(
-                "container.truncated",
-                f"record at byte {pos} (opcode {opcode:#04x}) claims {length} bytes but the file ends "
-                f"{len(data) - body_start} bytes later: truncated or corrupt",
-                pos, True))
+            s.problems.append(
+                Problem(
+                    "container.truncated",
+                    f"record at byte {pos} (opcode {opcode:#04x}) claims {length} bytes but the file ends "
+                    f"{len(data) - body_start} bytes later: truncated or corrupt",
+                    pos,
+                    True,
+                )
+            )
             return s
         body = view[body_start : body_start + length]
         try:
@@ -144,13 +152,23 @@ def scan(path: str | Path) -> McapScan:
                 break  # footer
         except (McapError, struct.error, UnicodeDecodeError, ValueError, EOFError) as exc:
             if in_summary and opcode != Opcode.FOOTER:  # the data section is intact: report, read on
-                s.problems.append(Problem(
-                    "container.summary_corrupt", f"summary record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}", pos))
+                s.problems.append(
+                    Problem(
+                        "container.summary_corrupt",
+                        f"summary record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}",
+                        pos,
+                    )
+                )
                 pos = body_start + length
                 continue
-            s.problems.append(Problem(
-                "container.bad_record", f"record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}",
-                pos, True))
+            s.problems.append(
+                Problem(
+                    "container.bad_record",
+                    f"record at byte {pos} (opcode {opcode:#04x}) does not parse: {exc}",
+                    pos,
+                    True,
+                )
+            )
             return s
         if opcode == Opcode.DATA_END:
             in_summary = True
@@ -159,7 +177,9 @@ def scan(path: str | Path) -> McapScan:
     if data[end : end + len(MAGIC)] != MAGIC:
         s.problems.append(Problem("container.truncated", "no MCAP magic after the footer: truncated", end, True))
     elif end + len(MAGIC) != len(data):
-        s.problems.append(Problem("container.trailing_bytes", f"{len(data) - end - len(MAGIC)} bytes after the end magic", end))
+        s.problems.append(
+            Problem("container.trailing_bytes", f"{len(data) - end - len(MAGIC)} bytes after the end magic", end)
+        )
     _check_summary(s, data, pos)
     return s
 
@@ -212,19 +232,34 @@ def _chunk(s: McapScan, chunk: Chunk, pos: int) -> None:
         elif chunk.compression == "":
             records = bytes(chunk.data)
         else:
-            s.problems.append(Problem("container.compression", f"chunk at byte {pos}: unknown compression '{chunk.compression}'", pos, True))
+            s.problems.append(
+                Problem(
+                    "container.compression",
+                    f"chunk at byte {pos}: unknown compression '{chunk.compression}'",
+                    pos,
+                    True,
+                )
+            )
             return
     except Exception as exc:  # zstandard.ZstdError, RuntimeError from lz4: the library's own types
-        s.problems.append(Problem("container.chunk_corrupt", f"chunk at byte {pos} does not decompress ({exc})", pos, True))
+        s.problems.append(
+            Problem("container.chunk_corrupt", f"chunk at byte {pos} does not decompress ({exc})", pos, True)
+        )
         return
     if len(records) != chunk.uncompressed_size:
-        s.problems.append(Problem(
-            "container.chunk_corrupt",
-            f"chunk at byte {pos} decompresses to {len(records)} bytes, its header says {chunk.uncompressed_size}",
-            pos, True))
+        s.problems.append(
+            Problem(
+                "container.chunk_corrupt",
+                f"chunk at byte {pos} decompresses to {len(records)} bytes, its header says {chunk.uncompressed_size}",
+                pos,
+                True,
+            )
+        )
         return
     if chunk.uncompressed_crc != 0 and zlib.crc32(records) != chunk.uncompressed_crc:
-        s.problems.append(Problem("container.chunk_crc", f"chunk at byte {pos} fails its CRC: the data is corrupt", pos, True))
+        s.problems.append(
+            Problem("container.chunk_crc", f"chunk at byte {pos} fails its CRC: the data is corrupt", pos, True)
+        )
         return
     data = ChunkData(pos, chunk.message_start_time, chunk.message_end_time, records)
     try:
@@ -268,13 +303,21 @@ def _check_summary(s: McapScan, data: bytes, footer_pos: int) -> None:
     if s.statistics is not None:
         counted = sum(len(c.table.channel_id) for c in s.chunks) + s.unchunked_messages
         if s.statistics.message_count != counted:
-            s.problems.append(Problem(
-                "container.statistics",
-                f"statistics say {s.statistics.message_count} messages, the file holds {counted}"))
+            s.problems.append(
+                Problem(
+                    "container.statistics",
+                    f"statistics say {s.statistics.message_count} messages, the file holds {counted}",
+                )
+            )
     offsets = {c.offset for c in s.chunks}
     for ci in s.chunk_indexes:
         if ci.chunk_start_offset not in offsets:
-            s.problems.append(Problem("container.chunk_index", f"chunk index points to byte {ci.chunk_start_offset}, where no valid chunk starts"))
+            s.problems.append(
+                Problem(
+                    "container.chunk_index",
+                    f"chunk index points to byte {ci.chunk_start_offset}, where no valid chunk starts",
+                )
+            )
             break
 
 

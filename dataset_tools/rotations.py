@@ -21,9 +21,12 @@ def quat_from_rpy(rpy: np.ndarray) -> np.ndarray:
     """(T, 4) x y z w from (T, 3) roll, pitch, yaw (inverse of roll_pitch_yaw)."""
     r, p, y = (np.asarray(rpy, dtype=np.float64)[..., i] / 2 for i in range(3))
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.stack([
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    ], axis=-1)
+    return np.stack(
+        [
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ],
+        axis=-1,
+    )

@@ -59,8 +59,10 @@ def format_summary(summary: dict, path: object = None) -> str:
         lines.append("source      (not stated)")
     quality = s["quality"] or {}
     lines.append("quality     " + (", ".join(f"{k}={v}" for k, v in quality.items()) if quality else "(none recorded)"))
-    lines.append(f"base        roll {s['base_roll_deg'][0]:+.1f}..{s['base_roll_deg'][1]:+.1f} deg, "
-                 f"pitch {s['base_pitch_deg'][0]:+.1f}..{s['base_pitch_deg'][1]:+.1f} deg")
+    lines.append(
+        f"base        roll {s['base_roll_deg'][0]:+.1f}..{s['base_roll_deg'][1]:+.1f} deg, "
+        f"pitch {s['base_pitch_deg'][0]:+.1f}..{s['base_pitch_deg'][1]:+.1f} deg"
+    )
     lines.append("joint       min rad   max rad")
     for name, r in s["joints"].items():
         lines.append(f"  {name:9s} {r['min']:+7.3f}   {r['max']:+7.3f}")

@@ -114,19 +114,27 @@ def check_profile(ctx: _Ctx) -> Iterable[Finding]:
     header = ctx.cf.scan.header
     profile = header.profile if header else None
     if profile != "ros2":
-        yield ctx.at("profile.not_ros2", ERROR, f"MCAP profile is {profile!r}, not 'ros2': ROS 2 tools will not play it")
+        yield ctx.at(
+            "profile.not_ros2", ERROR, f"MCAP profile is {profile!r}, not 'ros2': ROS 2 tools will not play it"
+        )
 
 
 def check_encodings(ctx: _Ctx) -> Iterable[Finding]:
     s = ctx.cf.scan
     for ch in s.channels.values():
         if ch.message_encoding != "cdr":
-            yield ctx.at("encoding.message", ERROR, f"channel {ch.topic} has message encoding '{ch.message_encoding}', not cdr")
+            yield ctx.at(
+                "encoding.message", ERROR, f"channel {ch.topic} has message encoding '{ch.message_encoding}', not cdr"
+            )
         sch = s.schema_of(ch)
         if sch is None:
             yield ctx.at("encoding.schema", ERROR, f"channel {ch.topic} has no schema")
         elif sch.encoding != "ros2msg":
-            yield ctx.at("encoding.schema", ERROR, f"channel {ch.topic} schema '{sch.name}' is encoded '{sch.encoding}', not ros2msg")
+            yield ctx.at(
+                "encoding.schema",
+                ERROR,
+                f"channel {ch.topic} schema '{sch.name}' is encoded '{sch.encoding}', not ros2msg",
+            )
 
 
 def check_schemas(ctx: _Ctx) -> Iterable[Finding]:
@@ -148,7 +156,11 @@ def check_schemas(ctx: _Ctx) -> Iterable[Finding]:
                 DecoderFactory().decoder_for("cdr", sch)
         except Exception as exc:  # the vendored rosidl parser raises its own exception types
             sev = ERROR if ch.topic in ours else WARNING
-            yield ctx.at("encoding.schema_unparsable", sev, f"{ch.topic}: schema '{sch.name}' does not parse ({type(exc).__name__}: {str(exc)[:80]})")
+            yield ctx.at(
+                "encoding.schema_unparsable",
+                sev,
+                f"{ch.topic}: schema '{sch.name}' does not parse ({type(exc).__name__}: {str(exc)[:80]})",
+            )
 
 
 def check_topics(ctx: _Ctx) -> Iterable[Finding]:
@@ -169,9 +181,17 @@ def check_topics(ctx: _Ctx) -> Iterable[Finding]:
                 yield ctx.at("topics.wrong_type", ERROR, f"{topic} carries {sch.name}, expected {types[0]}")
             qos = ch.metadata.get("offered_qos_profiles")
             if not qos:
-                yield ctx.at("topics.qos_missing", WARNING, f"{topic} has no offered_qos_profiles metadata (ROS 2 profile)")
-            elif topic == mcap_io.TOPIC_ROBOT_DESCRIPTION and "durability: 1" not in qos and "transient_local" not in qos:
-                yield ctx.at("topics.qos_durability", WARNING, f"{topic} is not offered transient-local: late subscribers miss the URDF")
+                yield ctx.at(
+                    "topics.qos_missing", WARNING, f"{topic} has no offered_qos_profiles metadata (ROS 2 profile)"
+                )
+            elif (
+                topic == mcap_io.TOPIC_ROBOT_DESCRIPTION and "durability: 1" not in qos and "transient_local" not in qos
+            ):
+                yield ctx.at(
+                    "topics.qos_durability",
+                    WARNING,
+                    f"{topic} is not offered transient-local: late subscribers miss the URDF",
+                )
     for topic, problem in ctx.cf.decode_problems:
         yield ctx.at("topics.undecodable", ERROR, f"{topic}: {problem}")
     if ctx.cf.robot_description is None and s.topic_channels(mcap_io.TOPIC_ROBOT_DESCRIPTION):
@@ -189,7 +209,9 @@ def check_metadata(ctx: _Ctx) -> Iterable[Finding]:
     try:
         version = int(rec.get("schema_version", "1"))
         if not 1 <= version <= mcap_io.SCHEMA_VERSION:
-            yield ctx.at("meta.schema_version", ERROR, f"schema version {version} is not supported (1..{mcap_io.SCHEMA_VERSION})")
+            yield ctx.at(
+                "meta.schema_version", ERROR, f"schema version {version} is not supported (1..{mcap_io.SCHEMA_VERSION})"
+            )
     except ValueError:
         yield ctx.at("meta.malformed", ERROR, f"schema_version {rec['schema_version']!r} is not an integer")
     if rec.get("quaternion_order", mcap_io.QUATERNION_ORDER) != mcap_io.QUATERNION_ORDER:
@@ -199,18 +221,28 @@ def check_metadata(ctx: _Ctx) -> Iterable[Finding]:
         yield ctx.at("meta.fps", ERROR, f"fps {rec['fps']!r} is not a positive number")
     if js is not None:
         if "frame_count" in rec and rec["frame_count"] != str(js.t_ns.size):
-            yield ctx.at("meta.frame_count", ERROR, f"metadata says {rec['frame_count']} frames, {mcap_io.TOPIC_JOINT_STATES} has {js.t_ns.size}")
+            yield ctx.at(
+                "meta.frame_count",
+                ERROR,
+                f"metadata says {rec['frame_count']} frames, {mcap_io.TOPIC_JOINT_STATES} has {js.t_ns.size}",
+            )
         try:
             names = tuple(json.loads(rec.get("joint_names", "[]")))
         except ValueError:
             names = None
             yield ctx.at("meta.malformed", ERROR, "joint_names is not a JSON list")
         if names is not None and "joint_names" in rec and names != js.names:
-            yield ctx.at("meta.joint_names", ERROR, f"metadata joint names {list(names)} differ from {mcap_io.TOPIC_JOINT_STATES}'s {list(js.names)}")
+            yield ctx.at(
+                "meta.joint_names",
+                ERROR,
+                f"metadata joint names {list(names)} differ from {mcap_io.TOPIC_JOINT_STATES}'s {list(js.names)}",
+            )
         if js.t_ns.size:
             for key, value in (("start_time_ns", js.t_ns[0]), ("end_time_ns", js.t_ns[-1])):
                 if key in rec and rec[key] != str(int(value)):
-                    yield ctx.at("meta.time_range", ERROR, f"metadata {key} {rec[key]} differs from the data's {int(value)}")
+                    yield ctx.at(
+                        "meta.time_range", ERROR, f"metadata {key} {rec[key]} differs from the data's {int(value)}"
+                    )
     try:
         meta = mcap_io.record_meta(rec)
     except ValueError as exc:
@@ -218,7 +250,9 @@ def check_metadata(ctx: _Ctx) -> Iterable[Finding]:
         return
     missing = [k for k in ("licence", "converter", "source") if k not in meta]
     if missing:
-        yield ctx.at("meta.provenance", WARNING, f"no {', '.join(missing)} in the metadata: the clip's origin is unknown")
+        yield ctx.at(
+            "meta.provenance", WARNING, f"no {', '.join(missing)} in the metadata: the clip's origin is unknown"
+        )
     src = meta.get("source")
     if isinstance(src, dict):
         lacking = [k for k in ("format", "file", "sha256") if not src.get(k)]
@@ -233,7 +267,11 @@ def check_robot(ctx: _Ctx) -> Iterable[Finding]:
     if "robot" in rec and ctx.spec is None:
         import robots
 
-        yield ctx.at("meta.robot_unknown", ERROR, f"robot '{rec['robot']}' is not described in robots/ (known: {', '.join(robots.available())})")
+        yield ctx.at(
+            "meta.robot_unknown",
+            ERROR,
+            f"robot '{rec['robot']}' is not described in robots/ (known: {', '.join(robots.available())})",
+        )
 
 
 def check_urdf(ctx: _Ctx) -> Iterable[Finding]:
@@ -243,12 +281,22 @@ def check_urdf(ctx: _Ctx) -> Iterable[Finding]:
     if not atts:
         yield ctx.at("urdf.missing", WARNING, "no URDF attachment")
     elif want and hashlib.sha256(atts[0].data).hexdigest() != want:
-        yield ctx.at("urdf.hash_mismatch", ERROR, f"URDF attachment '{atts[0].name}' does not match the metadata urdf_sha256")
+        yield ctx.at(
+            "urdf.hash_mismatch", ERROR, f"URDF attachment '{atts[0].name}' does not match the metadata urdf_sha256"
+        )
     desc = ctx.cf.robot_description
     if want and desc is not None and hashlib.sha256(desc.encode()).hexdigest() != want:
-        yield ctx.at("urdf.description_mismatch", ERROR, f"{mcap_io.TOPIC_ROBOT_DESCRIPTION} does not match the metadata urdf_sha256")
+        yield ctx.at(
+            "urdf.description_mismatch",
+            ERROR,
+            f"{mcap_io.TOPIC_ROBOT_DESCRIPTION} does not match the metadata urdf_sha256",
+        )
     if want and ctx.spec is not None and ctx.spec.urdf_sha256 != want:
-        yield ctx.at("urdf.robot_changed", WARNING, f"clip was made with another URDF than robots/{ctx.spec.name}'s current one (sha256 differs)")
+        yield ctx.at(
+            "urdf.robot_changed",
+            WARNING,
+            f"clip was made with another URDF than robots/{ctx.spec.name}'s current one (sha256 differs)",
+        )
 
 
 # ---------------------------------------------------------------- data checks
@@ -263,9 +311,15 @@ def check_joint_names(ctx: _Ctx) -> Iterable[Finding]:
     robot = ctx.spec.joint_names
     match = mcap_io.match_joint_names(js.names, robot)
     if len(js.names) != len(robot) or match.missing or match.extra:
-        yield ctx.at("joints.count", ERROR, f"{mcap_io.TOPIC_JOINT_STATES} has {len(js.names)} joint names, {ctx.spec.name} has {len(robot)}: {match.describe()}")
+        yield ctx.at(
+            "joints.count",
+            ERROR,
+            f"{mcap_io.TOPIC_JOINT_STATES} has {len(js.names)} joint names, {ctx.spec.name} has {len(robot)}: {match.describe()}",
+        )
     elif tuple(js.names) != robot:
-        yield ctx.at("joints.order", ERROR, f"joint names are not in {ctx.spec.name}'s order {list(robot)}: got {list(js.names)}")
+        yield ctx.at(
+            "joints.order", ERROR, f"joint names are not in {ctx.spec.name}'s order {list(robot)}: got {list(js.names)}"
+        )
 
 
 def check_length(ctx: _Ctx) -> Iterable[Finding]:
@@ -273,7 +327,11 @@ def check_length(ctx: _Ctx) -> Iterable[Finding]:
     if T < ctx.cfg.min_frames:
         yield ctx.at("clip.too_short", ERROR, f"{T} frames; a clip needs at least {ctx.cfg.min_frames}")
     elif T and (ctx.t_ns[-1] - ctx.t_ns[0]) * 1e-9 < ctx.cfg.min_duration_s:
-        yield ctx.at("clip.short", WARNING, f"clip lasts {(ctx.t_ns[-1] - ctx.t_ns[0]) * 1e-9:.3f} s, under {ctx.cfg.min_duration_s} s")
+        yield ctx.at(
+            "clip.short",
+            WARNING,
+            f"clip lasts {(ctx.t_ns[-1] - ctx.t_ns[0]) * 1e-9:.3f} s, under {ctx.cfg.min_duration_s} s",
+        )
 
 
 def check_time(ctx: _Ctx) -> Iterable[Finding]:
@@ -281,10 +339,20 @@ def check_time(ctx: _Ctx) -> Iterable[Finding]:
     diff = np.diff(t)
     mism = np.flatnonzero(js.log_time_ns != t)
     if mism.size:
-        yield ctx.at("time.stamp_mismatch", WARNING, f"header stamp differs from the MCAP log time in {mism.size} messages", mism[0])
+        yield ctx.at(
+            "time.stamp_mismatch",
+            WARNING,
+            f"header stamp differs from the MCAP log time in {mism.size} messages",
+            mism[0],
+        )
     dup = np.flatnonzero(diff == 0)
     if dup.size:
-        yield ctx.at("time.duplicate", ERROR, f"{dup.size} duplicate timestamps (frame repeats the previous one's time)", dup[0] + 1)
+        yield ctx.at(
+            "time.duplicate",
+            ERROR,
+            f"{dup.size} duplicate timestamps (frame repeats the previous one's time)",
+            dup[0] + 1,
+        )
     back = np.flatnonzero(diff < 0)
     if back.size:
         yield ctx.at("time.not_increasing", ERROR, f"time goes backwards at {back.size} frames", back[0] + 1)
@@ -294,11 +362,20 @@ def check_time(ctx: _Ctx) -> Iterable[Finding]:
     nominal = 1e9 / ctx.fps
     median = float(np.median(pos))
     if abs(median - nominal) > ctx.cfg.fps_tolerance * nominal:
-        yield ctx.at("time.fps_mismatch", ERROR, f"frames are {median * 1e-6:.3f} ms apart (median), metadata fps {ctx.fps:g} means {nominal * 1e-6:.3f} ms")
+        yield ctx.at(
+            "time.fps_mismatch",
+            ERROR,
+            f"frames are {median * 1e-6:.3f} ms apart (median), metadata fps {ctx.fps:g} means {nominal * 1e-6:.3f} ms",
+        )
         return
     gaps = np.flatnonzero(diff > ctx.cfg.gap_factor * nominal)
     if gaps.size:
-        yield ctx.at("time.gap", WARNING, f"{gaps.size} gaps, longest {diff.max() * 1e-9:.3f} s (nominal step {nominal * 1e-9:.4f} s)", gaps[0] + 1)
+        yield ctx.at(
+            "time.gap",
+            WARNING,
+            f"{gaps.size} gaps, longest {diff.max() * 1e-9:.3f} s (nominal step {nominal * 1e-9:.4f} s)",
+            gaps[0] + 1,
+        )
     jit = np.flatnonzero((diff > 0) & (diff < ctx.cfg.jitter_factor * nominal))
     if jit.size:
         yield ctx.at("time.jitter", WARNING, f"{jit.size} steps shorter than half the nominal step", jit[0] + 1)
@@ -318,7 +395,12 @@ def check_base_topic(ctx: _Ctx) -> Iterable[Finding]:
     else:
         off = np.flatnonzero(base.t_ns != t)
         if off.size:
-            yield ctx.at("tf.mismatch", ERROR, f"base transform stamps differ from the joint states' in {off.size} frames", off[0])
+            yield ctx.at(
+                "tf.mismatch",
+                ERROR,
+                f"base transform stamps differ from the joint states' in {off.size} frames",
+                off[0],
+            )
 
 
 def _first_cell(mask: np.ndarray) -> tuple[int, int]:
@@ -335,7 +417,12 @@ def check_values(ctx: _Ctx) -> Iterable[Finding]:
     if bad.any():
         r, c = _first_cell(bad)
         kind = "NaN" if np.isnan(q[r, c]) else "Inf"
-        yield ctx.at("values.nonfinite", ERROR, f"{kind} in {names[c]} ({int(bad.any(axis=1).sum())} frames with non-finite values)", r)
+        yield ctx.at(
+            "values.nonfinite",
+            ERROR,
+            f"{kind} in {names[c]} ({int(bad.any(axis=1).sum())} frames with non-finite values)",
+            r,
+        )
 
 
 def check_limits(ctx: _Ctx) -> Iterable[Finding]:
@@ -347,9 +434,12 @@ def check_limits(ctx: _Ctx) -> Iterable[Finding]:
     if out.any():
         r, c = _first_cell(out)
         yield ctx.at(
-            "joints.limit", ERROR,
+            "joints.limit",
+            ERROR,
             f"{ctx.names[c]} = {ctx.q[r, c]:+.3f} rad outside [{lim.lower[c]:+.2f}, {lim.upper[c]:+.2f}] "
-            f"({int(out.any(axis=1).sum())} frames; validation limits from robots/{ctx.spec.name}.toml)", r)
+            f"({int(out.any(axis=1).sum())} frames; validation limits from robots/{ctx.spec.name}.toml)",
+            r,
+        )
 
 
 def check_steps(ctx: _Ctx) -> Iterable[Finding]:
@@ -363,10 +453,20 @@ def check_steps(ctx: _Ctx) -> Iterable[Finding]:
     ctx.bad_step = wrap | jump
     if wrap.any():
         r, c = _first_cell(wrap)
-        yield ctx.at("joints.wrap", ERROR, f"{ctx.names[c]} jumps {dq[r, c]:+.3f} rad in one frame: encoder wrap-around (unwrap it, e.g. numpy.unwrap) ({int(wrap.sum())} steps)", r + 1)
+        yield ctx.at(
+            "joints.wrap",
+            ERROR,
+            f"{ctx.names[c]} jumps {dq[r, c]:+.3f} rad in one frame: encoder wrap-around (unwrap it, e.g. numpy.unwrap) ({int(wrap.sum())} steps)",
+            r + 1,
+        )
     if jump.any():
         r, c = _first_cell(jump)
-        yield ctx.at("joints.jump", ERROR, f"{ctx.names[c]} jumps {dq[r, c]:+.3f} rad in one frame (> {cfg.max_step:.2f} rad) ({int(jump.sum())} steps)", r + 1)
+        yield ctx.at(
+            "joints.jump",
+            ERROR,
+            f"{ctx.names[c]} jumps {dq[r, c]:+.3f} rad in one frame (> {cfg.max_step:.2f} rad) ({int(jump.sum())} steps)",
+            r + 1,
+        )
     dt = np.diff(ctx.t_ns) * 1e-9
     ok = dt > 0
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -375,10 +475,20 @@ def check_steps(ctx: _Ctx) -> Iterable[Finding]:
     hard = ctx.spec.velocity_limit if ctx.spec is not None else None
     if hard is not None and (speed > hard).any():
         r, c = _first_cell(speed > hard)
-        yield ctx.at("joints.velocity_limit", ERROR, f"{ctx.names[c]} moves at {speed[r, c]:.1f} rad/s, over the robot's {hard:g} rad/s", r + 1)
+        yield ctx.at(
+            "joints.velocity_limit",
+            ERROR,
+            f"{ctx.names[c]} moves at {speed[r, c]:.1f} rad/s, over the robot's {hard:g} rad/s",
+            r + 1,
+        )
     elif (speed > cfg.speed_warn).any():
         r, c = _first_cell(speed > cfg.speed_warn)
-        yield ctx.at("joints.velocity_high", WARNING, f"{ctx.names[c]} moves at {speed[r, c]:.1f} rad/s (> {cfg.speed_warn:g} rad/s) in {int((speed > cfg.speed_warn).any(axis=1).sum())} steps", r + 1)
+        yield ctx.at(
+            "joints.velocity_high",
+            WARNING,
+            f"{ctx.names[c]} moves at {speed[r, c]:.1f} rad/s (> {cfg.speed_warn:g} rad/s) in {int((speed > cfg.speed_warn).any(axis=1).sum())} steps",
+            r + 1,
+        )
 
 
 def check_frozen(ctx: _Ctx) -> Iterable[Finding]:
@@ -396,7 +506,12 @@ def check_frozen(ctx: _Ctx) -> Iterable[Finding]:
             best = (int(starts[long[0]]), int(j), int(ends[long[0]] - starts[long[0]]))
     if best is not None:
         f, j, n = best
-        yield ctx.at("values.frozen", WARNING, f"{ctx.names[j]} holds exactly the same value for {n + 1} frames ({n / ctx.fps:.2f} s): stuck sensor or held pose", f)
+        yield ctx.at(
+            "values.frozen",
+            WARNING,
+            f"{ctx.names[j]} holds exactly the same value for {n + 1} frames ({n / ctx.fps:.2f} s): stuck sensor or held pose",
+            f,
+        )
 
 
 def check_quaternion(ctx: _Ctx) -> Iterable[Finding]:
@@ -406,27 +521,59 @@ def check_quaternion(ctx: _Ctx) -> Iterable[Finding]:
     quat = base.quat_xyzw
     finite = np.isfinite(quat).all(axis=1)
     if not finite.all():
-        yield ctx.at("base.nonfinite", ERROR, f"base quaternion not finite in {int((~finite).sum())} frames", np.flatnonzero(~finite)[0])
+        yield ctx.at(
+            "base.nonfinite",
+            ERROR,
+            f"base quaternion not finite in {int((~finite).sum())} frames",
+            np.flatnonzero(~finite)[0],
+        )
     norm = np.linalg.norm(np.where(finite[:, None], quat, 0.0), axis=1)
     off = np.flatnonzero(finite & (np.abs(norm - 1.0) > ctx.cfg.quat_norm_tolerance))
     if off.size:
-        yield ctx.at("base.quat_norm", ERROR, f"base quaternion norm {norm[off[0]]:.4f} is not 1 ({off.size} frames)", off[0])
+        yield ctx.at(
+            "base.quat_norm", ERROR, f"base quaternion norm {norm[off[0]]:.4f} is not 1 ({off.size} frames)", off[0]
+        )
     unit = np.where(norm[:, None] > 0, quat / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
     dot = np.einsum("ij,ij->i", unit[1:], unit[:-1])
     valid = finite[1:] & finite[:-1] & (norm[1:] > 0) & (norm[:-1] > 0)
     flips = np.flatnonzero(valid & (dot < 0))
     if flips.size:
-        yield ctx.at("base.quat_sign_flip", WARNING, f"base quaternion changes sign ({flips.size} frames): same rotation, but breaks interpolation and finite differences", flips[0] + 1)
+        yield ctx.at(
+            "base.quat_sign_flip",
+            WARNING,
+            f"base quaternion changes sign ({flips.size} frames): same rotation, but breaks interpolation and finite differences",
+            flips[0] + 1,
+        )
     angle = 2 * np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
     big = np.flatnonzero(valid & (angle > ctx.cfg.max_base_step))
     if big.size:
-        yield ctx.at("base.rotation_jump", WARNING, f"base turns {np.degrees(angle[big[0]]):.1f} deg in one frame ({big.size} steps)", big[0] + 1)
+        yield ctx.at(
+            "base.rotation_jump",
+            WARNING,
+            f"base turns {np.degrees(angle[big[0]]):.1f} deg in one frame ({big.size} steps)",
+            big[0] + 1,
+        )
 
 
-FILE_CHECKS: tuple[Check, ...] = (check_profile, check_encodings, check_schemas, check_topics, check_metadata, check_robot, check_urdf)
+FILE_CHECKS: tuple[Check, ...] = (
+    check_profile,
+    check_encodings,
+    check_schemas,
+    check_topics,
+    check_metadata,
+    check_robot,
+    check_urdf,
+)
 DATA_CHECKS: tuple[Check, ...] = (
-    check_joint_names, check_length, check_time, check_base_topic, check_values, check_limits, check_steps,
-    check_frozen, check_quaternion,
+    check_joint_names,
+    check_length,
+    check_time,
+    check_base_topic,
+    check_values,
+    check_limits,
+    check_steps,
+    check_frozen,
+    check_quaternion,
 )
 
 
@@ -476,8 +623,12 @@ def validate_file(path: str | Path, config: ValidationConfig | None = None) -> R
         report.findings.extend(check(ctx))
     js = cf.joint_states
     if js is None:
-        if not any(f.id == "topics.undecodable" for f in report.findings) and s.topic_channels(mcap_io.TOPIC_JOINT_STATES):
-            report.findings.append(Finding("topics.wrong_type", ERROR, f"{mcap_io.TOPIC_JOINT_STATES} cannot be read as JointState (cdr)"))
+        if not any(f.id == "topics.undecodable" for f in report.findings) and s.topic_channels(
+            mcap_io.TOPIC_JOINT_STATES
+        ):
+            report.findings.append(
+                Finding("topics.wrong_type", ERROR, f"{mcap_io.TOPIC_JOINT_STATES} cannot be read as JointState (cdr)")
+            )
         return report
     report.robot = ctx.spec.name if ctx.spec is not None else (cf.record or {}).get("robot")
     report.frames = int(js.t_ns.size)
@@ -502,7 +653,9 @@ def format_report(report: Report) -> str:
     ne, nw = report.count(ERROR), report.count(WARNING)
     parts = [f"{ne} error{'s' * (ne != 1)}, {nw} warning{'s' * (nw != 1)}"]
     if report.frames is not None:
-        parts.append(f"{report.robot or '?'}, {report.frames} frames, {report.duration_s:.2f} s, {report.reader} reader")
+        parts.append(
+            f"{report.robot or '?'}, {report.frames} frames, {report.duration_s:.2f} s, {report.reader} reader"
+        )
     lines = [f"{report.path}: {report.status} ({'; '.join(parts)})"]
     if report.findings:
         lines.append(f"  {'severity':8s}  {'id':26s}  {'frame':>7s}  {'time s':>8s}  message")

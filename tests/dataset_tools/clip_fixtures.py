@@ -16,8 +16,13 @@ PROVENANCE = {
     "licence": "CC0-1.0",
     "converter": "tests.clip_fixtures",
     "converter_version": "1",
-    "source": {"format": "synthetic", "file": "trot.csv", "sha256": "0" * 64,
-               "parameters": {"gait_hz": 2.0}, "time_range_s": [0.0, 4.0]},
+    "source": {
+        "format": "synthetic",
+        "file": "trot.csv",
+        "sha256": "0" * 64,
+        "parameters": {"gait_hz": 2.0},
+        "time_range_s": [0.0, 4.0],
+    },
     "quality": {"max_ik_residual_m": 0.0012, "notes": "généré"},
 }
 
@@ -41,8 +46,9 @@ def trot_arrays(frames: int = 200, fps: float = 50.0, t0_ns: int = 0):
 def trot_clip(frames: int = 200, fps: float = 50.0, skill: str | None = "trot", meta: dict | None = None) -> Clip:
     t_ns, q, quat = trot_arrays(frames, fps)
     spec = robots.load("solo8")
-    return Clip("solo8", spec.joint_names, fps, t_ns, q, quat, skill=skill,
-                meta=dict(PROVENANCE) if meta is None else meta)
+    return Clip(
+        "solo8", spec.joint_names, fps, t_ns, q, quat, skill=skill, meta=dict(PROVENANCE) if meta is None else meta
+    )
 
 
 def rewrite_mcap(src: Path, dst: Path, *, profile: str | None = None, drop_topics: tuple[str, ...] = ()) -> None:
@@ -59,7 +65,9 @@ def rewrite_mcap(src: Path, dst: Path, *, profile: str | None = None, drop_topic
             chan_ids = {}
             for cid, ch in summary.channels.items():
                 if ch.topic not in drop_topics:
-                    chan_ids[cid] = w.register_channel(ch.topic, ch.message_encoding, schema_ids[ch.schema_id], ch.metadata)
+                    chan_ids[cid] = w.register_channel(
+                        ch.topic, ch.message_encoding, schema_ids[ch.schema_id], ch.metadata
+                    )
             for m in reader.iter_metadata():
                 w.add_metadata(m.name, m.metadata)
             for a in reader.iter_attachments():

@@ -60,4 +60,6 @@ def test_roll_pitch_round_trip():
     rpy = np.array([[0.3, -0.4, 1.2], [-1.0, 0.2, -2.5], [0.0, 1.4, 0.1]])
     np.testing.assert_allclose(roll_pitch_yaw(quat_from_rpy(rpy)), rpy, atol=1e-12)
     # a pure pitch of +0.3 rad about y
-    np.testing.assert_allclose(roll_pitch_yaw(np.array([[0, np.sin(0.15), 0, np.cos(0.15)]])), [[0, 0.3, 0]], atol=1e-12)
+    np.testing.assert_allclose(
+        roll_pitch_yaw(np.array([[0, np.sin(0.15), 0, np.cos(0.15)]])), [[0, 0.3, 0]], atol=1e-12
+    )

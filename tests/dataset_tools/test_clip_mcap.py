@@ -17,8 +17,7 @@ from conftest import REPO, shared_path
 from mcap.reader import make_reader
 
 import robots
-from dataset_tools import Clip, load_clip, save_clip
-from dataset_tools import cdr
+from dataset_tools import Clip, cdr, load_clip, save_clip
 from dataset_tools.errors import InputError
 from dataset_tools.mcap_io import (
     METADATA_NAME,
@@ -108,7 +107,7 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
     with open(clip_path, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         pos, quat, stamps, names = [], [], [], set()
-        for _, ch, msg, dec in reader.iter_decoded_messages():
+        for _, ch, _msg, dec in reader.iter_decoded_messages():
             if ch.topic == "/joint_states":
                 pos.append(dec.position)
                 names.add(tuple(dec.name))
@@ -190,8 +189,13 @@ def _write_foreign(path: Path, frames: list[tuple[int, list[str], list[float], l
         w = Writer(fh)
         schema = w.register_msgdef("sensor_msgs/msg/JointState", SCHEMAS["sensor_msgs/msg/JointState"])
         for t, names, pos, vel in frames:
-            msg = {"header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": ""},
-                   "name": names, "position": pos, "velocity": vel, "effort": []}
+            msg = {
+                "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": ""},
+                "name": names,
+                "position": pos,
+                "velocity": vel,
+                "effort": [],
+            }
             w.write_message("/robot/joint_states", schema, msg, log_time=t, publish_time=t)
         w.finish()
 
@@ -202,8 +206,10 @@ def test_generic_reader_maps_foreign_joint_names(tmp_path, spec):
     q = rng.uniform(-1, 1, (40, 8))
     shuffled = [robot[i] for i in (7, 0, 5, 2, 4, 3, 6, 1)]
     order = [robot.index(n) for n in shuffled]
-    frames = [(i * 20_000_000, shuffled + ["head_pan"], list(q[i, order]) + [9.0], list(-q[i, order]) + [0.0])
-              for i in range(40)]
+    frames = [
+        (i * 20_000_000, shuffled + ["head_pan"], list(q[i, order]) + [9.0], list(-q[i, order]) + [0.0])
+        for i in range(40)
+    ]
     path = tmp_path / "foreign.mcap"
     _write_foreign(path, frames)
     log = read_joint_states(path)
@@ -217,8 +223,9 @@ def test_generic_reader_maps_foreign_joint_names(tmp_path, spec):
     np.testing.assert_array_equal(log.t_ns, np.arange(40) * 20_000_000)
 
     # a subset, with the name set changing mid-log
-    subset = [(i * 20_000_000, robot[:7] if i >= 10 else robot, list(q[i, :7] if i >= 10 else q[i]), [])
-              for i in range(20)]
+    subset = [
+        (i * 20_000_000, robot[:7] if i >= 10 else robot, list(q[i, :7] if i >= 10 else q[i]), []) for i in range(20)
+    ]
     _write_foreign(path, subset)
     log = read_joint_states(path)
     assert log.names_vary and log.first_name_change == 10 and log.velocity is None
@@ -260,7 +267,10 @@ def test_validate_cli_on_rosbag2_fixtures_reports_reasons_without_traceback():
     files = {p.name: p for p in _fixtures()}
     proc = subprocess.run(
         [sys.executable, "-m", "dataset_tools.cli", "validate", "--json", *map(str, files.values())],
-        capture_output=True, text=True, timeout=120, cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
     )
     assert proc.returncode == 1, proc.stderr
     assert "Traceback" not in proc.stderr and proc.stderr == ""
@@ -274,8 +284,10 @@ def test_validate_cli_on_rosbag2_fixtures_reports_reasons_without_traceback():
 def test_mcap_ros2_parser_noise_is_silenced():
     from dataset_tools.validate import validate_file
 
-    path = shared_path(FIXTURES + "/rosbag2_tests/resources/mcap/bag_with_topics_and_service_events/"
-                       "bag_with_topics_and_service_events.mcap")
+    path = shared_path(
+        FIXTURES + "/rosbag2_tests/resources/mcap/bag_with_topics_and_service_events/"
+        "bag_with_topics_and_service_events.mcap"
+    )
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
         validate_file(path)
@@ -285,6 +297,14 @@ def test_mcap_ros2_parser_noise_is_silenced():
 def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, spec):
     t_ns, q, quat = trot_arrays(5)
     with pytest.raises(InputError, match="int32 seconds"):
-        write_clip(tmp_path / "x.mcap", robot="solo8", joint_names=spec.joint_names, fps=50.0, t_ns=t_ns - 10**9,
-                   q=q, base_quat_xyzw=quat, urdf_text="<robot/>")
+        write_clip(
+            tmp_path / "x.mcap",
+            robot="solo8",
+            joint_names=spec.joint_names,
+            fps=50.0,
+            t_ns=t_ns - 10**9,
+            q=q,
+            base_quat_xyzw=quat,
+            urdf_text="<robot/>",
+        )
     assert not list(tmp_path.iterdir())

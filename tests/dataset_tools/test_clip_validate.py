@@ -37,9 +37,17 @@ def good(tmp_path_factory):
 def _write(path, spec, *, names=None, t_ns=None, q=None, quat=None, fps=50.0, meta=PROVENANCE):
     t0, q0, quat0 = trot_arrays(FRAMES)
     write_clip(
-        path, robot="solo8", joint_names=names or spec.joint_names, fps=fps,
-        t_ns=t0 if t_ns is None else t_ns, q=q0 if q is None else q, base_quat_xyzw=quat0 if quat is None else quat,
-        urdf_text=spec.urdf_text, urdf_name="solo.urdf", meta=meta, skill="trot",
+        path,
+        robot="solo8",
+        joint_names=names or spec.joint_names,
+        fps=fps,
+        t_ns=t0 if t_ns is None else t_ns,
+        q=q0 if q is None else q,
+        base_quat_xyzw=quat0 if quat is None else quat,
+        urdf_text=spec.urdf_text,
+        urdf_name="solo.urdf",
+        meta=meta,
+        skill="trot",
     )
     return path
 
@@ -216,8 +224,13 @@ def test_strict_json_and_exit_codes(tmp_path, spec, good, capsys):
     reports = json.loads(out)
     assert [r["status"] for r in reports] == ["errors", "clean"]
     (f,) = reports[0]["findings"]
-    assert f == {"id": "base.quat_sign_flip", "severity": "error", "frame": K, "time_s": pytest.approx(K / 50),
-                 "message": f["message"]}
+    assert f == {
+        "id": "base.quat_sign_flip",
+        "severity": "error",
+        "frame": K,
+        "time_s": pytest.approx(K / 50),
+        "message": f["message"],
+    }
     not_mcap = tmp_path / "notes.mcap"
     not_mcap.write_text("hello")
     assert _cli(good, not_mcap, capsys=capsys)[0] == 2
@@ -239,7 +252,10 @@ def test_metadata_inconsistent_with_the_data(tmp_path, spec):
         w = Writer(out)
         w.start("ros2", "test")
         sid = {k: w.register_schema(v.name, v.encoding, v.data) for k, v in s.schemas.items()}
-        cid = {k: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id], c.metadata) for k, c in s.channels.items()}
+        cid = {
+            k: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id], c.metadata)
+            for k, c in s.channels.items()
+        }
         for m in r.iter_metadata():
             rec = dict(m.metadata, frame_count="999", urdf_sha256="ab" * 32)
             w.add_metadata(m.name, rec)
@@ -253,6 +269,11 @@ def test_metadata_inconsistent_with_the_data(tmp_path, spec):
 
 
 def test_validate_cli_runs_as_a_program(good):
-    proc = subprocess.run([sys.executable, "-m", "dataset_tools.cli", "validate", str(good), str(good) + ".missing"],
-                          capture_output=True, text=True, timeout=60, cwd=REPO)
+    proc = subprocess.run(
+        [sys.executable, "-m", "dataset_tools.cli", "validate", str(good), str(good) + ".missing"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO,
+    )
     assert proc.returncode == 2 and "container.unreadable" in proc.stdout and proc.stderr == ""
