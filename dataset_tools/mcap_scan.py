@@ -371,6 +371,18 @@ def _periodic_run(arr: np.ndarray, buf: bytes, pos: int, max_period: int = 4) ->
     return None
 
 
+def _walk(buf: bytes, pos: int, count: int) -> list[int]:
+    """Starts of up to ``count`` complete records from ``pos``."""
+    out = []
+    while len(out) < count and pos + RECORD_HEADER <= len(buf):
+        (length,) = struct.unpack_from("<Q", buf, pos + 1)
+        if pos + RECORD_HEADER + length > len(buf):
+            break
+        out.append(pos)
+        pos += RECORD_HEADER + length
+    return out
+
+
 def record_offsets(buf: bytes) -> np.ndarray:
     """Start offsets (int64) of the records in a decompressed chunk, in order."""
     arr = np.frombuffer(buf, dtype=np.uint8)
@@ -382,6 +394,11 @@ def record_offsets(buf: bytes) -> np.ndarray:
         if run is not None:
             parts.append(run[0])
             pos = run[1]
+            continue
+        heads = _walk(buf, pos, 8)  # no pattern here: step over a few records one by one
+        if heads:
+            parts.append(np.array(heads, dtype=np.int64))
+            pos = heads[-1] + RECORD_HEADER + struct.unpack_from("<Q", buf, heads[-1] + 1)[0]
             continue
         if pos + RECORD_HEADER > n:
             raise McapError(f"chunk records end inside a record header at byte {pos}")

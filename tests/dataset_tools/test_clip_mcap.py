@@ -308,3 +308,27 @@ def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, spec):
             urdf_text="<robot/>",
         )
     assert not list(tmp_path.iterdir())
+
+
+def test_many_small_chunks_and_irregular_records(tmp_path, spec):
+    """Chunks that split the JointState/TF pattern anywhere still decode on the fast path."""
+    from dataset_tools.mcap_scan import record_offsets, scan
+
+    t_ns, q, quat = trot_arrays(500)
+    path = tmp_path / "small_chunks.mcap"
+    write_clip(path, robot="solo8", joint_names=spec.joint_names, fps=50.0, t_ns=t_ns, q=q, base_quat_xyzw=quat,
+               urdf_text=spec.urdf_text, chunk_size=3000)
+    s = scan(path)
+    assert len(s.chunks) > 40 and not s.problems
+    clip = load_clip(path)
+    assert read_clip_file(path).joint_states.reader == "fast"
+    assert clip.q.tobytes() == q.tobytes() and clip.base_quat_xyzw.tobytes() == quat.tobytes()
+    # record walk over a buffer of records with random lengths = a plain Python walk
+    rng = np.random.default_rng(0)
+    buf, starts = bytearray(), []
+    for _ in range(300):
+        n = int(rng.choice([24, 24, 24, 40, 31]))  # mostly periodic, with interruptions
+        starts.append(len(buf))
+        channel = (n % 7).to_bytes(2, "little")  # a channel per record size, as in a real clip
+        buf += bytes([5]) + n.to_bytes(8, "little") + channel + bytes(rng.integers(0, 255, n - 2, dtype=np.uint8))
+    np.testing.assert_array_equal(record_offsets(bytes(buf)), starts)
