@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+
+from tqdm import tqdm
 
 from dataset_tools.validate import exit_code, format_report, validate_file
 
@@ -17,7 +20,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    reports = [validate_file(path) for path in args.files]
+    quiet = len(args.files) < 2 or not sys.stderr.isatty()
+    reports = [validate_file(path) for path in tqdm(args.files, desc="validate", unit="file", disable=quiet)]
     if args.strict:
         reports = [r.strict() for r in reports]
     if args.json:
