@@ -453,7 +453,10 @@ def _fast_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog | N
     if fixed is None:
         return None
     blocks, log_time = fixed
-    first = cdr.decode_joint_state(blocks[0][0].tobytes())
+    try:
+        first = cdr.decode_joint_state(blocks[0][0].tobytes())
+    except cdr.CdrError:
+        return None  # the generic path reports the message
     if not first.little_endian or first.velocity.size or first.effort.size:
         return None
     layout = cdr.joint_state_layout(first.names, first.frame_id)
@@ -521,7 +524,10 @@ def _fast_base(scan: McapScan, channel) -> BaseLog | None:
     if fixed is None:
         return None
     blocks, _ = fixed
-    transforms, le = cdr.decode_tf_message(blocks[0][0].tobytes())
+    try:
+        transforms, le = cdr.decode_tf_message(blocks[0][0].tobytes())
+    except cdr.CdrError:
+        return None
     if not le or len(transforms) != 1:
         return None
     tr = transforms[0]

@@ -228,7 +228,7 @@ def check_metadata(ctx: _Ctx) -> Iterable[Finding]:
             )
         try:
             names = tuple(json.loads(rec.get("joint_names", "[]")))
-        except ValueError:
+        except (ValueError, TypeError):
             names = None
             yield ctx.at("meta.malformed", ERROR, "joint_names is not a JSON list")
         if names is not None and "joint_names" in rec and names != js.names:

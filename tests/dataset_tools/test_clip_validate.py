@@ -277,3 +277,27 @@ def test_validate_cli_runs_as_a_program(good):
         cwd=REPO,
     )
     assert proc.returncode == 2 and "container.unreadable" in proc.stdout and proc.stderr == ""
+
+
+def test_random_damage_never_raises_anything_but_input_error(tmp_path):
+    """Flip or cut bytes anywhere: validate reports, load_clip raises InputError, nothing else."""
+    path = tmp_path / "small.mcap"
+    save_clip(trot_clip(40), path)
+    data = path.read_bytes()
+    rng = np.random.default_rng(7)
+    bad = tmp_path / "bad.mcap"
+    seen = set()
+    for k in range(120):
+        d = bytearray(data)
+        d[int(rng.integers(0, len(d)))] ^= int(rng.integers(1, 256))
+        if k % 3 == 0:
+            d = d[: int(rng.integers(0, len(d)))]
+        bad.write_bytes(bytes(d))
+        report = validate_file(bad)
+        seen.update(f.id for f in report.findings)
+        assert report.findings, "damage went unnoticed"
+        try:
+            load_clip(bad)
+        except InputError as exc:
+            assert "\n" not in str(exc) and str(bad) in str(exc)
+    assert {"container.truncated", "container.data_crc"} <= seen
