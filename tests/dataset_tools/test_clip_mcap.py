@@ -332,3 +332,11 @@ def test_many_small_chunks_and_irregular_records(tmp_path, spec):
         channel = (n % 7).to_bytes(2, "little")  # a channel per record size, as in a real clip
         buf += bytes([5]) + n.to_bytes(8, "little") + channel + bytes(rng.integers(0, 255, n - 2, dtype=np.uint8))
     np.testing.assert_array_equal(record_offsets(bytes(buf)), starts)
+
+
+def test_same_clip_gives_the_same_bytes(tmp_path):
+    """No wall-clock time in the file: a clip's sha256 identifies its content."""
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    save_clip(trot_clip(80), a)
+    save_clip(trot_clip(80), b)
+    assert a.read_bytes() == b.read_bytes()
