@@ -1,0 +1,185 @@
+"""Typed configuration of the Solo8 skill environment, with the paper's values as defaults.
+
+Sources: "SMSL" paper (../shared/paper/smsl_paper.txt) sections 3, 4.1, 4.4 and Table 2;
+robot facts come from ``robots.load("solo8")`` and are not repeated here. Where the paper is
+ambiguous the decision is written next to the value (see also rewards.py and terminations.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+# Skill command order: one-hot index. Paper section 4.1: "{1,0} indicates the command for bipedal
+# walking", so index 0 is the biped and index 1 the quadruped.
+SKILLS: tuple[str, ...] = ("biped", "quadruped")
+BIPED, QUADRUPED = 0, 1
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    velocity_range: tuple[float, float] = (-0.5, 0.5)  # m/s, c_v (paper section 4.1)
+    episode_steps: int = 1000  # policy steps per episode (paper section 4.2: 1,000 timesteps)
+    switch_step: int = 500  # the skill command switches at this step (paper section 4.2: 500 each)
+    # At the switch a new skill is drawn from the skill sampler (it may equal the first one: ACSM
+    # decides what is trained), and a new c_v is drawn. Decision: the paper says only that the
+    # skill "switches"; drawing keeps same-skill pairs, which the survival heatmap also evaluates.
+    resample_velocity_at_switch: bool = True
+
+
+@dataclass(frozen=True)
+class GoalRewardConfig:
+    """Eqs. 9-18 and Table 2."""
+
+    w_goal: float = 1.0  # omega^G (Table 2): env reward = w_goal * r^G
+    w_quad_gait: float = 5.0  # omega^Q_gait (Table 2)
+    w_biped_gait: float = 4.0  # omega^B_gait (Table 2)
+    w_foot_lift: float = 1.0  # omega^fh (Table 2)
+    sigma_foot_lift: float = 0.025  # m, sigma^fh (Table 2)
+    foot_lift_target: float = 0.03  # m, h*_foot: the paper prints "0.03cm", read as 0.03 m (DOMAIN.md s1)
+    w_velocity: float = 1.0  # omega^v (Table 2)
+    sigma_velocity: float = 0.25  # m/s, sigma^v (Table 2)
+    w_biped_base: float = 1.0  # omega^B_base (Table 2)
+    sigma_biped_base: float = 0.1  # m, sigma^base (Table 2)
+    biped_base_target: float = 0.45  # m, expected biped base height (eq. 17)
+    sigma_pitch: float = 1.0  # rad, sigma^pitch (Table 2)
+    pitch_target: float = 4.71  # rad, eq. 14's target in Isaac Gym's [0, 2 pi) pitch (see rewards.py)
+    # Eq. 13 thresholds (m) and values for the two front feet's height.
+    front_feet_thresholds: tuple[float, ...] = (0.02, 0.08, 0.16, 0.25)
+    front_feet_values: tuple[float, ...] = (0.1, 0.3, 0.6, 1.0)
+    # t^{g*}: the longest gait-phase duration that is rewarded. Not given in the paper (our choice):
+    # 0.3 s is about half a stride of a 1.7 Hz trot, and 15 policy steps.
+    gait_max_duration: float = 0.3  # s
+    # Gait patterns, contact per foot in [FL, FR, HL, HR] order (paper section 4.4.1.1/4.4.2.1).
+    # The paper's first quadruped gait [T,F,T,F] is a lateral pair while its second [F,T,T,F] is
+    # diagonal; a trot alternates the diagonals, so we read the first as the typo for [T,F,F,T].
+    quad_gaits: tuple[tuple[bool, ...], ...] = ((True, False, False, True), (False, True, True, False))
+    biped_gaits: tuple[tuple[bool, ...], ...] = ((False, False, True, False), (False, False, False, True))
+    contact_force_threshold: float = 1.0  # N, a foot is in contact when its touch sensor reads more
+
+
+@dataclass(frozen=True)
+class OrientationLimits:
+    """Episode ends when the base leaves these (see terminations.py for the angle definitions)."""
+
+    max_roll: float = 1.0  # rad, |lateral tilt| of the base's y axis
+    # Nose-up pitch range, rad. Both skills must allow the other's stance (horizontal for the
+    # quadruped, vertical nose-up ~pi/2 for the biped) because each transition starts there.
+    min_pitch: float = -1.0
+    max_pitch: float = 2.2  # beyond ~126 deg the robot has fallen backwards
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    # Collision geoms whose ground contact ends the episode, per skill (index as SKILLS). A probe
+    # learned the bipedal stance by kneeling on the hind shins when only base contact ended the
+    # episode (DOMAIN.md s3), so base, upper legs and shins (knees included: the shin capsule
+    # starts at the knee) all terminate, for both skills. Feet never terminate: the biped must
+    # start its transition from four feet on the ground (front-foot lift is rewarded, eq. 13).
+    terminating_links: tuple[tuple[str, ...], ...] = (
+        ("base", "upper_legs", "lower_legs"),
+        ("base", "upper_legs", "lower_legs"),
+    )
+    orientation: tuple[OrientationLimits, ...] = (OrientationLimits(), OrientationLimits())
+
+
+@dataclass(frozen=True)
+class ResetConfig:
+    # Probability of a reset from the state sampler (STA buffer, Table 2 "P" = 0.3) when one is
+    # attached; without one (or while it is empty) that share goes to the expert clips.
+    p_state_sampler: float = 0.3
+    p_random: float = 0.0  # share of random resets (Cassi used 15%; the paper's SMSL uses none)
+    # Random resets: default pose + uniform joint noise, random yaw; rad.
+    random_joint_noise: float = 0.3
+    random_yaw: bool = True
+    # Rough terrain: spawn xy uniform in +-spawn_half_range m (the patch is 10 m wide).
+    spawn_half_range: float = 3.0
+    ground_clearance: float = 0.0  # m, added to the lowest-foot height rule
+
+
+@dataclass(frozen=True)
+class ObservationScales:
+    """Policy obs = scaled values; see observations.py for the layout."""
+
+    base_height: float = 1.0  # m -> obs
+    joint_pos: float = 1.0  # rad, relative to the default pose
+    joint_vel: float = 0.05  # rad/s (legged_gym's dof_vel scale): 20 rad/s -> 1
+    base_lin_vel: float = 1.0  # m/s, critic only
+    base_ang_vel: float = 0.25  # rad/s, critic only (legged_gym's ang_vel scale)
+    foot_height: float = 1.0  # m, critic only
+
+
+@dataclass(frozen=True)
+class ObservationNoise:
+    """Uniform additive noise on the policy group, +-value in physical units; 0 = off."""
+
+    base_quat: float = 0.0
+    base_height: float = 0.0  # m
+    joint_pos: float = 0.0  # rad (paper's robustness test: 0.3)
+    joint_vel: float = 0.0  # rad/s (paper's robustness test: 0.5)
+
+    @property
+    def enabled(self) -> bool:
+        return any(v > 0 for v in (self.base_quat, self.base_height, self.joint_pos, self.joint_vel))
+
+
+@dataclass(frozen=True)
+class DomainRandomization:
+    """Per-episode randomisation, drawn at each reset; all off by default."""
+
+    friction_range: tuple[float, float] | None = None  # ground sliding friction, e.g. (0.5, 1.25)
+    added_base_mass_range: tuple[float, float] | None = None  # kg, e.g. (-0.2, 0.5)
+    kp_scale_range: tuple[float, float] | None = None  # multiplies robot kp, e.g. (0.9, 1.1)
+    kd_scale_range: tuple[float, float] | None = None  # multiplies robot kd, e.g. (0.9, 1.1)
+    push_interval: float | None = None  # s between pushes, e.g. 8.0
+    push_max_velocity: float = 0.5  # m/s, planar base velocity added by a push
+
+    @property
+    def enabled(self) -> bool:
+        return any(
+            v is not None
+            for v in (self.friction_range, self.added_base_mass_range, self.kp_scale_range,
+                      self.kd_scale_range, self.push_interval)
+        )
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    num_envs: int = 1024
+    terrain: str = "flat"  # "flat" or "rough" (robots.mjcf.TERRAINS)
+    seed: int = 0
+    nthread: int = 0  # physics threads, 0 = all cores
+    action_clip: float = 10.0  # |action| bound: the target range is then default +- 5 rad (beyond the joint range)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    rewards: GoalRewardConfig = field(default_factory=GoalRewardConfig)
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    resets: ResetConfig = field(default_factory=ResetConfig)
+    obs_scales: ObservationScales = field(default_factory=ObservationScales)
+    noise: ObservationNoise = field(default_factory=ObservationNoise)
+    randomization: DomainRandomization = field(default_factory=DomainRandomization)
+    robot: str = "solo8"
+
+    def with_(self, **changes) -> EnvConfig:
+        return replace(self, **changes)
+
+
+def preset(name: str, **changes) -> EnvConfig:
+    """Named configurations. ``flat`` and ``rough`` are the paper's setups; ``*_robust`` add
+    domain randomisation and observation noise (not in the paper: for sim-to-real work)."""
+    robust = dict(
+        randomization=DomainRandomization(
+            friction_range=(0.5, 1.25), added_base_mass_range=(-0.2, 0.5),
+            kp_scale_range=(0.9, 1.1), kd_scale_range=(0.9, 1.1), push_interval=8.0,
+        ),
+        noise=ObservationNoise(base_quat=0.02, base_height=0.01, joint_pos=0.02, joint_vel=0.5),
+    )
+    presets = {
+        "flat": dict(terrain="flat"),
+        "rough": dict(terrain="rough"),
+        "flat_robust": dict(terrain="flat", **robust),
+        "rough_robust": dict(terrain="rough", **robust),
+        # Section 5.1's robustness test: joint position / velocity noise of +-0.3 / +-0.5.
+        "eval_noise": dict(terrain="rough", noise=ObservationNoise(joint_pos=0.3, joint_vel=0.5)),
+    }
+    if name not in presets:
+        raise ValueError(f"unknown env preset '{name}' (known: {', '.join(presets)})")
+    return EnvConfig(**{**presets[name], **changes})

@@ -1,0 +1,82 @@
+"""Observation groups (a TensorDict per step), batched torch code.
+
+policy (the paper's O, section 3: the state S without base velocities and foot positions), 32:
+  base_quat      4  x y z w (the paper's order), sign with w >= 0
+  base_height    1  m above the ground under the base            x scales.base_height
+  joint_pos      8  rad, relative to the default pose            x scales.joint_pos
+  joint_vel      8  rad/s                                        x scales.joint_vel (0.05)
+  last_action    8  the previous step's (clipped) action
+  command        3  [c_v m/s, one-hot skill (biped, quadruped)]
+critic (asymmetric actor-critic: all of S and the feet), 46 = policy without noise, then:
+  base_lin_vel   3  m/s, base frame                              x scales.base_lin_vel
+  base_ang_vel   3  rad/s, base frame                            x scales.base_ang_vel (0.25)
+  foot_contact   4  1 where the foot touches the ground, [FL, FR, HL, HR]
+  foot_height    4  m, sphere bottom above the ground            x scales.foot_height
+amp (the discriminator's state, joint positions only, section 3.1), 8:
+  joint_pos      8  rad, absolute (as in the expert clips)
+
+Observation noise (config.noise, off by default) is uniform, added to the policy group only.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from smsl_train.env.config import ObservationNoise, ObservationScales
+from smsl_train.env.rotations import wxyz_to_xyzw
+from smsl_train.env.state import RobotState
+
+POLICY_LAYOUT = (("base_quat", 4), ("base_height", 1), ("joint_pos", 8), ("joint_vel", 8),
+                 ("last_action", 8), ("command", 3))
+CRITIC_EXTRA_LAYOUT = (("base_lin_vel", 3), ("base_ang_vel", 3), ("foot_contact", 4), ("foot_height", 4))
+AMP_LAYOUT = (("joint_pos", 8),)
+
+
+def layout_slices(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """Name -> slice of the group's columns."""
+    out, start = {}, 0
+    for name, size in layout:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+def _uniform(shape: tuple[int, ...], bound: float, generator: torch.Generator, device: torch.device) -> torch.Tensor:
+    return ((2 * torch.rand(shape, generator=generator) - 1) * bound).to(device)
+
+
+def compute_observations(
+    state: RobotState,
+    last_action: torch.Tensor,
+    command: torch.Tensor,
+    default_pose: torch.Tensor,
+    scales: ObservationScales,
+    noise: ObservationNoise,
+    generator: torch.Generator,
+) -> TensorDict:
+    """All groups for the environments in ``state`` (N rows)."""
+    n = state.joint_pos.shape[0]
+    quat = wxyz_to_xyzw(state.base_quat)
+    height = state.base_height[:, None]
+    joint_pos = state.joint_pos - default_pose
+    joint_vel = state.joint_vel
+    clean = torch.cat(
+        (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
+         last_action, command), dim=-1)
+    if noise.enabled:
+        dev = clean.device
+        quat = quat + _uniform(quat.shape, noise.base_quat, generator, dev)
+        height = height + _uniform(height.shape, noise.base_height, generator, dev)
+        joint_pos = joint_pos + _uniform(joint_pos.shape, noise.joint_pos, generator, dev)
+        joint_vel = joint_vel + _uniform(joint_vel.shape, noise.joint_vel, generator, dev)
+        policy = torch.cat(
+            (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
+             last_action, command), dim=-1)
+    else:
+        policy = clean
+    critic = torch.cat(
+        (clean, state.base_lin_vel * scales.base_lin_vel, state.base_ang_vel * scales.base_ang_vel,
+         state.foot_contact.float(), state.foot_height * scales.foot_height), dim=-1)
+    amp = state.joint_pos.clone()
+    return TensorDict({"policy": policy, "critic": critic, "amp": amp}, batch_size=[n])

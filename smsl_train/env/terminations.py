@@ -1,0 +1,80 @@
+"""Why an episode ends: falls (terminal) and time limits (time-outs, bootstrapped by PPO).
+
+Terminal, per the commanded skill (config.TerminationConfig):
+- ground contact of any watched link group (default: base, upper legs, shins incl. knees; see
+  config for why the shins are watched: the kneeling exploit of DOMAIN.md section 3);
+- orientation out of the skill's limits: |roll| > max_roll or nose-up pitch outside
+  [min_pitch, max_pitch], with the angles defined in state.py;
+- a simulation that MuJoCo reports as failed, or any non-finite state.
+Time-outs (not the agent's doing): the episode's step limit, and on the rough terrain, a base
+that reaches the edge of the finite height-field patch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from smsl_train.env.config import TerminationConfig
+from smsl_train.env.state import RobotState
+
+EDGE_MARGIN = 0.5  # m, distance from the terrain patch's edge at which an episode times out
+
+
+@dataclass
+class Terminations:
+    contact: torch.Tensor  # (N,) bool
+    orientation: torch.Tensor  # (N,) bool
+    invalid: torch.Tensor  # (N,) bool: simulation failed or non-finite state
+    time_limit: torch.Tensor  # (N,) bool
+    terrain_edge: torch.Tensor  # (N,) bool
+
+    @property
+    def terminated(self) -> torch.Tensor:
+        return self.contact | self.orientation | self.invalid
+
+    @property
+    def time_out(self) -> torch.Tensor:
+        """Time-outs that are not also terminal (a terminal state is never bootstrapped)."""
+        return (self.time_limit | self.terrain_edge) & ~self.terminated
+
+    @property
+    def done(self) -> torch.Tensor:
+        return self.terminated | self.time_limit | self.terrain_edge
+
+
+class TerminationRule:
+    def __init__(self, cfg: TerminationConfig, link_contact_groups: dict[str, list[int]], num_skills: int,
+                 device: torch.device):
+        num_links = sum(len(v) for v in link_contact_groups.values())
+        if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
+            raise ValueError(f"termination config needs one entry per skill ({num_skills})")
+        mask = torch.zeros(num_skills, num_links, dtype=torch.bool)
+        for skill, groups in enumerate(cfg.terminating_links):
+            for group in groups:
+                if group not in link_contact_groups:
+                    raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
+                mask[skill, link_contact_groups[group]] = True
+        self.link_mask = mask.to(device)  # (skills, k)
+        self.max_roll = torch.tensor([o.max_roll for o in cfg.orientation], device=device)
+        self.min_pitch = torch.tensor([o.min_pitch for o in cfg.orientation], device=device)
+        self.max_pitch = torch.tensor([o.max_pitch for o in cfg.orientation], device=device)
+
+    def evaluate(self, state: RobotState, skill: torch.Tensor, failed: torch.Tensor, episode_length: torch.Tensor,
+                 max_episode_length: int, terrain_half_size: float | None) -> Terminations:
+        contact = (state.link_contacts & self.link_mask[skill]).any(-1)
+        orientation = ((state.roll.abs() > self.max_roll[skill]) | (state.pitch < self.min_pitch[skill])
+                       | (state.pitch > self.max_pitch[skill]))
+        finite = torch.isfinite(state.base_pos).all(-1) & torch.isfinite(state.joint_vel).all(-1)
+        if terrain_half_size is None:
+            edge = torch.zeros_like(contact)
+        else:
+            edge = (state.base_pos[:, :2].abs() > terrain_half_size - EDGE_MARGIN).any(-1)
+        return Terminations(
+            contact=contact,
+            orientation=orientation,
+            invalid=failed | ~finite,
+            time_limit=episode_length >= max_episode_length,
+            terrain_edge=edge,
+        )

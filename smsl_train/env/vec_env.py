@@ -1,0 +1,215 @@
+"""SkillEnv: the Solo8 multi-skill environment behind rsl-rl's ``VecEnv``.
+
+One ``step(actions)``: PD targets = default pose + action_scale x action -> physics (all substeps,
+C threads) -> state -> goal rewards -> terminations -> pre-reset observations -> skill switch
+at the switch step -> subset resets -> observations. No per-environment Python loop.
+
+``extras`` of every step:
+  "time_outs"  (N,) bool   done because of a time limit, not a fall (PPO bootstraps these)
+  "next_obs"   TensorDict  observations of the state the step reached, BEFORE any reset or
+                           switch: for rows with done set it is the terminal state, the true s'
+                           of the transition (the returned obs holds the next episode's start)
+  "goal"       (N,)        r^G of the step (unweighted), for ACSM; "skill" (N,) long: its skill
+  "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
+                           term's skill, "/termination/<cause>" fraction of environments per step
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from contextlib import contextmanager
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+import robots
+from smsl_train.env.backend import MujocoBatchBackend, PhysicsBackend
+from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
+from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
+from smsl_train.env.observations import compute_observations
+from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, StateSampler
+from smsl_train.env.rewards import TERMS, GoalRewards
+from smsl_train.env.state import RobotState
+from smsl_train.env.terminations import TerminationRule
+
+
+@contextmanager
+def single_torch_thread():
+    """Run the env's torch code on one thread. Its tensors are small (N x ~50), and torch's
+    OpenMP workers keep spinning after each parallel op, taking the cores from MuJoCo's threads:
+    measured on 2 cores, 1,024 envs, 0.35 of the raw-physics rate with 2 torch threads against
+    0.93 with 1."""
+    previous = torch.get_num_threads()
+    if previous == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+class SkillEnv(VecEnv):
+    """N Solo8 environments with skill and velocity commands (see the module docstring)."""
+
+    def __init__(
+        self,
+        cfg: EnvConfig | None = None,
+        expert: ExpertResetSource | Sequence[ExpertMotion] | None = None,
+        skill_sampler: SkillSampler | None = None,
+        state_sampler: StateSampler | None = None,
+        backend: PhysicsBackend | None = None,
+    ):
+        self.cfg = cfg = cfg or EnvConfig()
+        self.robot = robots.load(cfg.robot)
+        self.backend = backend or MujocoBatchBackend(self.robot, cfg.num_envs, cfg.terrain, cfg.nthread)
+        self.device = self.backend.device
+        self.num_envs = cfg.num_envs
+        self.num_actions = self.robot.num_joints
+        self.max_episode_length = cfg.commands.episode_steps
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.dt = self.robot.control.policy_dt
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        if expert is not None and not isinstance(expert, ExpertResetSource):
+            expert = ExpertResetSource(list(expert), self.robot)
+        self.commands = CommandManager(self.num_envs, cfg.commands, skill_sampler or UniformSkillSampler(),
+                                       self.device)
+        self.resets = ResetManager(cfg.resets, self.robot, expert, state_sampler)
+        self.goal_rewards = GoalRewards(self.num_envs, cfg.rewards, self.dt, self.device)
+        self.terminations = TerminationRule(cfg.terminations, self.backend.link_contact_groups, len(SKILLS),
+                                            self.device)
+        self.default_pose = torch.as_tensor(self.robot.default_pose, dtype=torch.float32, device=self.device)
+        self.action_scale = self.robot.control.action_scale
+        self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
+        dr = cfg.randomization
+        self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
+        self.reset_source = torch.zeros(self.num_envs, dtype=torch.long)  # resets.SOURCE_* of each episode
+        self.obs = self.reset()
+
+    # --- hooks for the trainer ---
+    def set_skill_sampler(self, sampler: SkillSampler) -> None:
+        self.commands.sampler = sampler
+
+    def set_state_sampler(self, sampler: StateSampler | None) -> None:
+        self.resets.state_sampler = sampler
+
+    def robot_state(self) -> RobotState:
+        """The current state of every environment (after this step's resets)."""
+        return RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
+
+    # --- VecEnv ---
+    def get_observations(self) -> TensorDict:
+        return self.obs
+
+    def reset(self) -> TensorDict:
+        """Start a new episode in every environment."""
+        with single_torch_thread():
+            ids = torch.arange(self.num_envs, device=self.device)
+            self._reset(ids)
+            self.obs = self._observe()
+        return self.obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        with single_torch_thread():
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        clip = self.cfg.action_clip
+        actions = torch.nan_to_num(actions.to(self.device, torch.float32), nan=0.0).clamp(-clip, clip)
+        self.last_action = actions
+        self.backend.set_targets(self.default_pose + self.action_scale * actions)
+        if self.push_steps is not None:
+            self._push()
+        failed = self.backend.step()
+        self.episode_length_buf += 1
+
+        state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
+        skill = self.commands.skill.clone()
+        terms = self.goal_rewards.compute(state, skill, self.commands.velocity)
+        ends = self.terminations.evaluate(state, skill, failed, self.episode_length_buf, self.max_episode_length,
+                                          self.backend.terrain_half_size())
+        dones = ends.done
+        next_obs = self._observe(state)
+
+        switch = (self.episode_length_buf == self.cfg.commands.switch_step) & ~dones
+        switch_ids = torch.nonzero(switch).flatten()
+        if len(switch_ids):
+            self.commands.resample(switch_ids, self.generator, at_switch=True)
+            self.goal_rewards.reset(switch_ids)
+        reset_ids = torch.nonzero(dones).flatten()
+        if len(reset_ids):
+            self._reset(reset_ids)
+        changed = torch.nonzero(switch | dones).flatten()
+        if len(changed):
+            obs = next_obs.clone()
+            obs[changed] = self._observe()[changed]
+        else:
+            obs = next_obs
+        self.obs = obs
+        extras = {
+            "time_outs": ends.time_out,
+            "next_obs": next_obs,
+            "goal": terms["goal"],
+            "skill": skill,
+            "log": self._log(terms, skill, ends),
+        }
+        return obs, self.cfg.rewards.w_goal * terms["goal"], dones, extras
+
+    # --- internals ---
+    def _observe(self, state: RobotState | None = None) -> TensorDict:
+        if state is None:
+            state = self.robot_state()
+        return compute_observations(state, self.last_action, self.commands.as_observation(), self.default_pose,
+                                    self.cfg.obs_scales, self.cfg.noise, self.generator)
+
+    def _reset(self, ids: torch.Tensor) -> None:
+        self.commands.resample(ids, self.generator, at_switch=False)
+        self._randomize(ids)
+        states, source = self.resets.draw(self.commands.skill[ids], self.generator)
+        self.resets.apply(self.backend, ids, states, self.generator, self.backend.terrain_half_size())
+        self.reset_source[ids] = source
+        self.episode_length_buf[ids] = 0
+        self.last_action[ids] = 0.0
+        self.goal_rewards.reset(ids)
+
+    def _uniform(self, n: int, bounds: tuple[float, float]) -> torch.Tensor:
+        lo, hi = bounds
+        return lo + (hi - lo) * torch.rand(n, generator=self.generator)
+
+    def _randomize(self, ids: torch.Tensor) -> None:
+        dr = self.cfg.randomization
+        if not dr.enabled:
+            return
+        n = len(ids)
+        if dr.friction_range is not None:
+            self.backend.set_ground_friction(ids, self._uniform(n, dr.friction_range))
+        if dr.added_base_mass_range is not None:
+            self.backend.set_added_base_mass(ids, self._uniform(n, dr.added_base_mass_range))
+        if dr.kp_scale_range is not None or dr.kd_scale_range is not None:
+            self.backend.set_pd_scale(ids, self._uniform(n, dr.kp_scale_range or (1.0, 1.0)),
+                                      self._uniform(n, dr.kd_scale_range or (1.0, 1.0)))
+
+    def _push(self) -> None:
+        due = torch.nonzero((self.episode_length_buf % self.push_steps == 0) & (self.episode_length_buf > 0)).flatten()
+        if len(due):
+            v = self.cfg.randomization.push_max_velocity
+            dv = torch.zeros(len(due), 3)
+            dv[:, :2] = (2 * torch.rand(len(due), 2, generator=self.generator) - 1) * v
+            self.backend.add_base_velocity(due, dv)
+
+    def _log(self, terms: dict[str, torch.Tensor], skill: torch.Tensor, ends) -> dict[str, torch.Tensor]:
+        quad = (skill == QUADRUPED).float()
+        biped = (skill == BIPED).float()
+        n_quad, n_biped = quad.sum().clamp_min(1), biped.sum().clamp_min(1)
+        log = {}
+        for name in (*TERMS, "quadruped", "biped"):
+            if name.startswith("quad"):
+                log[f"/goal/{name}"] = (terms[name] * quad).sum() / n_quad
+            else:
+                log[f"/goal/{name}"] = (terms[name] * biped).sum() / n_biped
+        for cause in ("contact", "orientation", "invalid", "time_limit", "terrain_edge"):
+            log[f"/termination/{cause}"] = getattr(ends, cause).float().mean()
+        log["/command/biped_fraction"] = biped.mean()
+        return log
