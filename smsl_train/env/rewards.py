@@ -20,9 +20,10 @@ Decisions where the paper is ambiguous (DOMAIN.md section 1):
 - Eq. 14: the paper's pitch is Isaac Gym's euler pitch wrapped to [0, 2 pi), where a nose-up
   vertical body reads 3 pi / 2 = 4.71. That value jumps from 0 to 2 pi at level; we use the
   continuous nose-up pitch theta (state.py; +pi/2 = vertical) and lambda = exp(-|theta - (2 pi - 4.71)|
-  / sigma), which equals the paper's value for every nose-up pose (Isaac pitch = 2 pi - theta there,
-  including past vertical, where Isaac's asin folds back as theta's distance to pi/2 does) and
-  decreases smoothly nose-down, where the wrapped form would jump.
+  / sigma), which equals the paper's value for every nose-up pose up to the vertical (Isaac pitch =
+  2 pi - theta there); past the vertical Isaac's asin folds back about 4.71 rather than 3 pi / 2, so
+  the two differ by at most 0.005 rad of pitch. Nose-down, ours decreases smoothly where the
+  wrapped form would jump (0 -> 2 pi at level).
 - Velocity v_t (eqs. 11, 16): the base velocity along the heading (state.py), the same frame for
   both skills; the biped's target is -|c_v| as printed (it walks towards its back).
 - Base height (eq. 17): base origin above the ground under it.
