@@ -11,6 +11,7 @@ from robots.errors import RobotDescriptionError
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
     "smsl_train.commands.demo",
+    "smsl_train.commands.render_env",
 ]
 
 PROG = "smsl-train"

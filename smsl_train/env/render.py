@@ -26,7 +26,7 @@ class VideoRecorder:
     """Records frames of ``env_ids`` of a SkillEnv; call ``capture()`` after each step, then ``close()``."""
 
     def __init__(self, env, env_ids: Sequence[int], path: str | Path, width: int = 480, height: int = 360,
-                 fps: float | None = None):
+                 fps: float | None = None, shadows: bool = False):
         import cv2
 
         self.env = env
@@ -43,6 +43,7 @@ class VideoRecorder:
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance, self.camera.azimuth, self.camera.elevation = (
             CAMERA_DISTANCE, CAMERA_AZIMUTH, CAMERA_ELEVATION)
+        self.shadows = shadows  # shadows and reflections cost 5x per frame with CPU (Mesa) rendering
         self.fps = fps or 1.0 / env.dt
         self.size = (width * len(self.ids), height)
         self.tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix or '.mp4'}")
@@ -61,6 +62,8 @@ class VideoRecorder:
             mujoco.mj_forward(self.model, data)
             self.camera.lookat[:] = data.qpos[:3]
             self.renderer.update_scene(data, self.camera)
+            self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.shadows
+            self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.shadows
             tiles.append(self.renderer.render())
         return np.concatenate(tiles, axis=1)
 

@@ -99,5 +99,5 @@ def test_env_benchmark_runs_and_reports_its_reference():
     )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
-    assert len(lines) == 1 and LINE.match(lines[0]), lines
+    assert len(lines) == 2 and all(LINE.match(line) for line in lines), lines
     assert "raw physics" in lines[0]
