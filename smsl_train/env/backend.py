@@ -30,6 +30,8 @@ import torch
 from robots.mjcf import build_spec
 from robots.spec import RobotSpec
 
+RESET_TIME = 1.0  # s, simulation time written at every reset (see set_state)
+
 # Link groups whose ground contact the terminations can watch (config: TerminationConfig).
 LINK_GROUPS = ("base", "upper_legs", "lower_legs")
 
@@ -150,6 +152,8 @@ class MujocoBatchBackend:
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._ctrl = self.batch.bind("ctrl")
+        self._time = self.batch.bind("time")  # (N,) s
+        self._policy_dt = self.substeps * float(self.model.opt.timestep)
         self._site_xpos = self.batch.bind("site_xpos")
         self._sensordata = self.batch.bind("sensordata")
         self._qpos_t, self._qvel_t = _torch_view(self._qpos), _torch_view(self._qvel)
@@ -210,11 +214,17 @@ class MujocoBatchBackend:
         self._ctrl_t.copy_(targets)
 
     def step(self) -> torch.Tensor:
+        """All substeps. A simulation fails when MuJoCo raises for it (it keeps its state) or when
+        mj_step met a NaN/huge value and reset it to the model's defaults, which shows as a
+        simulation time that did not advance by the full policy step."""
+        start = self._time.copy()
         failed = torch.zeros(self.num_envs, dtype=torch.bool)
         try:
             self.batch.step(nstep=self.substeps)
         except mujoco.batch.SimulationError as exc:  # those simulations kept their previous state
             failed[torch.as_tensor(np.asarray(exc.ids), dtype=torch.long)] = True
+        advanced = self._time - start
+        failed |= torch.from_numpy(np.abs(advanced - self._policy_dt) > 1e-9)
         return failed
 
     def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
@@ -223,6 +233,9 @@ class MujocoBatchBackend:
         self._qpos[idx] = qpos.cpu().double().numpy()
         self._qvel[idx] = qvel.cpu().double().numpy()
         self._ctrl[idx] = self._qpos[idx, 7:]
+        # The clock of a fresh episode starts at 1 s, not 0: mj_step's reset of an unstable
+        # simulation sets it to 0, which step() then detects even in an episode's first step.
+        self._time[idx] = RESET_TIME
 
     def forward(self, ids: torch.Tensor) -> None:
         self.batch.forward(ids.cpu().numpy())

@@ -237,3 +237,14 @@ def test_domain_randomization_and_noise_change_what_they_should():
     before = env.backend.qvel[:, :2].clone()
     env.step(torch.zeros(4, 8))  # step 2 = 0.04 s: a push lands before the physics
     assert (env.backend.qvel[:, :2] - before).abs().max() > 0.05
+
+
+def test_an_unstable_simulation_ends_its_episode_as_invalid():
+    env = SkillEnv(short(num_envs=3))
+    env.backend.qvel[0, 6] = float("nan")  # MuJoCo resets such a simulation inside mj_step
+    env.backend.qvel[1, 6] = 1e12
+    obs, _, dones, extras = env.step(torch.zeros(3, 8))
+    assert dones[:2].all() and not dones[2]
+    assert float(extras["log"]["/termination/invalid"]) == pytest.approx(2 / 3)
+    assert not extras["time_outs"].any()
+    assert all(torch.isfinite(obs[k]).all() for k in ("policy", "critic", "amp"))
