@@ -78,7 +78,7 @@ class PhysicsBackend(Protocol):
     def set_targets(self, targets: torch.Tensor) -> None: ...  # (N, n) rad, PD position targets
     def step(self) -> torch.Tensor: ...  # one policy step (all substeps); (N,) bool: simulation failed
     def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None: ...
-    def forward(self, ids: torch.Tensor) -> None: ...  # recompute derived quantities of ids
+    def forward(self, ids: torch.Tensor, positions_only: bool = False) -> None: ...  # derived quantities of ids
     def ground_height(self, xy: torch.Tensor) -> torch.Tensor: ...  # (..., 2) m -> (...) m
     def terrain_half_size(self) -> float | None: ...  # m, None for an unbounded plane
 
@@ -237,8 +237,9 @@ class MujocoBatchBackend:
         # simulation sets it to 0, which step() then detects even in an episode's first step.
         self._time[idx] = RESET_TIME
 
-    def forward(self, ids: torch.Tensor) -> None:
-        self.batch.forward(ids.cpu().numpy())
+    def forward(self, ids: torch.Tensor, positions_only: bool = False) -> None:
+        stage = mujoco.mjtStage.mjSTAGE_POS if positions_only else mujoco.mjtStage.mjSTAGE_ACC
+        self.batch.forward(ids.cpu().numpy(), stage=stage)
 
     def add_base_velocity(self, ids: torch.Tensor, dv: torch.Tensor) -> None:
         """Push: add a world-frame linear velocity (n, 3) m/s to the bases of ids."""

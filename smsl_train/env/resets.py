@@ -38,6 +38,14 @@ class ResetStates:
         return self.joint_pos.shape[0]
 
     @staticmethod
+    def from_robot_state(state: Any, ids: torch.Tensor | None = None) -> ResetStates:
+        """The start states that reproduce rows ``ids`` of a RobotState (what an STA buffer keeps)."""
+        rows = slice(None) if ids is None else ids
+        return ResetStates(state.joint_pos[rows].clone(), state.base_quat[rows].clone(),
+                           state.joint_vel[rows].clone(), state.base_lin_vel_world[rows].clone(),
+                           state.base_ang_vel[rows].clone())
+
+    @staticmethod
     def merge(n: int, parts: list[tuple[torch.Tensor, ResetStates]]) -> ResetStates:
         """Scatter each part's rows (positions ``rows`` in 0..n-1) into one batch of n."""
         first = parts[0][1]
@@ -190,6 +198,7 @@ class RandomResetSource:
 
 
 SOURCE_EXPERT, SOURCE_STATE_SAMPLER, SOURCE_RANDOM = 0, 1, 2
+PROBE_HEIGHT = 10.0  # m, base height of the kinematics-only pass of place_on_ground
 
 
 class ResetManager:
@@ -255,11 +264,11 @@ def place_on_ground(backend: PhysicsBackend, ids: torch.Tensor, qpos: torch.Tens
     """Set states at ids with the base height chosen so that the lowest foot sphere touches the
     ground under it (plus ``clearance`` m). qpos (n, nq) with any z; qvel (n, nv)."""
     qpos = qpos.clone()
-    qpos[:, 2] = 0.0
+    qpos[:, 2] = PROBE_HEIGHT  # kinematics well above the ground: no contacts to compute
     backend.set_state(ids, qpos, qvel)
-    backend.forward(ids)
-    feet = backend.foot_pos[ids].double()  # (n, 4, 3) with the base at z = 0
+    backend.forward(ids, positions_only=True)
+    feet = backend.foot_pos[ids].double()  # (n, 4, 3)
     ground = backend.ground_height(feet[..., :2]).double()
-    qpos[:, 2] = (ground + backend.foot_radius - feet[..., 2]).max(-1).values + clearance
+    qpos[:, 2] = PROBE_HEIGHT + (ground + backend.foot_radius - feet[..., 2]).max(-1).values + clearance
     backend.set_state(ids, qpos, qvel)
     backend.forward(ids)

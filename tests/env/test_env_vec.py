@@ -248,3 +248,25 @@ def test_an_unstable_simulation_ends_its_episode_as_invalid():
     assert float(extras["log"]["/termination/invalid"]) == pytest.approx(2 / 3)
     assert not extras["time_outs"].any()
     assert all(torch.isfinite(obs[k]).all() for k in ("policy", "critic", "amp"))
+
+
+def test_a_state_taken_from_the_env_restarts_as_itself_on_the_ground(solo8):
+    """What an STA buffer stores (ResetStates.from_robot_state) resets to the same pose."""
+    env = SkillEnv(short(num_envs=6, resets=ResetConfig(random_yaw=False)), expert=[biped_motion()])
+    for _ in range(3):
+        env.step(torch.zeros(6, 8))
+    before = env.robot_state()
+    saved = ResetStates.from_robot_state(before, torch.tensor([1, 4]))
+
+    class Replay:
+        def sample(self, n, skills, generator):
+            return ResetStates(*(t[:n] for t in (saved.joint_pos, saved.base_quat, saved.joint_vel,
+                                                  saved.base_lin_vel, saved.base_ang_vel)))
+
+    env2 = SkillEnv(short(num_envs=2, resets=ResetConfig(p_state_sampler=1.0, random_yaw=False)),
+                    state_sampler=Replay())
+    after = env2.robot_state()
+    np.testing.assert_allclose(after.joint_pos.numpy(), saved.joint_pos.numpy(), atol=1e-6)
+    np.testing.assert_allclose(after.base_quat.numpy(), saved.base_quat.numpy(), atol=1e-6)
+    np.testing.assert_allclose(after.joint_vel.numpy(), saved.joint_vel.numpy(), atol=1e-5)
+    assert after.foot_height.min(-1).values.abs().max() < 1e-5
