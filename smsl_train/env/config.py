@@ -7,7 +7,7 @@ ambiguous the decision is written next to the value (see also rewards.py and ter
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 # Skill command order: one-hot index. Paper section 4.1: "{1,0} indicates the command for bipedal
 # walking", so index 0 is the biped and index 1 the quadruped.
@@ -157,9 +157,6 @@ class EnvConfig:
     noise: ObservationNoise = field(default_factory=ObservationNoise)
     randomization: DomainRandomization = field(default_factory=DomainRandomization)
     robot: str = "solo8"
-
-    def with_(self, **changes) -> EnvConfig:
-        return replace(self, **changes)
 
 
 def preset(name: str, **changes) -> EnvConfig:

@@ -73,13 +73,17 @@ class ExpertMotion:
     fps: float  # frames per second
     skill: int | str  # index into config.SKILLS or one of its names
     name: str = ""
+    joint_names: tuple[str, ...] | None = None  # checked against the robot's joint order when given
 
     @classmethod
-    def from_clip(cls, clip: Any, skill: int | str | None = None) -> ExpertMotion:
-        """From a ``dataset_tools.Clip`` (fields q, base_quat_xyzw, fps, skill); ``skill`` overrides
-        the clip's label (e.g. to map "trot" to "quadruped")."""
+    def from_clip(cls, clip: Any, skill: int | str | None = None, name: str | None = None) -> ExpertMotion:
+        """From a ``dataset_tools.Clip`` (fields q, base_quat_xyzw, fps, skill, joint_names, meta);
+        ``skill`` overrides the clip's label (e.g. to map "trot" to "quadruped")."""
+        meta = getattr(clip, "meta", None) or {}
         return cls(q=np.asarray(clip.q), base_quat_xyzw=np.asarray(clip.base_quat_xyzw), fps=float(clip.fps),
-                   skill=clip.skill if skill is None else skill, name=str(getattr(clip, "meta", {}).get("name", "")))
+                   skill=clip.skill if skill is None else skill,
+                   name=name or str(meta.get("name", "") if isinstance(meta, dict) else ""),
+                   joint_names=tuple(clip.joint_names) if getattr(clip, "joint_names", None) is not None else None)
 
 
 def _skill_index(skill: int | str, where: str) -> int:
@@ -125,6 +129,9 @@ class ExpertResetSource:
             where = f"clip {m.name or k}"
             q = np.asarray(m.q, dtype=np.float64)
             qx = np.asarray(m.base_quat_xyzw, dtype=np.float64)
+            if m.joint_names is not None and tuple(m.joint_names) != robot.joint_names:
+                raise ValueError(f"{where}: joint order {list(m.joint_names)} differs from the robot's "
+                                 f"{list(robot.joint_names)}")
             if q.ndim != 2 or q.shape[1] != n:
                 raise ValueError(f"{where}: q has shape {q.shape}, expected (T, {n})")
             if qx.shape != (len(q), 4):

@@ -8,7 +8,7 @@ import pytest
 import torch
 from env_helpers import biped_motion, trot_motion
 
-from smsl_train.env import BIPED, QUADRUPED, EnvConfig, ExpertResetSource, FixedSkillSampler, SkillEnv
+from smsl_train.env import BIPED, QUADRUPED, EnvConfig, ExpertMotion, ExpertResetSource, FixedSkillSampler, SkillEnv
 from smsl_train.env.config import CommandConfig, DomainRandomization, ObservationNoise, ResetConfig
 from smsl_train.env.observations import CRITIC_EXTRA_LAYOUT, POLICY_LAYOUT, layout_slices
 from smsl_train.env.resets import SOURCE_EXPERT, ResetStates
@@ -270,3 +270,19 @@ def test_a_state_taken_from_the_env_restarts_as_itself_on_the_ground(solo8):
     np.testing.assert_allclose(after.base_quat.numpy(), saved.base_quat.numpy(), atol=1e-6)
     np.testing.assert_allclose(after.joint_vel.numpy(), saved.joint_vel.numpy(), atol=1e-5)
     assert after.foot_height.min(-1).values.abs().max() < 1e-5
+
+
+def test_expert_motion_from_a_clip_like_object_checks_the_joint_order(solo8):
+    trot = trot_motion(solo8.default_pose)
+
+    class Clip:  # the fields of dataset_tools.Clip that the env reads
+        robot, fps, q, base_quat_xyzw, skill = "solo8", 50.0, trot.q, trot.base_quat_xyzw, "trot"
+        joint_names = solo8.joint_names
+        meta = {"name": "trot_01"}
+
+    motion = ExpertMotion.from_clip(Clip(), skill="quadruped")
+    assert motion.name == "trot_01" and motion.skill == "quadruped"
+    assert ExpertResetSource([motion], solo8).num_frames == len(trot.q)
+    Clip.joint_names = tuple(reversed(solo8.joint_names))
+    with pytest.raises(ValueError, match="clip trot_01: joint order"):
+        ExpertResetSource([ExpertMotion.from_clip(Clip(), skill="quadruped")], solo8)
