@@ -70,9 +70,13 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20, help="policy steps per measurement")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--nthread", type=int, default=0, help="physics threads, 0 = all cores")
-    parser.add_argument("--action-std", type=float, default=0.0,
-                        help="random actions N(0, std) instead of zeros: robots fall, the env resets them "
-                             "(the raw side keeps simulating the fallen robots)")
+    parser.add_argument(
+        "--action-std",
+        type=float,
+        default=0.0,
+        help="random actions N(0, std) instead of zeros: robots fall, the env resets them "
+        "(the raw side keeps simulating the fallen robots)",
+    )
     args = parser.parse_args()
     tag = "" if args.action_std == 0 else f"_actionstd{args.action_std:g}".replace(".", "p")
     nthread = args.nthread or os.cpu_count() or 1
@@ -84,10 +88,14 @@ def main() -> None:
             raw = np.maximum(raw, raw_rates(env, actions))
             ours = np.maximum(ours, env_rates(env, actions))
         ref = f"raw physics mujoco.batch, {n} sims x {env.backend.substeps} substeps"
-        print(f"env_steps_{n}envs_{nthread}thread{tag}: {ours[0]:,.0f} steps/s "
-              f"(reference: {ref}: {raw[0]:,.0f} steps/s, ratio {ours[0] / raw[0]:.2f})")
-        print(f"env_steps_per_cpu_second_{n}envs_{nthread}thread{tag}: {ours[1]:,.0f} steps/cpu_s "
-              f"(reference: {ref}: {raw[1]:,.0f} steps/cpu_s, ratio {ours[1] / raw[1]:.2f})")
+        print(
+            f"env_steps_{n}envs_{nthread}thread{tag}: {ours[0]:,.0f} steps/s "
+            f"(reference: {ref}: {raw[0]:,.0f} steps/s, ratio {ours[0] / raw[0]:.2f})"
+        )
+        print(
+            f"env_steps_per_cpu_second_{n}envs_{nthread}thread{tag}: {ours[1]:,.0f} steps/cpu_s "
+            f"(reference: {ref}: {raw[1]:,.0f} steps/cpu_s, ratio {ours[1] / raw[1]:.2f})"
+        )
 
 
 if __name__ == "__main__":

@@ -32,16 +32,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = EnvConfig(num_envs=args.num_envs, terrain=args.terrain, seed=args.seed,
-                    resets=ResetConfig(p_random=1.0, random_joint_noise=args.random_joint_noise))
+    cfg = EnvConfig(
+        num_envs=args.num_envs,
+        terrain=args.terrain,
+        seed=args.seed,
+        resets=ResetConfig(p_random=1.0, random_joint_noise=args.random_joint_noise),
+    )
     env = SkillEnv(cfg, skill_sampler=FixedSkillSampler(SKILLS.index(args.skill)))
     gen = torch.Generator().manual_seed(args.seed)
     if args.actions == "zero":
+
         def policy(obs):
             return torch.zeros(env.num_envs, env.num_actions)
     else:
+
         def policy(obs):
             return torch.randn(env.num_envs, env.num_actions, generator=gen)
+
     steps = max(1, round(args.seconds / env.dt))
     path = record(env, policy, steps, args.out, env_ids=args.envs, width=args.width, height=args.height)
     print(f"render-env: wrote {path} ({steps + 1} frames at {1 / env.dt:g} fps, envs {args.envs})")

@@ -14,6 +14,17 @@ from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetStates, 
 from smsl_train.env.vec_env import SkillEnv
 
 __all__ = [
-    "BIPED", "QUADRUPED", "SKILLS", "EnvConfig", "ExpertMotion", "ExpertResetSource", "FixedSkillSampler",
-    "ResetStates", "SkillEnv", "SkillSampler", "StateSampler", "UniformSkillSampler", "preset",
+    "BIPED",
+    "QUADRUPED",
+    "SKILLS",
+    "EnvConfig",
+    "ExpertMotion",
+    "ExpertResetSource",
+    "FixedSkillSampler",
+    "ResetStates",
+    "SkillEnv",
+    "SkillSampler",
+    "StateSampler",
+    "UniformSkillSampler",
+    "preset",
 ]

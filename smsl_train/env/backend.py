@@ -48,8 +48,10 @@ def build_env_model(robot: RobotSpec, terrain: str) -> mujoco.MjModel:
             sensor = spec.add_sensor(
                 name=geom.name.removesuffix("_collision") + "_contact",
                 type=mujoco.mjtSensor.mjSENS_CONTACT,
-                objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=geom.name,
-                reftype=mujoco.mjtObj.mjOBJ_GEOM, refname="ground",
+                objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                objname=geom.name,
+                reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                refname="ground",
             )
             sensor.intprm = [1, 0, 1]  # data = found; no reduction; at most 1 contact
     return spec.compile()
@@ -97,7 +99,7 @@ class TerrainHeight:
             hid = int(model.geom_dataid[ground_geom])
             nrow, ncol = int(model.hfield_nrow[hid]), int(model.hfield_ncol[hid])
             adr = int(model.hfield_adr[hid])
-            data = model.hfield_data[adr: adr + nrow * ncol].reshape(nrow, ncol)
+            data = model.hfield_data[adr : adr + nrow * ncol].reshape(nrow, ncol)
             sx, sy, sz, _ = model.hfield_size[hid]
             self.hfield = torch.as_tensor(data * sz, dtype=torch.float32, device=device)  # (nrow, ncol) m
             self.size = (float(sx), float(sy))
@@ -137,8 +139,14 @@ def _torch_view(array: np.ndarray) -> torch.Tensor:
 class MujocoBatchBackend:
     """N Solo8 simulations stepped by ``mujoco.batch.Batch`` on ``nthread`` C threads (CPU)."""
 
-    def __init__(self, robot: RobotSpec, num_envs: int, terrain: str = "flat", nthread: int = 0,
-                 model: mujoco.MjModel | None = None):
+    def __init__(
+        self,
+        robot: RobotSpec,
+        num_envs: int,
+        terrain: str = "flat",
+        nthread: int = 0,
+        model: mujoco.MjModel | None = None,
+    ):
         self.robot = robot
         self.model = model if model is not None else build_env_model(robot, terrain)
         self.num_envs = num_envs

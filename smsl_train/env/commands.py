@@ -44,8 +44,9 @@ class FixedSkillSampler:
         self.first, self.second = first, first if second is None else second
 
     def sample(self, env_ids: torch.Tensor, previous: torch.Tensor | None, generator: torch.Generator) -> torch.Tensor:
-        return torch.full((len(env_ids),), self.first if previous is None else self.second, dtype=torch.long,
-                          device=env_ids.device)
+        return torch.full(
+            (len(env_ids),), self.first if previous is None else self.second, dtype=torch.long, device=env_ids.device
+        )
 
 
 class CommandManager:

@@ -137,8 +137,13 @@ class DomainRandomization:
     def enabled(self) -> bool:
         return any(
             v is not None
-            for v in (self.friction_range, self.added_base_mass_range, self.kp_scale_range,
-                      self.kd_scale_range, self.push_interval)
+            for v in (
+                self.friction_range,
+                self.added_base_mass_range,
+                self.kp_scale_range,
+                self.kd_scale_range,
+                self.push_interval,
+            )
         )
 
 
@@ -164,8 +169,11 @@ def preset(name: str, **changes) -> EnvConfig:
     domain randomisation and observation noise (not in the paper: for sim-to-real work)."""
     robust = dict(
         randomization=DomainRandomization(
-            friction_range=(0.5, 1.25), added_base_mass_range=(-0.2, 0.5),
-            kp_scale_range=(0.9, 1.1), kd_scale_range=(0.9, 1.1), push_interval=8.0,
+            friction_range=(0.5, 1.25),
+            added_base_mass_range=(-0.2, 0.5),
+            kp_scale_range=(0.9, 1.1),
+            kd_scale_range=(0.9, 1.1),
+            push_interval=8.0,
         ),
         noise=ObservationNoise(base_quat=0.02, base_height=0.01, joint_pos=0.02, joint_vel=0.5),
     )

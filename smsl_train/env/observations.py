@@ -27,8 +27,14 @@ from smsl_train.env.config import ObservationNoise, ObservationScales
 from smsl_train.env.rotations import wxyz_to_xyzw
 from smsl_train.env.state import RobotState
 
-POLICY_LAYOUT = (("base_quat", 4), ("base_height", 1), ("joint_pos", 8), ("joint_vel", 8),
-                 ("last_action", 8), ("command", 3))
+POLICY_LAYOUT = (
+    ("base_quat", 4),
+    ("base_height", 1),
+    ("joint_pos", 8),
+    ("joint_vel", 8),
+    ("last_action", 8),
+    ("command", 3),
+)
 CRITIC_EXTRA_LAYOUT = (("base_lin_vel", 3), ("base_ang_vel", 3), ("foot_contact", 4), ("foot_height", 4))
 AMP_LAYOUT = (("joint_pos", 8),)
 
@@ -62,8 +68,16 @@ def compute_observations(
     joint_pos = state.joint_pos - default_pose
     joint_vel = state.joint_vel
     clean = torch.cat(
-        (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
-         last_action, command), dim=-1)
+        (
+            quat,
+            height * scales.base_height,
+            joint_pos * scales.joint_pos,
+            joint_vel * scales.joint_vel,
+            last_action,
+            command,
+        ),
+        dim=-1,
+    )
     if noise.enabled:
         dev = clean.device
         quat = quat + _uniform(quat.shape, noise.base_quat, generator, dev)
@@ -71,12 +85,27 @@ def compute_observations(
         joint_pos = joint_pos + _uniform(joint_pos.shape, noise.joint_pos, generator, dev)
         joint_vel = joint_vel + _uniform(joint_vel.shape, noise.joint_vel, generator, dev)
         policy = torch.cat(
-            (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
-             last_action, command), dim=-1)
+            (
+                quat,
+                height * scales.base_height,
+                joint_pos * scales.joint_pos,
+                joint_vel * scales.joint_vel,
+                last_action,
+                command,
+            ),
+            dim=-1,
+        )
     else:
         policy = clean
     critic = torch.cat(
-        (clean, state.base_lin_vel * scales.base_lin_vel, state.base_ang_vel * scales.base_ang_vel,
-         state.foot_contact.float(), state.foot_height * scales.foot_height), dim=-1)
+        (
+            clean,
+            state.base_lin_vel * scales.base_lin_vel,
+            state.base_ang_vel * scales.base_ang_vel,
+            state.foot_contact.float(),
+            state.foot_height * scales.foot_height,
+        ),
+        dim=-1,
+    )
     amp = state.joint_pos.clone()
     return TensorDict({"policy": policy, "critic": critic, "amp": amp}, batch_size=[n])

@@ -25,8 +25,16 @@ CAMERA_ELEVATION = -15.0  # deg
 class VideoRecorder:
     """Records frames of ``env_ids`` of a SkillEnv; call ``capture()`` after each step, then ``close()``."""
 
-    def __init__(self, env, env_ids: Sequence[int], path: str | Path, width: int = 480, height: int = 360,
-                 fps: float | None = None, shadows: bool = False):
+    def __init__(
+        self,
+        env,
+        env_ids: Sequence[int],
+        path: str | Path,
+        width: int = 480,
+        height: int = 360,
+        fps: float | None = None,
+        shadows: bool = False,
+    ):
         import cv2
 
         self.env = env
@@ -42,7 +50,10 @@ class VideoRecorder:
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.distance, self.camera.azimuth, self.camera.elevation = (
-            CAMERA_DISTANCE, CAMERA_AZIMUTH, CAMERA_ELEVATION)
+            CAMERA_DISTANCE,
+            CAMERA_AZIMUTH,
+            CAMERA_ELEVATION,
+        )
         self.shadows = shadows  # shadows and reflections cost 5x per frame with CPU (Mesa) rendering
         self.fps = fps or 1.0 / env.dt
         self.size = (width * len(self.ids), height)
@@ -86,8 +97,16 @@ class VideoRecorder:
         self.tmp.unlink(missing_ok=True)
 
 
-def record(env, policy: Callable[[object], torch.Tensor], steps: int, path: str | Path, env_ids: Sequence[int] = (0,),
-           width: int = 480, height: int = 360, progress: bool = True) -> Path:
+def record(
+    env,
+    policy: Callable[[object], torch.Tensor],
+    steps: int,
+    path: str | Path,
+    env_ids: Sequence[int] = (0,),
+    width: int = 480,
+    height: int = 360,
+    progress: bool = True,
+) -> Path:
     """Run ``policy(obs) -> actions`` for ``steps`` policy steps and save the chosen environments."""
     from tqdm import tqdm
 

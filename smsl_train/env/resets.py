@@ -41,16 +41,24 @@ class ResetStates:
     def from_robot_state(state: Any, ids: torch.Tensor | None = None) -> ResetStates:
         """The start states that reproduce rows ``ids`` of a RobotState (what an STA buffer keeps)."""
         rows = slice(None) if ids is None else ids
-        return ResetStates(state.joint_pos[rows].clone(), state.base_quat[rows].clone(),
-                           state.joint_vel[rows].clone(), state.base_lin_vel_world[rows].clone(),
-                           state.base_ang_vel[rows].clone())
+        return ResetStates(
+            state.joint_pos[rows].clone(),
+            state.base_quat[rows].clone(),
+            state.joint_vel[rows].clone(),
+            state.base_lin_vel_world[rows].clone(),
+            state.base_ang_vel[rows].clone(),
+        )
 
     @staticmethod
     def merge(n: int, parts: list[tuple[torch.Tensor, ResetStates]]) -> ResetStates:
         """Scatter each part's rows (positions ``rows`` in 0..n-1) into one batch of n."""
         first = parts[0][1]
-        out = ResetStates(*(torch.empty((n, *t.shape[1:]), dtype=t.dtype, device=t.device) for t in (
-            first.joint_pos, first.base_quat, first.joint_vel, first.base_lin_vel, first.base_ang_vel)))
+        out = ResetStates(
+            *(
+                torch.empty((n, *t.shape[1:]), dtype=t.dtype, device=t.device)
+                for t in (first.joint_pos, first.base_quat, first.joint_vel, first.base_lin_vel, first.base_ang_vel)
+            )
+        )
         for rows, part in parts:
             for name in ("joint_pos", "base_quat", "joint_vel", "base_lin_vel", "base_ang_vel"):
                 getattr(out, name)[rows] = getattr(part, name).to(getattr(out, name).dtype)
@@ -80,10 +88,14 @@ class ExpertMotion:
         """From a ``dataset_tools.Clip`` (fields q, base_quat_xyzw, fps, skill, joint_names, meta);
         ``skill`` overrides the clip's label (e.g. to map "trot" to "quadruped")."""
         meta = getattr(clip, "meta", None) or {}
-        return cls(q=np.asarray(clip.q), base_quat_xyzw=np.asarray(clip.base_quat_xyzw), fps=float(clip.fps),
-                   skill=clip.skill if skill is None else skill,
-                   name=name or str(meta.get("name", "") if isinstance(meta, dict) else ""),
-                   joint_names=tuple(clip.joint_names) if getattr(clip, "joint_names", None) is not None else None)
+        return cls(
+            q=np.asarray(clip.q),
+            base_quat_xyzw=np.asarray(clip.base_quat_xyzw),
+            fps=float(clip.fps),
+            skill=clip.skill if skill is None else skill,
+            name=name or str(meta.get("name", "") if isinstance(meta, dict) else ""),
+            joint_names=tuple(clip.joint_names) if getattr(clip, "joint_names", None) is not None else None,
+        )
 
 
 def _skill_index(skill: int | str, where: str) -> int:
@@ -130,8 +142,9 @@ class ExpertResetSource:
             q = np.asarray(m.q, dtype=np.float64)
             qx = np.asarray(m.base_quat_xyzw, dtype=np.float64)
             if m.joint_names is not None and tuple(m.joint_names) != robot.joint_names:
-                raise ValueError(f"{where}: joint order {list(m.joint_names)} differs from the robot's "
-                                 f"{list(robot.joint_names)}")
+                raise ValueError(
+                    f"{where}: joint order {list(m.joint_names)} differs from the robot's {list(robot.joint_names)}"
+                )
             if q.ndim != 2 or q.shape[1] != n:
                 raise ValueError(f"{where}: q has shape {q.shape}, expected (T, {n})")
             if qx.shape != (len(q), 4):
@@ -182,8 +195,13 @@ class ExpertResetSource:
             if len(pool) == 0:
                 pool = torch.arange(self.num_frames)
             frames[rows] = pool[torch.randint(len(pool), (len(rows),), generator=generator)]
-        return ResetStates(self.joint_pos[frames], self.base_quat[frames], self.joint_vel[frames],
-                           self.base_lin_vel[frames], self.base_ang_vel[frames])
+        return ResetStates(
+            self.joint_pos[frames],
+            self.base_quat[frames],
+            self.joint_vel[frames],
+            self.base_lin_vel[frames],
+            self.base_ang_vel[frames],
+        )
 
 
 class RandomResetSource:
@@ -211,8 +229,13 @@ PROBE_HEIGHT = 10.0  # m, base height of the kinematics-only pass of place_on_gr
 class ResetManager:
     """Chooses a source per environment, draws the states, places them on the ground."""
 
-    def __init__(self, cfg: ResetConfig, robot: RobotSpec, expert: ExpertResetSource | None = None,
-                 state_sampler: StateSampler | None = None):
+    def __init__(
+        self,
+        cfg: ResetConfig,
+        robot: RobotSpec,
+        expert: ExpertResetSource | None = None,
+        state_sampler: StateSampler | None = None,
+    ):
         self.cfg = cfg
         self.expert = expert
         self.state_sampler = state_sampler
@@ -245,8 +268,14 @@ class ResetManager:
                 parts.append((rows, src.sample(skills[rows], generator)))
         return ResetStates.merge(n, parts), source
 
-    def apply(self, backend: PhysicsBackend, ids: torch.Tensor, states: ResetStates, generator: torch.Generator,
-              terrain_half_size: float | None) -> None:
+    def apply(
+        self,
+        backend: PhysicsBackend,
+        ids: torch.Tensor,
+        states: ResetStates,
+        generator: torch.Generator,
+        terrain_half_size: float | None,
+    ) -> None:
         """Write the states into the backend at ids, with random yaw and the lowest-foot height."""
         n = len(ids)
         quat = states.base_quat.double()
@@ -266,8 +295,9 @@ class ResetManager:
         place_on_ground(backend, ids, qpos, qvel, self.cfg.ground_clearance)
 
 
-def place_on_ground(backend: PhysicsBackend, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor,
-                    clearance: float = 0.0) -> None:
+def place_on_ground(
+    backend: PhysicsBackend, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor, clearance: float = 0.0
+) -> None:
     """Set states at ids with the base height chosen so that the lowest foot sphere touches the
     ground under it (plus ``clearance`` m). qpos (n, nq) with any z; qvel (n, nv)."""
     qpos = qpos.clone()

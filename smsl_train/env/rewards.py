@@ -39,8 +39,15 @@ from smsl_train.env.config import BIPED, QUADRUPED, GoalRewardConfig
 from smsl_train.env.state import RobotState
 
 TERMS = (
-    "quad_gait", "quad_gait_asymmetry", "quad_foot_lift", "quad_velocity",
-    "biped_gait", "biped_gait_asymmetry", "biped_front_feet_height", "biped_velocity", "biped_base_height",
+    "quad_gait",
+    "quad_gait_asymmetry",
+    "quad_foot_lift",
+    "quad_velocity",
+    "biped_gait",
+    "biped_gait_asymmetry",
+    "biped_front_feet_height",
+    "biped_velocity",
+    "biped_base_height",
 )
 # The *_asymmetry entries are the penalty already inside the gait terms, reported on their own.
 
@@ -78,8 +85,9 @@ class GaitPhaseTracker:
         t_e = torch.where(transition, asym, zero)
         same = (current >= 0) & (current == self.phase)
         self.prev_time = torch.where(transition, self.phase_time, self.prev_time)
-        self.phase_time = torch.where(entered, torch.full_like(ended, self.dt),
-                                      torch.where(same, self.phase_time + self.dt, self.phase_time))
+        self.phase_time = torch.where(
+            entered, torch.full_like(ended, self.dt), torch.where(same, self.phase_time + self.dt, self.phase_time)
+        )
         self.phase = torch.where(entered, current, self.phase)
         return t_gait, t_e
 
@@ -130,7 +138,9 @@ class GoalRewards:
         self.quad_gait.reset(ids)
         self.biped_gait.reset(ids)
 
-    def compute(self, state: RobotState, skill: torch.Tensor, velocity_command: torch.Tensor) -> dict[str, torch.Tensor]:
+    def compute(
+        self, state: RobotState, skill: torch.Tensor, velocity_command: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """Every term (N,) for this step; a skill's terms are zero where the other is commanded.
 
         The dict also holds "quadruped" (r^Q), "biped" (r^B) and "goal" (r^G = r^Q + r^B).

@@ -45,8 +45,9 @@ class Terminations:
 
 
 class TerminationRule:
-    def __init__(self, cfg: TerminationConfig, link_contact_groups: dict[str, list[int]], num_skills: int,
-                 device: torch.device):
+    def __init__(
+        self, cfg: TerminationConfig, link_contact_groups: dict[str, list[int]], num_skills: int, device: torch.device
+    ):
         num_links = sum(len(v) for v in link_contact_groups.values())
         if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
             raise ValueError(f"termination config needs one entry per skill ({num_skills})")
@@ -61,11 +62,21 @@ class TerminationRule:
         self.min_pitch = torch.tensor([o.min_pitch for o in cfg.orientation], device=device)
         self.max_pitch = torch.tensor([o.max_pitch for o in cfg.orientation], device=device)
 
-    def evaluate(self, state: RobotState, skill: torch.Tensor, failed: torch.Tensor, episode_length: torch.Tensor,
-                 max_episode_length: int, terrain_half_size: float | None) -> Terminations:
+    def evaluate(
+        self,
+        state: RobotState,
+        skill: torch.Tensor,
+        failed: torch.Tensor,
+        episode_length: torch.Tensor,
+        max_episode_length: int,
+        terrain_half_size: float | None,
+    ) -> Terminations:
         contact = (state.link_contacts & self.link_mask[skill]).any(-1)
-        orientation = ((state.roll.abs() > self.max_roll[skill]) | (state.pitch < self.min_pitch[skill])
-                       | (state.pitch > self.max_pitch[skill]))
+        orientation = (
+            (state.roll.abs() > self.max_roll[skill])
+            | (state.pitch < self.min_pitch[skill])
+            | (state.pitch > self.max_pitch[skill])
+        )
         finite = torch.isfinite(state.base_pos).all(-1) & torch.isfinite(state.joint_vel).all(-1)
         if terrain_half_size is None:
             edge = torch.zeros_like(contact)

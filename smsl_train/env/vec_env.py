@@ -74,12 +74,12 @@ class SkillEnv(VecEnv):
         self.generator = torch.Generator().manual_seed(cfg.seed)
         if expert is not None and not isinstance(expert, ExpertResetSource):
             expert = ExpertResetSource(list(expert), self.robot)
-        self.commands = CommandManager(self.num_envs, cfg.commands, skill_sampler or UniformSkillSampler(),
-                                       self.device)
+        self.commands = CommandManager(self.num_envs, cfg.commands, skill_sampler or UniformSkillSampler(), self.device)
         self.resets = ResetManager(cfg.resets, self.robot, expert, state_sampler)
         self.goal_rewards = GoalRewards(self.num_envs, cfg.rewards, self.dt, self.device)
-        self.terminations = TerminationRule(cfg.terminations, self.backend.link_contact_groups, len(SKILLS),
-                                            self.device)
+        self.terminations = TerminationRule(
+            cfg.terminations, self.backend.link_contact_groups, len(SKILLS), self.device
+        )
         self.default_pose = torch.as_tensor(self.robot.default_pose, dtype=torch.float32, device=self.device)
         self.action_scale = self.robot.control.action_scale
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
@@ -128,8 +128,9 @@ class SkillEnv(VecEnv):
         state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
         skill = self.commands.skill.clone()
         terms = self.goal_rewards.compute(state, skill, self.commands.velocity)
-        ends = self.terminations.evaluate(state, skill, failed, self.episode_length_buf, self.max_episode_length,
-                                          self.backend.terrain_half_size())
+        ends = self.terminations.evaluate(
+            state, skill, failed, self.episode_length_buf, self.max_episode_length, self.backend.terrain_half_size()
+        )
         dones = ends.done
         next_obs = self._observe(state)
 
@@ -161,8 +162,15 @@ class SkillEnv(VecEnv):
     def _observe(self, state: RobotState | None = None) -> TensorDict:
         if state is None:
             state = self.robot_state()
-        return compute_observations(state, self.last_action, self.commands.as_observation(), self.default_pose,
-                                    self.cfg.obs_scales, self.cfg.noise, self.generator)
+        return compute_observations(
+            state,
+            self.last_action,
+            self.commands.as_observation(),
+            self.default_pose,
+            self.cfg.obs_scales,
+            self.cfg.noise,
+            self.generator,
+        )
 
     def _reset(self, ids: torch.Tensor) -> None:
         self.commands.resample(ids, self.generator, at_switch=False)
@@ -188,8 +196,11 @@ class SkillEnv(VecEnv):
         if dr.added_base_mass_range is not None:
             self.backend.set_added_base_mass(ids, self._uniform(n, dr.added_base_mass_range))
         if dr.kp_scale_range is not None or dr.kd_scale_range is not None:
-            self.backend.set_pd_scale(ids, self._uniform(n, dr.kp_scale_range or (1.0, 1.0)),
-                                      self._uniform(n, dr.kd_scale_range or (1.0, 1.0)))
+            self.backend.set_pd_scale(
+                ids,
+                self._uniform(n, dr.kp_scale_range or (1.0, 1.0)),
+                self._uniform(n, dr.kd_scale_range or (1.0, 1.0)),
+            )
 
     def _push(self) -> None:
         due = torch.nonzero((self.episode_length_buf % self.push_steps == 0) & (self.episode_length_buf > 0)).flatten()

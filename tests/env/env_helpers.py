@@ -15,14 +15,20 @@ def quat_xyzw_about_y(angle: np.ndarray) -> np.ndarray:
     return np.stack([np.zeros_like(angle), np.sin(angle / 2), np.zeros_like(angle), np.cos(angle / 2)], axis=-1)
 
 
-def trot_motion(default_pose: np.ndarray, seconds: float = 2.0, fps: float = 50.0, freq: float = 1.5,
-                amplitude: float = 0.25) -> ExpertMotion:
+def trot_motion(
+    default_pose: np.ndarray, seconds: float = 2.0, fps: float = 50.0, freq: float = 1.5, amplitude: float = 0.25
+) -> ExpertMotion:
     """Diagonal legs in phase: q = default + a sin(2 pi f t + phase), level base rocking slightly."""
     t = np.arange(int(seconds * fps)) / fps
     phase = np.array([0, 0, np.pi, np.pi, np.pi, np.pi, 0, 0])  # FL & HR together, FR & HL together
     q = default_pose + amplitude * np.sin(2 * np.pi * freq * t[:, None] + phase)
-    return ExpertMotion(q=q, base_quat_xyzw=quat_xyzw_about_y(0.05 * np.sin(2 * np.pi * freq * t)), fps=fps,
-                        skill="quadruped", name="generated_trot")
+    return ExpertMotion(
+        q=q,
+        base_quat_xyzw=quat_xyzw_about_y(0.05 * np.sin(2 * np.pi * freq * t)),
+        fps=fps,
+        skill="quadruped",
+        name="generated_trot",
+    )
 
 
 def biped_motion(seconds: float = 1.0, fps: float = 50.0, pitch_rate: float = 0.5) -> ExpertMotion:

@@ -72,8 +72,10 @@ def test_quadruped_terms_equal_hand_computation():
 def test_quadruped_gait_term_is_weighted_duration_minus_asymmetry():
     rewards = GoalRewards(1, CFG, DT, torch.device("cpu"))
     seq = [A] * 5 + [B] * 10 + [A]
-    values = [float(compute(constructed_state(foot_contact=torch.tensor([c])), QUADRUPED, 0.0, rewards)["quad_gait"])
-              for c in seq]
+    values = [
+        float(compute(constructed_state(foot_contact=torch.tensor([c])), QUADRUPED, 0.0, rewards)["quad_gait"])
+        for c in seq
+    ]
     assert values[5] == pytest.approx(5.0 * 0.10, abs=1e-5)  # w^Q_gait t^g - t^e (no previous phase)
     assert values[15] == pytest.approx(5.0 * 0.20 - 0.10, abs=1e-5)
     assert sum(values) == pytest.approx(values[5] + values[15], abs=1e-6)
@@ -82,8 +84,12 @@ def test_quadruped_gait_term_is_weighted_duration_minus_asymmetry():
 def test_biped_terms_equal_hand_computation():
     # front feet 0.30 m and 0.26 m up, body vertical nose-up: every threshold of eq. 13 is met
     heights = torch.tensor([[0.30, 0.26, 0.0, 0.0]])
-    state = constructed_state(foot_height=heights, pitch=torch.tensor([math.pi / 2]),
-                              forward_velocity=torch.tensor([-0.2]), base_height=torch.tensor([0.40]))
+    state = constructed_state(
+        foot_height=heights,
+        pitch=torch.tensor([math.pi / 2]),
+        forward_velocity=torch.tensor([-0.2]),
+        base_height=torch.tensor([0.40]),
+    )
     terms = compute(state, BIPED, 0.3)
     lam = math.exp(-abs(math.pi / 2 - (2 * math.pi - 4.71)) / 1.0)  # eq. 14
     ffh = 0.1 + 0.3 + 0.6 + 1.0 * lam  # eq. 13
@@ -97,9 +103,15 @@ def test_biped_terms_equal_hand_computation():
     assert float(terms["quadruped"]) == 0.0
 
 
-@pytest.mark.parametrize("front, expected", [
-    ((0.01, 0.30), 0.0), ((0.02, 0.30), 0.1), ((0.10, 0.09), 0.4), ((0.20, 0.17), 1.0),
-])
+@pytest.mark.parametrize(
+    "front, expected",
+    [
+        ((0.01, 0.30), 0.0),
+        ((0.02, 0.30), 0.1),
+        ((0.10, 0.09), 0.4),
+        ((0.20, 0.17), 1.0),
+    ],
+)
 def test_front_feet_thresholds_need_both_feet(front, expected):
     state = constructed_state(foot_height=torch.tensor([[*front, 0.0, 0.0]]))
     terms = compute(state, BIPED, 0.0)
@@ -121,8 +133,10 @@ def test_pitch_factor_equals_the_papers_formula_for_nose_up_poses(solo8):
     for _ in range(50):
         alpha = -rng.uniform(0.05, math.pi - 0.05)  # about y, negative = nose up (up to past vertical)
         yaw = rng.uniform(-math.pi, math.pi)
-        q = quat_mul(torch.tensor([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)], dtype=torch.float64),
-                     torch.tensor([math.cos(alpha / 2), 0, math.sin(alpha / 2), 0], dtype=torch.float64)).numpy()
+        q = quat_mul(
+            torch.tensor([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)], dtype=torch.float64),
+            torch.tensor([math.cos(alpha / 2), 0, math.sin(alpha / 2), 0], dtype=torch.float64),
+        ).numpy()
         paper = math.exp(-abs(isaac_pitch(q) - 4.71) / 1.0)
         ours = float(pitch_factor(state_pitch(model, q), CFG))
         # exact up to the vertical; past it Isaac's pitch folds about 4.71, not 3 pi / 2 (0.0024 rad apart)

@@ -37,8 +37,13 @@ def train_cfg():
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "logger": {"class_name": MemoryWriter},
         "algorithm": {"class_name": "PPO", "num_learning_epochs": 2, "num_mini_batches": 2, "learning_rate": 1e-3},
-        "actor": {"class_name": "MLPModel", "hidden_dims": [32, 32], "activation": "elu", "obs_normalization": True,
-                  "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0}},
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [32, 32],
+            "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0},
+        },
         "critic": {"class_name": "MLPModel", "hidden_dims": [32, 32], "activation": "elu", "obs_normalization": True},
     }
 
@@ -78,8 +83,16 @@ def test_rough_terrain_height_matches_mujoco_ray_casts(solo8):
 
 def test_render_two_environments_to_mp4(tmp_path):
     env = SkillEnv(EnvConfig(num_envs=3, seed=0))
-    path = record(env, lambda obs: torch.zeros(3, 8), steps=4, path=tmp_path / "clip.mp4", env_ids=[0, 2],
-                  width=160, height=120, progress=False)
+    path = record(
+        env,
+        lambda obs: torch.zeros(3, 8),
+        steps=4,
+        path=tmp_path / "clip.mp4",
+        env_ids=[0, 2],
+        width=160,
+        height=120,
+        progress=False,
+    )
     assert path.is_file() and not list(tmp_path.glob(".*partial*"))
     cap = cv2.VideoCapture(str(path))
     frames = []
@@ -95,7 +108,9 @@ def test_render_two_environments_to_mp4(tmp_path):
 def test_env_benchmark_runs_and_reports_its_reference():
     proc = subprocess.run(
         [sys.executable, str(REPO / "bench" / "bench_env.py"), "--envs", "64", "--steps", "5", "--repeats", "1"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()

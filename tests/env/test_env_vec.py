@@ -15,8 +15,12 @@ from smsl_train.env.resets import SOURCE_EXPERT, ResetStates
 
 
 def short(num_envs=16, episode=30, switch=15, **kw):
-    return EnvConfig(num_envs=num_envs, seed=kw.pop("seed", 3),
-                     commands=CommandConfig(episode_steps=episode, switch_step=switch), **kw)
+    return EnvConfig(
+        num_envs=num_envs,
+        seed=kw.pop("seed", 3),
+        commands=CommandConfig(episode_steps=episode, switch_step=switch),
+        **kw,
+    )
 
 
 def rollout(env, steps, seed=11):
@@ -64,7 +68,7 @@ def test_expert_velocities_are_finite_differences(solo8):
     analytic = 0.2 * 2 * np.pi * np.cos(2 * np.pi * t[:, None] + phase)
     inner = slice(1, len(t) - 1)  # central differences inside the clip
     np.testing.assert_allclose(src.joint_vel[: len(t)][inner].numpy(), analytic[inner], atol=0.01)
-    biped_w = src.base_ang_vel[len(t):].numpy()  # constant pitch rate about y: (0, -0.5, 0) in the body
+    biped_w = src.base_ang_vel[len(t) :].numpy()  # constant pitch rate about y: (0, -0.5, 0) in the body
     np.testing.assert_allclose(biped_w, np.tile([0.0, -0.5, 0.0], (len(biped_w), 1)), atol=1e-4)
 
 
@@ -195,6 +199,7 @@ def test_kneeling_on_the_hind_shins_is_detected_by_the_contact_sensors():
     qpos[0, 3:7] = torch.tensor([math.cos(angle / 2), 0, math.sin(angle / 2), 0])
     qpos[0, 7:] = q
     from smsl_train.env.resets import place_on_ground
+
     place_on_ground(env.backend, torch.tensor([0]), qpos, torch.zeros(1, 14, dtype=torch.float64), -0.004)
     state = env.robot_state()
     touching = {env.backend.link_contact_names[k] for k in torch.nonzero(state.link_contacts[0]).flatten().tolist()}
@@ -212,15 +217,23 @@ def test_state_sampler_hook_and_random_share(solo8):
             quat = torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1)
             return ResetStates(q, quat, torch.zeros(n, 8), torch.zeros(n, 3), torch.zeros(n, 3))
 
-    env = SkillEnv(short(num_envs=200, resets=ResetConfig(p_state_sampler=0.3)), expert=[trot_motion(solo8.default_pose)],
-                   state_sampler=Sampler())
+    env = SkillEnv(
+        short(num_envs=200, resets=ResetConfig(p_state_sampler=0.3)),
+        expert=[trot_motion(solo8.default_pose)],
+        state_sampler=Sampler(),
+    )
     from_sampler = (env.backend.qpos[:, 8] == -2.0).float().mean()
     assert Sampler.calls == 1 and 0.2 < float(from_sampler) < 0.4
 
 
 def test_domain_randomization_and_noise_change_what_they_should():
-    dr = DomainRandomization(friction_range=(0.4, 0.6), added_base_mass_range=(0.3, 0.3),
-                             kp_scale_range=(0.5, 0.5), kd_scale_range=(2.0, 2.0), push_interval=0.04)
+    dr = DomainRandomization(
+        friction_range=(0.4, 0.6),
+        added_base_mass_range=(0.3, 0.3),
+        kp_scale_range=(0.5, 0.5),
+        kd_scale_range=(2.0, 2.0),
+        push_interval=0.04,
+    )
     env = SkillEnv(short(num_envs=4, randomization=dr, noise=ObservationNoise(joint_pos=0.3, joint_vel=0.5)))
     b = env.backend.batch
     friction = b.expanded("geom_friction")[:, env.backend.ground_geom, 0]
@@ -260,11 +273,16 @@ def test_a_state_taken_from_the_env_restarts_as_itself_on_the_ground(solo8):
 
     class Replay:
         def sample(self, n, skills, generator):
-            return ResetStates(*(t[:n] for t in (saved.joint_pos, saved.base_quat, saved.joint_vel,
-                                                  saved.base_lin_vel, saved.base_ang_vel)))
+            return ResetStates(
+                *(
+                    t[:n]
+                    for t in (saved.joint_pos, saved.base_quat, saved.joint_vel, saved.base_lin_vel, saved.base_ang_vel)
+                )
+            )
 
-    env2 = SkillEnv(short(num_envs=2, resets=ResetConfig(p_state_sampler=1.0, random_yaw=False)),
-                    state_sampler=Replay())
+    env2 = SkillEnv(
+        short(num_envs=2, resets=ResetConfig(p_state_sampler=1.0, random_yaw=False)), state_sampler=Replay()
+    )
     after = env2.robot_state()
     np.testing.assert_allclose(after.joint_pos.numpy(), saved.joint_pos.numpy(), atol=1e-6)
     np.testing.assert_allclose(after.base_quat.numpy(), saved.base_quat.numpy(), atol=1e-6)
@@ -286,3 +304,15 @@ def test_expert_motion_from_a_clip_like_object_checks_the_joint_order(solo8):
     Clip.joint_names = tuple(reversed(solo8.joint_names))
     with pytest.raises(ValueError, match="clip trot_01: joint order"):
         ExpertResetSource([ExpertMotion.from_clip(Clip(), skill="quadruped")], solo8)
+
+
+def test_feet_do_not_sink_into_the_floor_while_standing(solo8):
+    """Stiff foot contact (robots/solo8.toml): a standing robot's feet stay within 3 mm of the floor."""
+    env = SkillEnv(short(num_envs=8, episode=200, switch=100), expert=[trot_motion(solo8.default_pose)])
+    deepest = 0.0
+    with torch.inference_mode():
+        for _ in range(100):
+            _, _, dones, _ = env.step(torch.zeros(8, 8))
+            deepest = min(deepest, float(env.robot_state().foot_height.min()))
+    assert not dones.any()
+    assert -0.003 < deepest < 0.0
