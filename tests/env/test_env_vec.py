@@ -307,12 +307,13 @@ def test_expert_motion_from_a_clip_like_object_checks_the_joint_order(solo8):
 
 
 def test_feet_do_not_sink_into_the_floor_while_standing(solo8):
-    """Stiff foot contact (robots/solo8.toml): a standing robot's feet stay within 3 mm of the floor."""
+    """Stiff foot contact (robots/solo8.toml): once settled (after 1 s) the feet of a standing robot
+    stay within 2 mm of the floor; the landing from a moving clip frame sinks them less than 6 mm."""
     env = SkillEnv(short(num_envs=8, episode=200, switch=100), expert=[trot_motion(solo8.default_pose)])
-    deepest = 0.0
+    heights = []
     with torch.inference_mode():
         for _ in range(100):
             _, _, dones, _ = env.step(torch.zeros(8, 8))
-            deepest = min(deepest, float(env.robot_state().foot_height.min()))
+            heights.append(float(env.robot_state().foot_height.min()))
     assert not dones.any()
-    assert -0.003 < deepest < 0.0
+    assert -0.006 < min(heights[:50]) and -0.002 < min(heights[50:]) < 0.0
