@@ -252,7 +252,8 @@ def test_domain_randomization_and_noise_change_what_they_should():
     assert (env.backend.qvel[:, :2] - before).abs().max() > 0.05
 
 
-def test_an_unstable_simulation_ends_its_episode_as_invalid():
+def test_an_unstable_simulation_ends_its_episode_as_invalid(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warning to ./MUJOCO_LOG.TXT
     env = SkillEnv(short(num_envs=3))
     env.backend.qvel[0, 6] = float("nan")  # MuJoCo resets such a simulation inside mj_step
     env.backend.qvel[1, 6] = 1e12
