@@ -1,0 +1,154 @@
+"""Calibration boards: what they look like (an image to print or render) and where their corners are.
+
+Board frame (OpenCV's): origin at the first inner corner, x along the columns, y along the rows
+(down the printed image), z into the board (away from a viewer who faces it). Corner ids run
+row by row: id = row * columns + column.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ARUCO_DICTS = {
+    "4x4_50": "DICT_4X4_50", "4x4_100": "DICT_4X4_100", "4x4_250": "DICT_4X4_250",
+    "5x5_50": "DICT_5X5_50", "5x5_100": "DICT_5X5_100", "5x5_250": "DICT_5X5_250",
+    "6x6_50": "DICT_6X6_50", "6x6_250": "DICT_6X6_250", "apriltag_36h11": "DICT_APRILTAG_36h11",
+}  # fmt: skip
+
+
+def aruco_dictionary(name: str):
+    import cv2
+
+    if name not in ARUCO_DICTS:
+        raise ValueError(f"unknown ArUco dictionary '{name}' (known: {', '.join(ARUCO_DICTS)})")
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, ARUCO_DICTS[name]))
+
+
+@dataclass(frozen=True)
+class BoardDetection:
+    """Corners of a board found in one image: ids (N,) into ``Board.object_points()``, xy (N, 2) px."""
+
+    ids: np.ndarray
+    xy: np.ndarray
+
+
+@dataclass(frozen=True)
+class Board:
+    """A checkerboard (``kind="checkerboard"``) or ChArUco board (``kind="charuco"``).
+
+    squares: (columns, rows) of squares; square: side, m; marker: ArUco side on a ChArUco board, m.
+    The inner-corner grid is (columns - 1) x (rows - 1).
+    """
+
+    kind: str = "checkerboard"
+    squares: tuple[int, int] = (10, 7)
+    square: float = 0.04
+    marker: float = 0.03
+    dictionary: str = "4x4_50"
+
+    def __post_init__(self):
+        if self.kind not in ("checkerboard", "charuco"):
+            raise ValueError(f"unknown board kind '{self.kind}' (checkerboard or charuco)")
+        if min(self.squares) < 3:
+            raise ValueError(f"a board needs at least 3 x 3 squares, got {self.squares}")
+        if self.kind == "checkerboard" and (self.squares[0] + self.squares[1]) % 2 == 0:
+            raise ValueError(
+                f"checkerboard {self.squares[0]} x {self.squares[1]} squares looks the same turned by 180 degrees: "
+                "use one even and one odd count (e.g. 10 x 7)"
+            )
+        if self.kind == "charuco" and not 0 < self.marker < self.square:
+            raise ValueError(f"ChArUco marker side {self.marker} must lie in (0, square {self.square})")
+
+    @property
+    def inner(self) -> tuple[int, int]:
+        """(columns, rows) of inner corners."""
+        return self.squares[0] - 1, self.squares[1] - 1
+
+    @property
+    def num_corners(self) -> int:
+        return self.inner[0] * self.inner[1]
+
+    def object_points(self) -> np.ndarray:
+        """(N, 3) inner corners in the board frame, m, in id order."""
+        cols, rows = self.inner
+        gx, gy = np.meshgrid(np.arange(cols), np.arange(rows))
+        return np.stack([gx.ravel() * self.square, gy.ravel() * self.square, np.zeros(cols * rows)], axis=1)
+
+    def _cv_charuco(self):
+        import cv2
+
+        return cv2.aruco.CharucoBoard(self.squares, self.square, self.marker, aruco_dictionary(self.dictionary))
+
+    def image(self, px_per_square: int, margin_squares: float = 0.5) -> tuple[np.ndarray, int]:
+        """Grey (H, W) uint8 picture of the board with a white margin; returns (image, margin px).
+
+        Square (i, j) covers pixels [margin + i s, margin + (i + 1) s); inner corner (c, r) lies at
+        the pixel edge margin + (c + 1) s, margin + (r + 1) s.
+        """
+        s = int(px_per_square)
+        m = int(round(margin_squares * s))
+        cols, rows = self.squares
+        if self.kind == "checkerboard":
+            cells = (np.add.outer(np.arange(rows), np.arange(cols)) % 2 == 1).astype(np.uint8) * 255
+            body = np.kron(cells, np.ones((s, s), np.uint8))
+        else:
+            body = self._cv_charuco().generateImage((cols * s, rows * s), marginSize=0, borderBits=1)
+        return np.pad(body, m, constant_values=255), m
+
+    def _first_square_is_light(self, gray: np.ndarray, xy: np.ndarray) -> bool:
+        """True when the outer square beyond corner 0 is lighter than the one beyond the last corner.
+
+        Square (0, 0) is dark on our boards and square (columns - 1, rows - 1) is light (their
+        parities differ), which tells the grid's two possible orderings apart."""
+        cols, _ = self.inner
+
+        def sample(corner: int, diagonal: int) -> float:
+            p = xy[corner] + 0.5 * (xy[corner] - xy[diagonal])
+            x, y = int(round(p[0])), int(round(p[1]))
+            h, w = gray.shape[:2]
+            x0, x1, y0, y1 = max(x - 1, 0), min(x + 2, w), max(y - 1, 0), min(y + 2, h)
+            return float(gray[y0:y1, x0:x1].mean()) if x1 > x0 and y1 > y0 else 127.0
+
+        last = len(xy) - 1
+        return sample(0, cols + 1) > sample(last, last - cols - 1)
+
+    def _find_checkerboard(self, gray: np.ndarray) -> np.ndarray | None:
+        """(N, 2) inner corners in the detector's order, or None. The classic detector with
+        sub-pixel refinement first (fast, ~0.05 px on sharp images), the sector-based one as fallback."""
+        import cv2
+
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_FAST_CHECK
+        found, corners = cv2.findChessboardCorners(gray, self.inner, flags=flags)
+        if found:
+            side = np.linalg.norm(np.diff(corners.reshape(-1, 2), axis=0), axis=1).min()
+            win = int(max(2, min(5, side / 3)))  # stay inside one square on small boards
+            crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+            return cv2.cornerSubPix(gray, corners, (win, win), (-1, -1), crit).reshape(-1, 2).astype(float)
+        # NORMALIZE_IMAGE misses small oblique boards; EXHAUSTIVE is 2-3x slower for few extra finds.
+        found, corners = cv2.findChessboardCornersSB(gray, self.inner, flags=cv2.CALIB_CB_ACCURACY)
+        return corners.reshape(-1, 2).astype(float) if found else None
+
+    def detect(self, gray: np.ndarray) -> BoardDetection | None:
+        """Board corners in a grey image with sub-pixel refinement, or None when not found."""
+        import cv2
+
+        if self.kind == "checkerboard":
+            xy = self._find_checkerboard(gray)
+            if xy is None:
+                return None
+            cols, rows = self.inner
+            v1, v2 = xy[1] - xy[0], xy[cols] - xy[0]
+            if v1[0] * v2[1] - v1[1] * v2[0] < 0:
+                # Rows listed bottom-up: a front view of the board has x then y turning clockwise
+                # in the image (y down), like the printed board. Put the rows back in order.
+                xy = xy.reshape(rows, cols, 2)[::-1].reshape(-1, 2).copy()
+            if self._first_square_is_light(gray, xy):
+                xy = xy[::-1].copy()  # the grid was found from its far end: turn it by 180 degrees
+            return BoardDetection(np.arange(self.num_corners), xy)
+        detector = cv2.aruco.CharucoDetector(self._cv_charuco())
+        ch_corners, ch_ids, _, _ = detector.detectBoard(gray)
+        if ch_ids is None or len(ch_ids) < 6:
+            return None
+        return BoardDetection(ch_ids.ravel().astype(int), ch_corners.reshape(-1, 2).astype(float))
