@@ -126,8 +126,9 @@ class Board:
             win = int(max(2, min(5, side / 3)))  # stay inside one square on small boards
             crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
             return cv2.cornerSubPix(gray, corners, (win, win), (-1, -1), crit).reshape(-1, 2).astype(float)
-        # NORMALIZE_IMAGE misses small oblique boards; EXHAUSTIVE is 2-3x slower for few extra finds.
-        found, corners = cv2.findChessboardCornersSB(gray, self.inner, flags=cv2.CALIB_CB_ACCURACY)
+        # Sector-based detector, plain: NORMALIZE_IMAGE and ACCURACY both miss small oblique boards
+        # that the plain call finds; EXHAUSTIVE costs 2-3x the time for rare extra finds.
+        found, corners = cv2.findChessboardCornersSB(gray, self.inner, flags=0)
         return corners.reshape(-1, 2).astype(float) if found else None
 
     def detect(self, gray: np.ndarray) -> BoardDetection | None:

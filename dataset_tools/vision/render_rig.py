@@ -155,7 +155,9 @@ class _Renderers:
         img = r.render()
         if s == 1:
             return img
-        return img.reshape(cam.size[1], s, cam.size[0], s, 3).mean(axis=(1, 3)).round().astype(np.uint8)
+        import cv2
+
+        return cv2.resize(img, cam.size, interpolation=cv2.INTER_AREA)  # exact s x s block means
 
     def close(self) -> None:
         for r in self._by_size.values():
@@ -169,7 +171,7 @@ class BoardScene:
     Board frame as in ``boards.Board``: origin at the first inner corner, z into the board.
     """
 
-    def __init__(self, cameras: Sequence[CameraModel], board: Board, px_per_square: int = 64, supersample: int = 2):
+    def __init__(self, cameras: Sequence[CameraModel], board: Board, px_per_square: int = 64, supersample: int = 1):
         import mujoco
 
         self.cameras = tuple(cameras)
@@ -239,23 +241,24 @@ def board_pose_facing(center: Sequence[float], normal: Sequence[float], spin_deg
 
 def calibration_poses(cameras: Sequence[CameraModel], board: Board, per_camera: int = 10, shared: int = 6,
                       seed: int = 0, fill: float = 0.45, max_tilt_deg: float = 40.0,
-                      target: Sequence[float] = (0.0, 0.0, 0.2)) -> list[tuple[np.ndarray, np.ndarray]]:
+                      target: Sequence[float] = (0.0, 0.0, 0.2), shared_at: Sequence[float] | None = None
+                      ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Board poses (rot, trans, board -> world) for a calibration capture, as a person would hold it.
 
     For each camera, ``per_camera`` poses spread over its image (a 3 x 3 grid of directions
     plus jitter), the board ``fill`` of the image width wide and tilted up to ``max_tilt_deg`` about
-    random in-plane axes; then ``shared`` poses near ``target`` facing the cameras' mean direction,
-    which all cameras see (for the extrinsics).
+    random in-plane axes; then ``shared`` poses near ``shared_at`` (default ``target``) facing the cameras' mean direction,
+    tilted by up to a third of ``max_tilt_deg``, which all cameras see (for the extrinsics).
     """
     rng = np.random.default_rng(seed)
     cols, rows = board.inner
     width = (cols + 1) * board.square
     poses = []
 
-    def tilted(normal: np.ndarray) -> np.ndarray:
+    def tilted(normal: np.ndarray, scale: float = 1.0) -> np.ndarray:
         axis = np.cross(normal, rng.normal(size=3))
         axis /= np.linalg.norm(axis)
-        a = np.radians(rng.uniform(0.4, 1.0) * max_tilt_deg)
+        a = np.radians(rng.uniform(0.4, 1.0) * max_tilt_deg * scale)
         n = normal * np.cos(a) + np.cross(axis, normal) * np.sin(a) + axis * (axis @ normal) * (1 - np.cos(a))
         return n / np.linalg.norm(n)
 
@@ -289,8 +292,8 @@ def calibration_poses(cameras: Sequence[CameraModel], board: Board, per_camera: 
     mean_dir = np.mean([(c.centre - np.asarray(target)) / np.linalg.norm(c.centre - np.asarray(target)) for c in cameras], axis=0)
     mean_dir /= np.linalg.norm(mean_dir)
     for _ in range(shared):
-        centre = np.asarray(target) + rng.uniform(-0.08, 0.08, 3)
-        poses.append(board_pose_facing(centre, tilted(mean_dir) * 0.3 + mean_dir * 0.7, rng.uniform(-20, 20), board))
+        centre = np.asarray(shared_at if shared_at is not None else target) + rng.uniform(-0.06, 0.06, 3)
+        poses.append(board_pose_facing(centre, tilted(mean_dir, 0.3), rng.uniform(-30, 30), board))
     return poses
 
 
@@ -330,18 +333,17 @@ def solo8_markers(size: float = 0.032, foot_offset: float = 0.026) -> tuple[Mark
     Feet: one marker per foot on the outer side, its centre ``foot_offset`` m outward from the foot
     centre along the leg's joint axis (y). The HFE and KFE axes are parallel to y, so this point
     is the foot centre shifted by ``foot_offset`` along the base's y axis whatever the joint angles.
-    Base: two markers on the top face (front, rear) and one on each side.
+    Base: two markers on each side face (front and rear half), for the base pose.
     """
     markers = []
     for i, leg in enumerate(("FL", "FR", "HL", "HR")):
         side = 1.0 if leg[1] == "L" else -1.0
-        markers.append(Marker(f"{leg}_FOOT", i, f"{leg}_FOOT", (0.0, side * foot_offset, 0.0), (0.0, side, 0.0), size, (0.0, 0.0, 1.0)))
-    markers += [
-        Marker("BASE_FRONT", 4, "base_link", (0.12, 0.0, 0.03), (0, 0, 1), size, (1.0, 0.0, 0.0)),
-        Marker("BASE_REAR", 5, "base_link", (-0.12, 0.0, 0.03), (0, 0, 1), size, (1.0, 0.0, 0.0)),
-        Marker("BASE_LEFT", 6, "base_link", (0.0, 0.06, 0.0), (0, 1, 0), size, (0.0, 0.0, 1.0)),
-        Marker("BASE_RIGHT", 7, "base_link", (0.0, -0.06, 0.0), (0, -1, 0), size, (0.0, 0.0, 1.0)),
-    ]
+        markers.append(Marker(f"{leg}_FOOT", i, f"{leg}_FOOT", (0.0, side * foot_offset, 0.0), (0.0, side, 0.0), size))
+    base_half_width = 0.1046 + 0.004  # base box half width (URDF base mesh) + clearance, m
+    for i, (name, x, side) in enumerate(
+        (("BASE_LF", 0.09, 1.0), ("BASE_LH", -0.09, 1.0), ("BASE_RF", 0.09, -1.0), ("BASE_RH", -0.09, -1.0))
+    ):
+        markers.append(Marker(name, 4 + i, "base_link", (x, side * base_half_width, 0.0), (0.0, side, 0.0), size))
     return tuple(markers)
 
 
@@ -438,6 +440,7 @@ class MarkerRobotScene:
             self.data.qpos[3:7] = [w, x, y, z]
             self.data.qpos[self._joint_qpos] = q[k]
             mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_camlight(self.model, self.data)  # camera and light poses (not part of mj_kinematics)
             markers[k] = self.data.site_xpos[self._site_ids]
             feet[k] = self.data.xpos[self._foot_ids]
             for cam in self.cameras:

@@ -1,0 +1,228 @@
+"""Multi-view triangulation: 2D keypoints from calibrated cameras -> a 3D ``KeypointSeq``.
+
+Per point and frame (all vectorised over frames x keypoints):
+
+1. Undistort each view's pixel and turn it into a normalised image ray.
+2. Confidence-weighted DLT: each view adds two rows w_c (x P3 - P1), w_c (y P3 - P2) with its
+   [R | t]; the point solves the 3 x 3 normal equations (the DLT with X_4 = 1).
+3. Outlier rejection with 3 or more views: RANSAC over cameras (every pair of views proposes the
+   point, the proposal with most views under ``gate_px`` wins), then a refit on its inliers, and
+   views still above the gate are dropped. A point needs 2 inlier views, else it is missing.
+
+Filters over time: ``median_filter`` (NaN-aware running median) and ``jump_filter`` (drops
+positions that move faster than a speed limit from the last kept one).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from itertools import combinations
+
+import numpy as np
+
+from dataset_tools.errors import InputError
+from dataset_tools.keypoints import Keypoints2D, KeypointSeq
+from dataset_tools.vision.cameras import CameraSet
+
+
+@dataclass(frozen=True)
+class TriangulationConfig:
+    gate_px: float = 8.0  # a view whose reprojection error exceeds this is an outlier
+    min_confidence: float = 0.05  # 2D detections below this are ignored
+    ransac: bool = True  # RANSAC over camera pairs when a point has 3 or more views
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """keypoints: the 3D result; error_px: (T, J) RMS reprojection error over the inlier views
+    (NaN when missing); inliers: (T, J, C) which views were used; num_views: (T, J) views offered."""
+
+    keypoints: KeypointSeq
+    error_px: np.ndarray
+    inliers: np.ndarray
+    num_views: np.ndarray
+
+
+def _solve(rays: np.ndarray, w: np.ndarray, rt: np.ndarray) -> np.ndarray:
+    """Weighted DLT. rays: (N, C, 2) normalised coords; w: (N, C) weights (0 = unused);
+    rt: (C, 3, 4) [R | t]. Returns (N, 3), NaN where fewer than 2 views carry weight."""
+    r1 = rays[..., 0:1] * rt[None, :, 2, :] - rt[None, :, 0, :]  # (N, C, 4)
+    r2 = rays[..., 1:2] * rt[None, :, 2, :] - rt[None, :, 1, :]
+    w2 = np.square(w)
+    m = np.einsum("nc,nci,ncj->nij", w2, r1, r1) + np.einsum("nc,nci,ncj->nij", w2, r2, r2)
+    ok = np.count_nonzero(w > 0, axis=1) >= 2
+    a = m[:, :3, :3]
+    b = -m[:, :3, 3]
+    out = np.full((rays.shape[0], 3), np.nan)
+    if ok.any():
+        a_ok = a[ok]
+        det = np.linalg.det(a_ok)
+        good = np.abs(det) > 1e-18 * np.maximum(1.0, np.abs(a_ok).max(axis=(1, 2))) ** 3
+        idx = np.flatnonzero(ok)[good]
+        out[idx] = np.linalg.solve(a_ok[good], b[ok][good][..., None])[..., 0]
+    return out
+
+
+def _reprojection_px(x: np.ndarray, rays: np.ndarray, rt: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(N, 3) points, (N, C, 2) rays -> (N, C) pixel distance (normalised error x focal length)."""
+    pc = np.einsum("cij,nj->nci", rt[:, :, :3], x) + rt[None, :, :, 3]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        proj = pc[..., :2] / pc[..., 2:3]
+        err = np.linalg.norm((proj - rays) * f[None, :, :], axis=-1)
+        err[pc[..., 2] <= 0] = np.inf  # behind the camera
+    return err
+
+
+def triangulate_rays(rays: np.ndarray, conf: np.ndarray, rt: np.ndarray, focal: np.ndarray,
+                     cfg: TriangulationConfig = TriangulationConfig()) -> tuple[np.ndarray, ...]:
+    """Core on flat arrays. rays: (N, C, 2) normalised image coords (NaN = missing); conf: (N, C);
+    rt: (C, 3, 4); focal: (C, 2) px. Returns points (N, 3), error_px (N,), inliers (N, C) bool."""
+    valid = np.isfinite(rays).all(axis=-1) & (conf >= cfg.min_confidence)
+    rays = np.where(valid[..., None], rays, 0.0)
+    w = np.where(valid, conf, 0.0)
+    n_views = valid.sum(axis=1)
+    x = _solve(rays, w, rt)
+    n_cam = rt.shape[0]
+    if cfg.ransac and n_cam >= 3 and np.any(n_views >= 3):
+        best_count = np.zeros(rays.shape[0], dtype=int)
+        best_err = np.full(rays.shape[0], np.inf)
+        best_inl = np.zeros_like(valid)
+        for a, b in combinations(range(n_cam), 2):
+            pair_w = np.zeros_like(w)
+            pair_w[:, [a, b]] = w[:, [a, b]]
+            xp = _solve(rays, pair_w, rt)
+            err = _reprojection_px(xp, rays, rt, focal)
+            inl = valid & (err < cfg.gate_px)
+            count = inl.sum(axis=1)
+            total = np.where(inl, err, 0.0).sum(axis=1)
+            better = (count > best_count) | ((count == best_count) & (count > 0) & (total < best_err))
+            best_count = np.where(better, count, best_count)
+            best_err = np.where(better, total, best_err)
+            best_inl[better] = inl[better]
+        use_ransac = n_views >= 3
+        w_in = np.where(use_ransac[:, None] & ~best_inl, 0.0, w)
+        x = np.where(use_ransac[:, None], _solve(rays, w_in, rt), x)
+        w = w_in
+    err = _reprojection_px(np.nan_to_num(x), rays, rt, focal)
+    inliers = (w > 0) & (err < cfg.gate_px)
+    w = np.where(inliers, w, 0.0)
+    x = _solve(rays, w, rt)  # refit without the views above the gate
+    err = _reprojection_px(np.nan_to_num(x), rays, rt, focal)
+    inliers &= np.isfinite(x).all(axis=1)[:, None]
+    ok = inliers.sum(axis=1) >= 2
+    with np.errstate(invalid="ignore"):
+        rms = np.sqrt(np.where(inliers, np.square(err), 0.0).sum(axis=1) / np.maximum(inliers.sum(axis=1), 1))
+    x[~ok] = np.nan
+    rms[~ok] = np.nan
+    inliers[~ok] = False
+    return x, rms, inliers
+
+
+def _normalised_rays(cams: CameraSet, views: Sequence[Keypoints2D]) -> np.ndarray:
+    """(T, J, C, 2) undistorted normalised image coordinates."""
+    out = []
+    for cam, kp in zip(cams.cameras, views, strict=True):
+        und = cam.undistort_points(kp.xy)  # (T, J, 2) ideal pixels
+        k = cam.matrix
+        out.append(np.stack([(und[..., 0] - k[0, 2]) / k[0, 0], (und[..., 1] - k[1, 2]) / k[1, 1]], axis=-1))
+    return np.stack(out, axis=2)
+
+
+def match_views(cams: CameraSet, views: Sequence[Keypoints2D]) -> tuple[CameraSet, list[Keypoints2D]]:
+    """Pair each view with its camera (by ``Keypoints2D.camera``) and check they fit together:
+    at least two cameras, equal frame counts, shared keypoint names."""
+    if len(views) < 2:
+        raise InputError(f"triangulation needs views from at least 2 cameras, got {len(views)}")
+    names = [v.camera for v in views]
+    if len(set(names)) != len(names):
+        raise InputError(f"two keypoint files for the same camera: {names}")
+    chosen = CameraSet(tuple(cams[n] for n in names), cams.world, cams.metadata)
+    counts = {v.camera: v.num_frames for v in views}
+    if len(set(counts.values())) > 1:
+        listing = ", ".join(f"{k}: {c}" for k, c in counts.items())
+        raise InputError(f"cameras have different frame counts ({listing}); the views must be synchronised frame by frame")
+    keypoints = [n for n in views[0].names if all(n in v.names for v in views[1:])]
+    if not keypoints:
+        raise InputError(f"the cameras share no keypoint names ({', '.join(f'{v.camera}: {list(v.names)[:4]}' for v in views)})")
+    for cam, v in zip(chosen.cameras, views, strict=True):
+        finite = v.xy[np.isfinite(v.xy).all(axis=-1)]
+        w, h = cam.size
+        if finite.size and (finite.min() < -0.5 * w or finite[:, 0].max() > 1.5 * w or finite[:, 1].max() > 1.5 * h):
+            raise InputError(f"camera '{cam.name}': keypoints lie far outside its {w}x{h} image (wrong camera or file?)")
+    return chosen, [v.select(keypoints) for v in views]
+
+
+def triangulate(cams: CameraSet, views: Sequence[Keypoints2D], cfg: TriangulationConfig = TriangulationConfig()) -> Triangulation:
+    """3D keypoints from synchronised 2D keypoints of two or more calibrated cameras.
+
+    ``views[i].camera`` names the camera in ``cams``; times come from the first view.
+    """
+    chosen, views = match_views(cams, views)
+    rays = _normalised_rays(chosen, views)
+    n_t, n_j, n_c, _ = rays.shape
+    conf = np.stack([v.confidence for v in views], axis=2)
+    rt = np.stack([np.hstack([c.rotation, c.tvec[:, None]]) for c in chosen.cameras])
+    focal = np.array([[c.fx, c.fy] for c in chosen.cameras])
+    x, rms, inl = triangulate_rays(rays.reshape(-1, n_c, 2), conf.reshape(-1, n_c), rt, focal, cfg)
+    inl = inl.reshape(n_t, n_j, n_c)
+    used_conf = np.where(inl, conf, 0.0).sum(axis=2) / np.maximum(inl.sum(axis=2), 1)
+    positions = x.reshape(n_t, n_j, 3)
+    confidence = np.where(np.isfinite(positions).all(axis=-1), used_conf, 0.0)
+    finite_err = rms[np.isfinite(rms)]
+    prov = {
+        "method": "weighted DLT" + (" + RANSAC over cameras" if cfg.ransac else ""),
+        "cameras": list(chosen.names),
+        "world": chosen.world,
+        "gate_px": cfg.gate_px,
+        "median_reprojection_px": float(np.median(finite_err)) if finite_err.size else None,
+        "missing_fraction": float(1 - np.isfinite(positions).all(axis=-1).mean()),
+        "sources": [v.provenance.get("source", v.camera) for v in views],
+    }
+    seq = KeypointSeq(views[0].names, views[0].t, positions, confidence, prov)
+    return Triangulation(seq, rms.reshape(n_t, n_j), inl, (np.isfinite(rays).all(-1) & (conf > 0)).sum(axis=2))
+
+
+def median_filter(seq: KeypointSeq, window: int = 5) -> KeypointSeq:
+    """NaN-aware running median over ``window`` frames (odd) of each coordinate; missing points
+    stay missing."""
+    if window < 1 or window % 2 == 0:
+        raise InputError(f"median window must be a positive odd number of frames, got {window}")
+    if window == 1 or seq.num_frames < 2:
+        return seq
+    half = window // 2
+    pad = np.pad(seq.positions, ((half, half), (0, 0), (0, 0)), constant_values=np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(pad, window, axis=0)  # (T, J, 3, window)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows
+            med = np.nanmedian(win, axis=-1)
+    med[~np.isfinite(seq.positions).all(axis=-1)] = np.nan
+    return replace(seq, positions=med, provenance={**seq.provenance, "median_filter": window})
+
+
+def jump_filter(seq: KeypointSeq, max_speed: float = 5.0, reset_after: int = 5) -> KeypointSeq:
+    """Drop positions farther than ``max_speed`` (m/s) x elapsed time from the keypoint's last kept
+    position (tracking glitches, swapped markers); their confidence becomes 0. After
+    ``reset_after`` drops in a row the keypoint restarts from its current position (the kept one
+    was the glitch)."""
+    pos = seq.positions.copy()
+    conf = seq.confidence.copy()
+    last = np.full(pos.shape[1:], np.nan)
+    last_t = np.full(pos.shape[1], np.nan)
+    dropped = np.zeros(pos.shape[1], dtype=int)
+    for k in range(seq.num_frames):
+        p = pos[k]
+        have = np.isfinite(p).all(axis=1)
+        prev = np.isfinite(last).all(axis=1)
+        dist = np.linalg.norm(p - last, axis=1)
+        jump = have & prev & (dist > max_speed * (seq.t[k] - last_t)) & (dropped < reset_after)
+        dropped = np.where(jump, dropped + 1, np.where(have, 0, dropped))
+        pos[k, jump] = np.nan
+        conf[k, jump] = 0.0
+        keep = have & ~jump
+        last[keep] = p[keep]
+        last_t[keep] = seq.t[k]
+    return replace(seq, positions=pos, confidence=conf, provenance={**seq.provenance, "jump_filter_m_per_s": max_speed})
