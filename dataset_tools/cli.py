@@ -17,6 +17,9 @@ from robots.errors import RobotDescriptionError
 # Verb modules, in the order `--help` lists them.
 VERB_MODULES: list[str] = [
     "dataset_tools.commands.robot",
+    "dataset_tools.commands.calibrate",
+    "dataset_tools.commands.track",
+    "dataset_tools.commands.triangulate",
 ]
 
 PROG = "smsl-dataset"

@@ -166,7 +166,7 @@ def track_video(path: Path | str, marker_map: MarkerMap, fps: float | None = Non
     rate = fps or src.fps()
     if not rate:
         raise InputError("no frame rate in the video: pass one (--fps)", src.path)
-    total = src.count()
+    total = src.claimed_count()  # for the progress bar only
     frames = (img for _, img in src.frames())
     cam = camera if camera is not None else src.path.stem
     return track_frames(frames, marker_map, rate, cam, config, progress, total,

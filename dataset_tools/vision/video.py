@@ -50,6 +50,17 @@ class FrameSource:
         cap.release()
         return float(fps) if fps and np.isfinite(fps) and 0 < fps < 10_000 else None
 
+    def claimed_count(self) -> int | None:
+        """The container's frame count (cheap, may be wrong), or the number of images."""
+        import cv2
+
+        if self.is_folder:
+            return len(self._images())
+        cap = self._open()
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        cap.release()
+        return n if n > 0 else None
+
     def count(self) -> int:
         """Number of frames (decoded, not the container's claim)."""
         if self.is_folder:
