@@ -347,6 +347,23 @@ def solo8_markers(size: float = 0.032, foot_offset: float = 0.026) -> tuple[Mark
     return tuple(markers)
 
 
+def solo8_feet_from_markers(seq, foot_offset: float = 0.026):
+    """Foot-centre trajectories (T, 4, 3) m from the rig layout's triangulated markers.
+
+    Each foot marker sits ``foot_offset`` outward of its foot along the base's y axis (see
+    ``solo8_markers``); the base y axis comes from the four base side markers (left pair minus
+    right pair). ``seq`` is a ``KeypointSeq`` with the layout's names. Order: FL, FR, HL, HR.
+    """
+    p = {n: seq.position(n) for n in ("BASE_LF", "BASE_LH", "BASE_RF", "BASE_RH")}
+    y_axis = (p["BASE_LF"] + p["BASE_LH"]) / 2 - (p["BASE_RF"] + p["BASE_RH"]) / 2
+    y_axis /= np.linalg.norm(y_axis, axis=1, keepdims=True)
+    feet = []
+    for leg in ("FL", "FR", "HL", "HR"):
+        side = 1.0 if leg[1] == "L" else -1.0
+        feet.append(seq.position(f"{leg}_FOOT") - side * foot_offset * y_axis)
+    return np.stack(feet, axis=1)
+
+
 def marker_image(dictionary: str, aruco_id: int, px: int = 96) -> np.ndarray:
     """(H, W) uint8: the ArUco marker ``px`` wide with a white margin of px / 6 per side."""
     import cv2

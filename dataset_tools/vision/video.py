@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,11 +31,19 @@ class FrameSource:
         return files
 
     def _open(self):
+        # FFmpeg only: OpenCV's fallback AVI parser prints to stderr; FFmpeg's log is silenced
+        # (read when a capture opens) so that a bad file gives our one-line error alone.
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         import cv2
 
         if not self.path.exists():
             raise InputError("file not found", self.path)
-        cap = cv2.VideoCapture(str(self.path))
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # no WARN line for a bad file
+        try:
+            cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        finally:
+            cv2.utils.logging.setLogLevel(level)
         if not cap.isOpened():
             raise InputError("cannot be read as a video (OpenCV cannot open it)", self.path)
         return cap

@@ -1,0 +1,140 @@
+"""Rendered Solo8 video -> tracked markers -> triangulated 3D, against the rig's ground truth."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+from dataset_tools.cli import main
+from dataset_tools.keypoints import KeypointSeq
+from dataset_tools.vision.cameras import CameraSet
+from dataset_tools.vision.markers import MarkerMap, quad_centre, track_frames
+from dataset_tools.vision.render_rig import solo8_feet_from_markers, solo8_markers, write_video
+from dataset_tools.vision.triangulation import triangulate
+
+
+@pytest.fixture(scope="session")
+def tracked(robot_capture, cameras):
+    marker_map = MarkerMap.solo8_rig()
+    return [track_frames([img[:, :, ::-1] for img in robot_capture.images[c.name]], marker_map, 30.0, c.name)
+            for c in cameras]
+
+
+def _rms_mm(a, b):
+    return 1000 * float(np.sqrt(np.nanmean(np.sum((a - b) ** 2, axis=-1))))
+
+
+def test_rig_foot_markers_sit_at_the_documented_offset(robot_capture, solo8):
+    """Marker centre = foot centre + 2.6 cm along the base y axis, whatever the joint angles."""
+    import mujoco
+
+    quats = robot_capture.extra["base_quat"]
+    for k in range(robot_capture.t.size):
+        x, y, z, w = quats[k]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
+        y_axis = rot.reshape(3, 3)[:, 1]
+        for i, foot in enumerate(solo8.foot_frames):
+            side = 1.0 if foot[1] == "L" else -1.0
+            marker = robot_capture.markers[k, robot_capture.names.index(foot)]
+            np.testing.assert_allclose(marker, robot_capture.feet[k, i] + side * 0.026 * y_axis, atol=1e-9)
+
+
+def test_tracked_marker_centres_match_the_projected_truth(robot_capture, tracked, cameras):
+    names = robot_capture.names
+    for cam, kp in zip(cameras, tracked, strict=True):
+        truth = cam.project(robot_capture.markers[:, [names.index(n) for n in kp.names]])
+        seen = kp.confidence > 0
+        assert seen.sum() >= 0.9 * 4 * robot_capture.t.size  # its side's 4 markers, a leg may hide one
+        err = np.linalg.norm(kp.xy[seen] - truth[seen], axis=-1)
+        assert np.sqrt(np.mean(err**2)) < 0.5 and err.max() < 1.5, (cam.name, err.max())
+
+
+def test_triangulated_feet_within_5mm_of_the_truth_with_calibrated_cameras(robot_capture, tracked, calibration, to_world):
+    res = triangulate(calibration.cameras, tracked)
+    seq = res.keypoints
+    assert np.isfinite(seq.positions).all(axis=-1).mean() > 0.95  # markers a leg hides from one camera are missing
+    truth = to_world(robot_capture.markers[:, [robot_capture.names.index(n) for n in seq.names]])
+    assert _rms_mm(seq.positions, truth) < 2.0
+    feet = solo8_feet_from_markers(seq)
+    feet_rms = _rms_mm(feet, to_world(robot_capture.feet))
+    assert feet_rms < 5.0, feet_rms
+    assert np.nanmedian(res.error_px) < 0.5
+
+
+def test_true_cameras_give_sub_millimetre_markers(robot_capture, tracked, cameras):
+    seq = triangulate(CameraSet(tuple(cameras)), tracked).keypoints
+    truth = robot_capture.markers[:, [robot_capture.names.index(n) for n in seq.names]]
+    assert _rms_mm(seq.positions, truth) < 1.0
+
+
+def test_cli_calibrate_track_triangulate_end_to_end(tmp_path, board_capture, robot_capture, cameras, to_world, capsys):
+    _, board_images = board_capture
+    calib_args, views = [], []
+    for cam in cameras:
+        board_video = tmp_path / f"board_{cam.name}.avi"
+        write_video(board_video, np.stack(board_images[cam.name]), fps=10)
+        calib_args.append(f"{cam.name}={board_video}")
+        robot_video = tmp_path / f"robot_{cam.name}.avi"
+        write_video(robot_video, robot_capture.images[cam.name], fps=30)
+        out = tmp_path / f"{cam.name}.csv"
+        assert main(["track", str(robot_video), "--camera", cam.name, "-o", str(out)]) == 0
+        views.append(f"{cam.name}={out}")
+    calib = tmp_path / "calibration.toml"
+    assert main(["calibrate", *calib_args, "--squares", "10x7", "--square", "0.05", "--world-view", "000000",
+                 "-o", str(calib)]) == 0
+    out3d = tmp_path / "k.npz"
+    assert main(["triangulate", "-c", str(calib), *views, "--max-speed", "10", "-o", str(out3d)]) == 0
+    text = capsys.readouterr().out
+    assert "FL_FOOT" in text and "wrote" in text
+    seq = KeypointSeq.load(out3d)
+    feet = solo8_feet_from_markers(seq)
+    assert _rms_mm(feet, to_world(robot_capture.feet)) < 5.0
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path):
+    bad = tmp_path / "noise.avi"
+    bad.write_bytes(b"RIFF\x00\x00\x00\x00AVI garbage" * 50)
+    proc = subprocess.run([sys.executable, "-m", "dataset_tools.cli", "track", str(bad)], capture_output=True,
+                          text=True, cwd=REPO, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("smsl-dataset: error: ") and "noise.avi" in lines[0], proc.stderr
+    assert not list(tmp_path.glob("*.csv"))
+
+
+def test_cli_triangulate_refuses_mismatched_frame_counts(tmp_path, tracked, calibration, capsys):
+    from dataset_tools.vision.keypoint_files import write_plain_csv
+
+    calib = tmp_path / "calibration.toml"
+    calibration.cameras.save(calib)
+    args = []
+    for i, kp in enumerate(tracked[:2]):
+        if i == 1:
+            kp = type(kp)(kp.names, kp.t[:7], kp.xy[:7], kp.confidence[:7], kp.camera, kp.provenance)
+        path = tmp_path / f"{kp.camera}.csv"
+        write_plain_csv(kp, path)
+        args.append(f"{kp.camera}={path}")
+    assert main(["triangulate", "-c", str(calib), *args, "-o", str(tmp_path / "k.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "different frame counts (left_front: 10, left_rear: 7)" in err
+    assert not (tmp_path / "k.npz").exists()
+
+
+def test_quad_centre_is_the_perspective_centre():
+    sq = np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]])
+    np.testing.assert_allclose(quad_centre(sq), [0.5, 0.5])
+    # A square seen in perspective: the mean of the corners is off, the diagonals' crossing is not.
+    k = np.array([[500.0, 0, 0], [0, 500, 0], [0, 0, 1]])
+    pts = np.array([[-0.1, -0.1, 1.0], [0.1, -0.1, 1.4], [0.1, 0.1, 1.4], [-0.1, 0.1, 1.0]])
+    img = (pts @ k.T)[:, :2] / pts[:, 2:]
+    centre = (np.array([0.0, 0, 1.2]) @ k.T)[:2] / 1.2
+    np.testing.assert_allclose(quad_centre(img), centre, atol=1e-9)
+    assert np.linalg.norm(img.mean(axis=0) - centre) > 1.0
+
+
+def test_marker_layout_names_and_ids_are_unique():
+    ms = solo8_markers()
+    assert len({m.name for m in ms}) == len({m.aruco_id for m in ms}) == len(ms) == 8
