@@ -30,3 +30,14 @@ def test_clip_load_benchmark_runs_and_reports_its_three_figures():
     lines = proc.stdout.strip().splitlines()
     assert all(LINE.match(line) for line in lines), lines
     assert [line.split(":")[0] for line in lines] == ["clip_load_fast", "clip_load_generic", "clip_validate"]
+
+
+def test_triangulation_benchmark_runs_small_and_checks_itself():
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_triangulation.py"), "--frames", "300", "--reference-frames", "20"],
+        capture_output=True, text=True, timeout=120, cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert all(LINE.match(line) for line in lines), lines
+    assert any(line.startswith("triangulation_4cam_12pt:") for line in lines)

@@ -44,79 +44,98 @@ class Triangulation:
     num_views: np.ndarray
 
 
-def _solve(rays: np.ndarray, w: np.ndarray, rt: np.ndarray) -> np.ndarray:
-    """Weighted DLT. rays: (N, C, 2) normalised coords; w: (N, C) weights (0 = unused);
-    rt: (C, 3, 4) [R | t]. Returns (N, 3), NaN where fewer than 2 views carry weight."""
-    r1 = rays[..., 0:1] * rt[None, :, 2, :] - rt[None, :, 0, :]  # (N, C, 4)
-    r2 = rays[..., 1:2] * rt[None, :, 2, :] - rt[None, :, 1, :]
+# The 3 x 3 normal-equation block (6 unique entries) and right-hand side (3), as (row, col) of
+# the 4 x 4 matrix sum_c w_c^2 (r1 r1^T + r2 r2^T).
+_ENTRIES = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2), (0, 3), (1, 3), (2, 3))
+
+
+def _normal_terms(u: np.ndarray, v: np.ndarray, rt: np.ndarray) -> np.ndarray:
+    """Each view's unweighted DLT normal-equation entries. u, v: (C, N) normalised coords;
+    rt: (C, 3, 4) [R | t]. Returns (C, 9, N): the ``_ENTRIES`` of r1 r1^T + r2 r2^T with
+    r1 = u P3 - P1 and r2 = v P3 - P2."""
+    r1 = u[:, None, :] * rt[:, 2, :, None] - rt[:, 0, :, None]  # (C, 4, N)
+    r2 = v[:, None, :] * rt[:, 2, :, None] - rt[:, 1, :, None]
+    return np.stack([r1[:, i] * r1[:, j] + r2[:, i] * r2[:, j] for i, j in _ENTRIES], axis=1)
+
+
+def _solve(terms: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted DLT with X_4 = 1 from the per-view terms (C, 9, N) and weights w (C, N)
+    (0 = unused): the 3 x 3 normal equations solved in closed form. Returns (3, N), NaN where
+    fewer than 2 views carry weight or the system is singular."""
     w2 = np.square(w)
-    m = np.einsum("nc,nci,ncj->nij", w2, r1, r1) + np.einsum("nc,nci,ncj->nij", w2, r2, r2)
-    ok = np.count_nonzero(w > 0, axis=1) >= 2
-    a = m[:, :3, :3]
-    b = -m[:, :3, 3]
-    out = np.full((rays.shape[0], 3), np.nan)
-    if ok.any():
-        a_ok = a[ok]
-        det = np.linalg.det(a_ok)
-        good = np.abs(det) > 1e-18 * np.maximum(1.0, np.abs(a_ok).max(axis=(1, 2))) ** 3
-        idx = np.flatnonzero(ok)[good]
-        out[idx] = np.linalg.solve(a_ok[good], b[ok][good][..., None])[..., 0]
-    return out
+    m = w2[0] * terms[0]
+    for c in range(1, terms.shape[0]):
+        m += w2[c] * terms[c]
+    a00, a01, a02, a11, a12, a22, b0, b1, b2 = m
+    c00 = a11 * a22 - a12 * a12  # cofactors of the symmetric 3 x 3 block
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    scale = np.maximum(np.maximum(a00, a11), a22)  # the largest entry of a PSD matrix is diagonal
+    ok = (np.count_nonzero(w > 0, axis=0) >= 2) & (np.abs(det) > 1e-12 * scale**3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = -np.where(ok, 1.0 / det, np.nan)  # right-hand side is -b
+        return np.stack([(c00 * b0 + c01 * b1 + c02 * b2) * inv, (c01 * b0 + c11 * b1 + c12 * b2) * inv,
+                         (c02 * b0 + c12 * b1 + c22 * b2) * inv])
 
 
-def _reprojection_px(x: np.ndarray, rays: np.ndarray, rt: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(N, 3) points, (N, C, 2) rays -> (N, C) pixel distance (normalised error x focal length)."""
-    pc = np.einsum("cij,nj->nci", rt[:, :, :3], x) + rt[None, :, :, 3]
+def _reprojection_px(x: np.ndarray, u: np.ndarray, v: np.ndarray, rt: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(3, N) points and (C, N) observations -> (C, N) pixel distance (normalised error x focal)."""
+    out = np.empty(u.shape)
     with np.errstate(invalid="ignore", divide="ignore"):
-        proj = pc[..., :2] / pc[..., 2:3]
-        err = np.linalg.norm((proj - rays) * f[None, :, :], axis=-1)
-        err[pc[..., 2] <= 0] = np.inf  # behind the camera
-    return err
+        for c in range(rt.shape[0]):
+            pc = rt[c, :, :3] @ x + rt[c, :, 3:4]
+            du = (pc[0] / pc[2] - u[c]) * f[c, 0]
+            dv = (pc[1] / pc[2] - v[c]) * f[c, 1]
+            e = np.sqrt(du * du + dv * dv)
+            e[~(pc[2] > 0)] = np.inf  # behind the camera (or NaN)
+            out[c] = e
+    return out
 
 
 def triangulate_rays(rays: np.ndarray, conf: np.ndarray, rt: np.ndarray, focal: np.ndarray,
                      cfg: TriangulationConfig = TriangulationConfig()) -> tuple[np.ndarray, ...]:
     """Core on flat arrays. rays: (N, C, 2) normalised image coords (NaN = missing); conf: (N, C);
     rt: (C, 3, 4); focal: (C, 2) px. Returns points (N, 3), error_px (N,), inliers (N, C) bool."""
-    valid = np.isfinite(rays).all(axis=-1) & (conf >= cfg.min_confidence)
-    rays = np.where(valid[..., None], rays, 0.0)
-    w = np.where(valid, conf, 0.0)
-    n_views = valid.sum(axis=1)
-    x = _solve(rays, w, rt)
+    valid = (np.isfinite(rays).all(axis=-1) & (conf >= cfg.min_confidence)).T  # (C, N)
+    u = np.where(valid, rays[..., 0].T, 0.0)
+    v = np.where(valid, rays[..., 1].T, 0.0)
+    w = np.where(valid, conf.T, 0.0)
+    n_views = valid.sum(axis=0)
+    terms = _normal_terms(u, v, rt)
     n_cam = rt.shape[0]
     if cfg.ransac and n_cam >= 3 and np.any(n_views >= 3):
-        best_count = np.zeros(rays.shape[0], dtype=int)
-        best_err = np.full(rays.shape[0], np.inf)
+        best_count = np.zeros(u.shape[1], dtype=int)
+        best_err = np.full(u.shape[1], np.inf)
         best_inl = np.zeros_like(valid)
         for a, b in combinations(range(n_cam), 2):
             pair_w = np.zeros_like(w)
-            pair_w[:, [a, b]] = w[:, [a, b]]
-            xp = _solve(rays, pair_w, rt)
-            err = _reprojection_px(xp, rays, rt, focal)
+            pair_w[[a, b]] = w[[a, b]]
+            err = _reprojection_px(_solve(terms, pair_w), u, v, rt, focal)
             inl = valid & (err < cfg.gate_px)
-            count = inl.sum(axis=1)
-            total = np.where(inl, err, 0.0).sum(axis=1)
+            count = inl.sum(axis=0)
+            total = np.where(inl, err, 0.0).sum(axis=0)
             better = (count > best_count) | ((count == best_count) & (count > 0) & (total < best_err))
             best_count = np.where(better, count, best_count)
             best_err = np.where(better, total, best_err)
-            best_inl[better] = inl[better]
-        use_ransac = n_views >= 3
-        w_in = np.where(use_ransac[:, None] & ~best_inl, 0.0, w)
-        x = np.where(use_ransac[:, None], _solve(rays, w_in, rt), x)
-        w = w_in
-    err = _reprojection_px(np.nan_to_num(x), rays, rt, focal)
+            best_inl[:, better] = inl[:, better]
+        w = np.where((n_views >= 3)[None, :] & ~best_inl, 0.0, w)
+    x = _solve(terms, w)
+    err = _reprojection_px(np.nan_to_num(x), u, v, rt, focal)
     inliers = (w > 0) & (err < cfg.gate_px)
-    w = np.where(inliers, w, 0.0)
-    x = _solve(rays, w, rt)  # refit without the views above the gate
-    err = _reprojection_px(np.nan_to_num(x), rays, rt, focal)
-    inliers &= np.isfinite(x).all(axis=1)[:, None]
-    ok = inliers.sum(axis=1) >= 2
+    x = _solve(terms, np.where(inliers, w, 0.0))  # refit without the views above the gate
+    err = _reprojection_px(np.nan_to_num(x), u, v, rt, focal)
+    inliers &= np.isfinite(x).all(axis=0)[None, :]
+    ok = inliers.sum(axis=0) >= 2
     with np.errstate(invalid="ignore"):
-        rms = np.sqrt(np.where(inliers, np.square(err), 0.0).sum(axis=1) / np.maximum(inliers.sum(axis=1), 1))
-    x[~ok] = np.nan
+        rms = np.sqrt(np.where(inliers, np.square(err), 0.0).sum(axis=0) / np.maximum(inliers.sum(axis=0), 1))
+    x[:, ~ok] = np.nan
     rms[~ok] = np.nan
-    inliers[~ok] = False
-    return x, rms, inliers
+    inliers[:, ~ok] = False
+    return x.T, rms, inliers.T
 
 
 def _normalised_rays(cams: CameraSet, views: Sequence[Keypoints2D]) -> np.ndarray:
