@@ -162,10 +162,7 @@ def _calibrate_views(views: CameraViews, board: Board, cfg: CalibrationConfig, k
     img = [views.detections[k].xy.astype(np.float32).reshape(-1, 1, 2) for k in keys]
     flags = cv2.CALIB_FIX_K3 if cfg.fix_k3 else 0
     w, h = views.size
-    k0 = np.array([[max(w, h), 0, (w - 1) / 2], [0, max(w, h), (h - 1) / 2], [0, 0, 1]], dtype=float)
-    if board.kind == "charuco" or any(len(o) < board.num_corners for o in obj):
-        flags |= cv2.CALIB_USE_INTRINSIC_GUESS  # non-planar-grid start for partial views
-    rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), k0, np.zeros(5), flags=flags)
+    rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=flags)
     dist = np.asarray(dist, dtype=float).ravel()
     cam = CameraModel(views.name, (w, h), k, dist, error=float(rms))
     poses, errors = {}, {}

@@ -464,6 +464,19 @@ class MarkerRobotScene:
                 images[cam.name][k] = self._renderers.render(self.data, cam)
         return RobotFrames(np.asarray(t, dtype=float), images, self.marker_names, markers, feet)
 
+    def render_clip(self, clip, base_height: float = 0.30, base_pos: np.ndarray | None = None,
+                    progress: bool = False) -> RobotFrames:
+        """Render a ``dataset_tools.Clip`` (joint positions and base orientation). A clip carries no
+        base position: the base is held at ``base_height`` m above the origin unless ``base_pos``
+        (T, 3) m is given."""
+        from dataset_tools.errors import InputError
+
+        if tuple(clip.joint_names) != self.robot.joint_names:
+            raise InputError(f"clip joints {list(clip.joint_names)} differ from {self.robot.name}'s {list(self.robot.joint_names)}")
+        n_t = clip.q.shape[0]
+        pos = np.tile([0.0, 0.0, base_height], (n_t, 1)) if base_pos is None else np.asarray(base_pos, dtype=float)
+        return self.render(np.asarray(clip.t_ns) * 1e-9, clip.q, pos, clip.base_quat_xyzw, progress)
+
     def close(self) -> None:
         self._renderers.close()
 

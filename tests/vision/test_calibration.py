@@ -124,6 +124,27 @@ def test_unreadable_video_is_a_clear_error(tmp_path):
         FrameSource(tmp_path / "missing.avi").count()
 
 
+def test_charuco_calibration_with_partly_hidden_boards(cameras):
+    """ChArUco views may show part of the board; intrinsics still within 0.5 %."""
+    from dataset_tools.vision.boards import Board
+    from dataset_tools.vision.calibration import views_from_images
+    from dataset_tools.vision.render_rig import calibration_poses
+
+    board = Board("charuco", (7, 5), 0.06, 0.045, "4x4_50")
+    cam = cameras[1]
+    poses = calibration_poses([cam], board, per_camera=14, shared=0, seed=3, fill=0.7)
+    scene = BoardScene([cam], board)
+    images = scene.render(poses)[cam.name]
+    scene.close()
+    for img in images[::3]:
+        img[:, : cam.size[0] // 3] //= 4  # a dark band hides part of some boards
+    views = views_from_images(cam.name, images, board)
+    assert any(len(d.ids) < board.num_corners for d in views.detections.values())
+    got = calibrate([views], board).cameras[cam.name]
+    for est, true in ((got.fx, cam.fx), (got.fy, cam.fy), (got.cx, cam.cx), (got.cy, cam.cy)):
+        assert est == pytest.approx(true, rel=0.005)
+
+
 def test_charuco_board_is_detected_at_the_true_corners(cameras):
     from dataset_tools.vision.boards import Board
 
@@ -142,3 +163,35 @@ def test_charuco_board_is_detected_at_the_true_corners(cameras):
         err = np.linalg.norm(det.xy - truth[det.ids], axis=1)
         assert np.sqrt(np.mean(err**2)) < 0.3, err
     scene.close()
+
+
+def test_cli_calibrate_from_image_folders_and_too_few_views(tmp_path, board_capture, cameras, capsys):
+    import cv2
+
+    from dataset_tools.cli import main
+
+    _, images = board_capture
+    args = []
+    for cam in cameras[:2]:
+        folder = tmp_path / cam.name
+        folder.mkdir()
+        for k, img in enumerate(images[cam.name]):
+            cv2.imwrite(str(folder / f"view_{k:03d}.png"), img[:, :, ::-1])
+        args.append(f"{cam.name}={folder}")
+    out = tmp_path / "calibration.toml"
+    assert main(["calibrate", *args, "--world-view", "view_000", "-o", str(out)]) == 0
+    cams = CameraSet.load(out)
+    assert cams["left_rear"].fx == pytest.approx(cameras[1].fx, rel=0.005)
+    assert "board on the floor in view view_000" in cams.world
+    capsys.readouterr()
+
+    sparse = tmp_path / "sparse"
+    sparse.mkdir()
+    for k in (0, 1, 2):
+        cv2.imwrite(str(sparse / f"view_{k:03d}.png"), images[cameras[2].name][k + 20][:, :, ::-1])
+    out2 = tmp_path / "c2.toml"
+    assert main(["calibrate", args[0], f"right_front={sparse}", "-o", str(out2)]) == 2
+    errors = [line for line in capsys.readouterr().err.replace("\r", "\n").splitlines() if "error" in line]
+    assert len(errors) == 1, errors  # progress bars aside, one line
+    assert errors[0].startswith("smsl-dataset: error: camera 'right_front'") and "need at least 6" in errors[0]
+    assert not out2.exists()

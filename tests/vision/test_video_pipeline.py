@@ -138,3 +138,22 @@ def test_quad_centre_is_the_perspective_centre():
 def test_marker_layout_names_and_ids_are_unique():
     ms = solo8_markers()
     assert len({m.name for m in ms}) == len({m.aruco_id for m in ms}) == len(ms) == 8
+
+
+def test_render_clip_plays_a_clip_at_its_joint_angles(cameras, solo8):
+    from dataset_tools import Clip
+    from dataset_tools.errors import InputError
+    from dataset_tools.vision.render_rig import MarkerRobotScene, demo_trajectory
+
+    scene = MarkerRobotScene(cameras[:1])
+    t, q, base_pos, base_quat = demo_trajectory(solo8, 2)
+    clip = Clip("solo8", solo8.joint_names, 30.0, (t * 1e9).astype(np.int64), q, base_quat)
+    frames = scene.render_clip(clip, base_pos=base_pos)
+    direct = scene.render(t, q, base_pos, base_quat)
+    np.testing.assert_array_equal(frames.markers, direct.markers)
+    diff = np.abs(frames.images[cameras[0].name].astype(int) - direct.images[cameras[0].name])
+    assert diff.mean() < 0.1 and diff.max() <= 8  # the GL rasteriser is not bit-exact between passes
+    wrong = Clip("solo8", tuple(reversed(solo8.joint_names)), 30.0, clip.t_ns, q, base_quat)
+    with pytest.raises(InputError, match="differ from solo8's"):
+        scene.render_clip(wrong)
+    scene.close()
