@@ -41,3 +41,14 @@ def test_triangulation_benchmark_runs_small_and_checks_itself():
     lines = proc.stdout.strip().splitlines()
     assert all(LINE.match(line) for line in lines), lines
     assert any(line.startswith("triangulation_4cam_12pt:") for line in lines)
+
+
+def test_video_pipeline_benchmark_runs_small():
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_video_pipeline.py"), "--frames", "3", "--views", "6"],
+        capture_output=True, text=True, timeout=300, cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert all(LINE.match(line) for line in lines), lines
+    assert [line.split(":")[0] for line in lines] == ["track_aruco_640x480", "markers_3d_rms_calibrated", "feet_3d_rms_calibrated"]
