@@ -21,6 +21,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("views", nargs="+", metavar="CAM=FILE", help="keypoint file per camera (NAME=FILE; name as in the calibration)")
     p.add_argument("-c", "--calibration", type=Path, required=True, help="calibration.toml")
     p.add_argument("--fps", type=float, default=None, help="frame rate for files that do not carry one")
+    p.add_argument("--fps-from", type=Path, default=None, metavar="VIDEO", help="take the frame rate from this video")
     p.add_argument("--threshold", type=float, default=0.0, help="drop 2D points with likelihood/confidence below this")
     p.add_argument("--gate-px", type=float, default=8.0, help="reprojection error above which a view is an outlier (px)")
     p.add_argument("--median", type=int, default=1, help="running median over N frames (odd; 1 = off)")
@@ -35,9 +36,16 @@ def run(args: argparse.Namespace) -> int:
     from dataset_tools.vision.triangulation import TriangulationConfig, jump_filter, median_filter, triangulate
 
     cams = read_calibration(args.calibration)
+    fps = args.fps
+    if fps is None and args.fps_from is not None:
+        from dataset_tools.vision.video import FrameSource
+
+        fps = FrameSource(args.fps_from).fps()
+        if fps is None:
+            raise InputError("no frame rate in the video", args.fps_from)
     if not args.out.parent.exists():
         raise InputError("output folder does not exist", args.out.parent)
-    views = [read_keypoints(path, fps=args.fps, threshold=args.threshold, camera=name)
+    views = [read_keypoints(path, fps=fps, threshold=args.threshold, camera=name)
              for name, path in named_paths(args.views, "keypoint file")]
     result = triangulate(cams, views, TriangulationConfig(gate_px=args.gate_px))
     seq = result.keypoints

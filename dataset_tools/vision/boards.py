@@ -2,7 +2,10 @@
 
 Board frame (OpenCV's): origin at the first inner corner, x along the columns, y along the rows
 (down the printed image), z into the board (away from a viewer who faces it). Corner ids run
-row by row: id = row * columns + column.
+row by row: id = row * columns + column. On a checkerboard the first inner corner is the one
+next to the dark corner square (square (0, 0) is dark, the opposite corner square light; this
+is what tells the two ends of the grid apart, so the counts of columns and rows of squares
+must differ in parity, e.g. 10 x 7).
 """
 
 from __future__ import annotations

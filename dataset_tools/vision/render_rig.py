@@ -418,6 +418,8 @@ class MarkerRobotScene:
             z /= np.linalg.norm(z)
             up = np.asarray(mk.up, dtype=float)
             y = up - z * (up @ z)
+            if np.linalg.norm(y) < 1e-6:  # up along the normal: any in-plane direction will do
+                y = np.array([1.0, 0.0, 0.0]) - z * z[0]
             y /= np.linalg.norm(y)
             x = np.cross(y, z)
             rot = np.stack([x, y, z], axis=1)  # slab axes in the body frame

@@ -195,3 +195,15 @@ def test_cli_calibrate_from_image_folders_and_too_few_views(tmp_path, board_capt
     assert len(errors) == 1, errors  # progress bars aside, one line
     assert errors[0].startswith("smsl-dataset: error: camera 'right_front'") and "need at least 6" in errors[0]
     assert not out2.exists()
+
+
+def test_world_frame_of_the_first_camera(board_views, board, calibration):
+    result = calibrate(board_views, board, CalibrationConfig(world="camera"))
+    first = result.cameras.cameras[0]
+    np.testing.assert_allclose(first.rvec, 0, atol=1e-12)
+    np.testing.assert_allclose(first.tvec, 0, atol=1e-12)
+    # Same relative poses as the floor-board world.
+    for name in ("left_rear", "right_rear"):
+        r_a, t_a = _relative(result.cameras["left_front"], result.cameras[name])
+        r_b, t_b = _relative(calibration.cameras["left_front"], calibration.cameras[name])
+        assert np.linalg.norm(t_a - t_b) < 1e-6 and rotation_angle_deg(r_a, r_b) < 1e-4

@@ -157,3 +157,43 @@ def test_render_clip_plays_a_clip_at_its_joint_angles(cameras, solo8):
     with pytest.raises(InputError, match="differ from solo8's"):
         scene.render_clip(wrong)
     scene.close()
+
+
+def test_cli_triangulate_takes_the_frame_rate_from_a_video(tmp_path, robot_capture, calibration, cameras, capsys):
+    """DeepLabCut files carry no frame rate: --fps-from VIDEO supplies it."""
+    import csv
+
+    from dataset_tools.vision.triangulation import triangulate as tri
+
+    calib = tmp_path / "calibration.toml"
+    calibration.cameras.save(calib)
+    video = tmp_path / "left_front.avi"
+    write_video(video, robot_capture.images["left_front"], fps=30)
+    marker_map = MarkerMap.solo8_rig()
+    args = []
+    tracked_views = []
+    for cam in cameras[:2]:  # the left pair: DLC-style files of the left markers
+        kp = track_frames([img[:, :, ::-1] for img in robot_capture.images[cam.name]], marker_map, 30.0, cam.name)
+        tracked_views.append(kp)
+        parts = [n for n in kp.names if n in ("FL_FOOT", "HL_FOOT", "BASE_LF", "BASE_LH")]
+        rows = [["scorer"] + ["rig"] * 3 * len(parts), ["bodyparts"] + [p for p in parts for _ in range(3)],
+                ["coords"] + ["x", "y", "likelihood"] * len(parts)]
+        for k in range(kp.num_frames):
+            row = [str(k)]
+            for p in parts:
+                j = kp.names.index(p)
+                row += ["" if np.isnan(v) else repr(float(v)) for v in kp.xy[k, j]] + [repr(float(kp.confidence[k, j]))]
+            rows.append(row)
+        path = tmp_path / f"{cam.name}DLC.csv"
+        with open(path, "w", newline="") as fh:
+            csv.writer(fh).writerows(rows)
+        args.append(f"{cam.name}={path}")
+    out = tmp_path / "left.npz"
+    assert main(["triangulate", "-c", str(calib), *args, "--fps-from", str(video), "-o", str(out)]) == 0
+    seq = KeypointSeq.load(out)
+    np.testing.assert_allclose(seq.t, robot_capture.t, atol=1e-9)
+    direct = tri(calibration.cameras, tracked_views).keypoints
+    for name in seq.names:
+        np.testing.assert_allclose(seq.position(name), direct.position(name), atol=1e-9)
+    assert main(["triangulate", "-c", str(calib), *args, "-o", str(tmp_path / "x.npz")]) == 2
+    assert "no frame rate" in capsys.readouterr().err
