@@ -1,8 +1,8 @@
 """``smsl-dataset track VIDEO``: 2D keypoints from ArUco markers on the robot (no learned weights).
 
 Writes a plain keypoint CSV (``frame,time_s,NAME_x,NAME_y,NAME_confidence,...``) that
-``smsl-dataset triangulate`` reads. Markers: a map file (``dictionary``, ``[markers] NAME = id``)
-or the render rig's Solo8 layout.
+``smsl-dataset triangulate`` reads. Markers: a map file (``dictionary``, ``[markers] NAME = id``,
+optional ``[colours] NAME = { low = [h, s, v], high = [h, s, v] }``) or the render rig's Solo8 layout.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from dataset_tools.errors import InputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("track", help="track ArUco markers in a video -> 2D keypoints CSV")
+    p = sub.add_parser("track", help="track ArUco (and coloured) markers in a video -> 2D keypoints CSV")
     p.add_argument("video", type=Path, help="video file (or folder of images)")
     p.add_argument("--markers", type=Path, default=None, help="marker map TOML (default: the rig's Solo8 layout)")
     p.add_argument("--fps", type=float, default=None, help="frame rate (default: the video's)")

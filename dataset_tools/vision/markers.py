@@ -6,19 +6,27 @@ mean of the corners). Confidence per detection: 1 for a marker at least ``full_s
 in the image, falling linearly to 0 at ``min_side_px``; 0 (and NaN position) when the marker is
 not found or its id is seen twice in one frame.
 
+Coloured markers (balls or stickers of a distinct colour) are optional: each has an HSV range
+(OpenCV scale: hue 0-179, saturation and value 0-255; a hue range with low > high wraps through
+red); the keypoint is the centroid of the largest blob in range. Confidence: 1 from
+``full_area_px``, falling to 0 at ``min_area_px``; 0 when a second blob of at least half the
+largest one's area makes the detection ambiguous.
+
 A marker map file (TOML)::
 
     dictionary = "4x4_50"
     [markers]
     FL_FOOT = 0
     BASE_FRONT = 4
+    [colours]
+    NOSE = { low = [0, 120, 60], high = [10, 255, 255] }
 """
 
 from __future__ import annotations
 
 import tomllib
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -35,16 +43,24 @@ class MarkerMap:
 
     names: dict[int, str]
     dictionary: str = "4x4_50"
+    colours: dict[str, tuple[tuple[int, int, int], tuple[int, int, int]]] = field(default_factory=dict)  # name -> HSV low, high
 
     def __post_init__(self):
         if self.dictionary not in ARUCO_DICTS:
             raise InputError(f"unknown ArUco dictionary '{self.dictionary}' (known: {', '.join(ARUCO_DICTS)})")
         if len(set(self.names.values())) != len(self.names):
             raise InputError("marker map: two ids share a keypoint name")
+        clash = set(self.names.values()) & set(self.colours)
+        if clash:
+            raise InputError(f"marker map: {sorted(clash)} named both as ArUco and as colour markers")
+        for name, (low, high) in self.colours.items():
+            if len(low) != 3 or len(high) != 3 or not all(0 <= v <= 255 for v in (*low, *high)):
+                raise InputError(f"colour marker '{name}': low and high must be 3 HSV values in 0-255")
 
     @property
     def keypoint_names(self) -> tuple[str, ...]:
-        return tuple(self.names[i] for i in sorted(self.names))
+        """ArUco markers in id order, then colour markers in map order."""
+        return tuple(self.names[i] for i in sorted(self.names)) + tuple(self.colours)
 
     @classmethod
     def load(cls, path: Path | str) -> MarkerMap:
@@ -55,9 +71,15 @@ class MarkerMap:
             raise InputError("marker map not found", path) from None
         except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise InputError(f"not a readable marker map TOML ({exc})", path) from None
-        table = raw.get("markers")
-        if not isinstance(table, dict) or not table:
-            raise InputError("no [markers] table (name = aruco id)", path)
+        table = raw.get("markers", {})
+        colour_table = raw.get("colours", {})
+        if not isinstance(table, dict) or not isinstance(colour_table, dict) or not (table or colour_table):
+            raise InputError("no [markers] table (name = aruco id) or [colours] table (name = {low, high})", path)
+        colours = {}
+        for name, spec in colour_table.items():
+            if not isinstance(spec, dict) or "low" not in spec or "high" not in spec:
+                raise InputError(f"colour marker '{name}': expected {{ low = [h, s, v], high = [h, s, v] }}", path)
+            colours[name] = (tuple(int(v) for v in spec["low"]), tuple(int(v) for v in spec["high"]))
         names = {}
         for name, mid in table.items():
             if not isinstance(mid, int) or mid < 0:
@@ -65,7 +87,10 @@ class MarkerMap:
             if mid in names:
                 raise InputError(f"markers '{names[mid]}' and '{name}' share id {mid}", path)
             names[mid] = name
-        return cls(names, str(raw.get("dictionary", "4x4_50")))
+        try:
+            return cls(names, str(raw.get("dictionary", "4x4_50")), colours)
+        except InputError as exc:
+            raise InputError(exc.problem, path) from None
 
     @classmethod
     def solo8_rig(cls) -> MarkerMap:
@@ -90,6 +115,8 @@ class TrackerConfig:
     min_side_px: float = 6.0  # below this a 4x4 marker's cells are under 1 px: not trusted
     full_side_px: float = 16.0  # at and above this the detection gets full confidence
     refine: str = "subpix"  # corner refinement: subpix (sharp images), contour, apriltag or none
+    min_area_px: float = 12.0  # colour blobs smaller than this are noise
+    full_area_px: float = 60.0  # colour blobs this large get full confidence
 
 
 class ArucoTracker:
@@ -115,9 +142,15 @@ class ArucoTracker:
         import cv2
 
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        n = len(self._order)
-        xy = np.full((n, 2), np.nan)
-        conf = np.zeros(n)
+        n_aruco = len(self._order)
+        xy = np.full((n_aruco + len(self.map.colours), 2), np.nan)
+        conf = np.zeros(n_aruco + len(self.map.colours))
+        if self.map.colours:
+            if image.ndim != 3:
+                raise InputError("colour markers need colour images")
+            xy[n_aruco:], conf[n_aruco:] = self._colour_blobs(image)
+        if not self._order:
+            return xy, conf
         corners, ids, _ = self._detector.detectMarkers(gray)
         if ids is None:
             return xy, conf
@@ -138,6 +171,34 @@ class ArucoTracker:
         return xy, conf
 
 
+    def _colour_blobs(self, bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import cv2
+
+        hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+        c = self.config
+        xy = np.full((len(self.map.colours), 2), np.nan)
+        conf = np.zeros(len(self.map.colours))
+        for j, (low, high) in enumerate(self.map.colours.values()):
+            if low[0] <= high[0]:
+                mask = cv2.inRange(hsv, np.array(low, np.uint8), np.array(high, np.uint8))
+            else:  # hue wraps through red
+                mask = cv2.inRange(hsv, np.array(low, np.uint8), np.array([179, *high[1:]], np.uint8)) | cv2.inRange(
+                    hsv, np.array([0, *low[1:]], np.uint8), np.array(high, np.uint8))
+            n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            if n < 2:
+                continue
+            areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+            order = np.argsort(areas)[::-1]
+            best = areas[order[0]]
+            if len(order) > 1 and areas[order[1]] >= 0.5 * best:
+                continue  # two similar blobs: which one is the marker?
+            w = float(np.clip((best - c.min_area_px) / (c.full_area_px - c.min_area_px), 0.0, 1.0))
+            if w > 0:
+                xy[j] = centroids[1 + order[0]]
+                conf[j] = w
+        return xy, conf
+
+
 def track_frames(frames: Iterable[np.ndarray], marker_map: MarkerMap, fps: float, camera: str = "",
                  config: TrackerConfig = TrackerConfig(), progress: bool = False, total: int | None = None,
                  provenance: dict | None = None) -> Keypoints2D:
@@ -153,7 +214,9 @@ def track_frames(frames: Iterable[np.ndarray], marker_map: MarkerMap, fps: float
     if not xys:
         raise InputError("no frames to track")
     t = np.arange(len(xys)) / float(fps)
-    prov = {"method": "aruco", "dictionary": marker_map.dictionary, "ids": {n: i for i, n in marker_map.names.items()}}
+    prov = {"method": "aruco" + (" + colour blobs" if marker_map.colours else ""), "dictionary": marker_map.dictionary,
+            "ids": {n: i for i, n in marker_map.names.items()},
+            "colours": {n: [list(lo), list(hi)] for n, (lo, hi) in marker_map.colours.items()}}
     prov.update(provenance or {})
     return Keypoints2D(marker_map.keypoint_names, t, np.stack(xys), np.stack(confs), camera, prov)
 

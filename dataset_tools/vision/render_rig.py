@@ -316,6 +316,8 @@ class Marker:
     pos: (3,) marker centre in the body frame, m; normal: (3,) outward face direction in the body
     frame; size: side of the black square, m (the plate adds a white margin of one sixth of it
     per side); up: (3,) in-plane direction of the marker's top edge (any vector not along normal).
+    colour: an RGB in [0, 1] makes it a coloured ball of diameter ``size`` instead (``aruco_id``
+    and ``normal`` unused).
     """
 
     name: str
@@ -325,6 +327,7 @@ class Marker:
     normal: tuple[float, float, float]
     size: float = 0.03
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    colour: tuple[float, float, float] | None = None
 
 
 def solo8_markers(size: float = 0.032, foot_offset: float = 0.026) -> tuple[Marker, ...]:
@@ -411,6 +414,12 @@ class MarkerRobotScene:
             body = spec.body(mk.body)
             if body is None:
                 raise ValueError(f"marker '{mk.name}': no body '{mk.body}' in {robot_name}")
+            body.add_site(name=f"marker_{mk.name}", pos=mk.pos, size=[0.002, 0, 0], group=_HIDDEN_GROUP)
+            if mk.colour is not None:
+                spec.add_material(name=f"marker_{mk.name}", rgba=[*mk.colour, 1.0], emission=0.8, specular=0.0, shininess=0.0)
+                body.add_geom(name=f"marker_{mk.name}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[mk.size / 2, 0, 0],
+                              pos=mk.pos, material=f"marker_{mk.name}", contype=0, conaffinity=0, mass=0)
+                continue
             img = marker_image(dictionary, mk.aruco_id)
             plate = mk.size * img.shape[0] / 96  # plate side incl. the white margin (marker drawn 96 px)
             _textured_slab(spec, f"marker_{mk.name}", img, (plate / 2, plate / 2))
@@ -427,7 +436,6 @@ class MarkerRobotScene:
                 name=f"marker_{mk.name}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"marker_{mk.name}",
                 material=f"marker_{mk.name}", pos=mk.pos, quat=_quat_wxyz(rot), contype=0, conaffinity=0, mass=0,
             )
-            body.add_site(name=f"marker_{mk.name}", pos=mk.pos, size=[0.002, 0, 0], group=_HIDDEN_GROUP)
         for cam in self.cameras:
             add_camera(spec, cam)
         self.model = spec.compile()

@@ -140,6 +140,25 @@ def test_marker_layout_names_and_ids_are_unique():
     assert len({m.name for m in ms}) == len({m.aruco_id for m in ms}) == len(ms) == 8
 
 
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[markers]\nA = -1\n", "id must be a non-negative integer"),
+        ("[markers]\nA = 1\nB = 1\n", "share id 1"),
+        ("[colours]\nA = [1, 2]\n", "expected"),
+        ("dictionary = 'nope'\n[markers]\nA = 1\n", "unknown ArUco dictionary"),
+        ("x = 1\n", "no \\[markers\\] table"),
+    ],
+)
+def test_bad_marker_maps(tmp_path, text, message):
+    from dataset_tools.errors import InputError
+
+    path = tmp_path / "m.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        MarkerMap.load(path)
+
+
 def test_render_clip_plays_a_clip_at_its_joint_angles(cameras, solo8):
     from dataset_tools import Clip
     from dataset_tools.errors import InputError
@@ -197,3 +216,39 @@ def test_cli_triangulate_takes_the_frame_rate_from_a_video(tmp_path, robot_captu
         np.testing.assert_allclose(seq.position(name), direct.position(name), atol=1e-9)
     assert main(["triangulate", "-c", str(calib), *args, "-o", str(tmp_path / "x.npz")]) == 2
     assert "no frame rate" in capsys.readouterr().err
+
+
+def test_coloured_ball_markers_are_tracked_and_triangulated(cameras, tmp_path):
+    from dataset_tools.vision.render_rig import Marker, MarkerRobotScene, demo_trajectory
+
+    balls = (
+        Marker("NOSE", -1, "base_link", (0.15, 0.0, 0.05), (1, 0, 0), 0.025, colour=(1.0, 0.1, 0.1)),
+        Marker("TAIL", -1, "base_link", (-0.15, 0.0, 0.05), (1, 0, 0), 0.025, colour=(0.1, 0.9, 0.1)),
+        Marker("TWIN_A", -1, "base_link", (0.05, 0.0, 0.05), (1, 0, 0), 0.025, colour=(0.1, 0.2, 1.0)),
+        Marker("TWIN_B", -1, "base_link", (-0.05, 0.0, 0.05), (1, 0, 0), 0.025, colour=(0.1, 0.2, 1.0)),
+    )
+    left = cameras[:2]
+    scene = MarkerRobotScene(left, markers=solo8_markers() + balls)
+    t, q, base_pos, base_quat = demo_trajectory(scene.robot, 4)
+    frames = scene.render(t, q, base_pos, base_quat)
+    scene.close()
+    map_file = tmp_path / "markers.toml"
+    map_file.write_text(
+        'dictionary = "4x4_50"\n[markers]\nBASE_LF = 4\n[colours]\n'
+        "NOSE = { low = [170, 120, 80], high = [8, 255, 255] }\n"  # red: the hue range wraps
+        "TAIL = { low = [45, 120, 80], high = [75, 255, 255] }\n"
+        "BLUE = { low = [100, 120, 80], high = [130, 255, 255] }\n"  # two blue balls: ambiguous
+    )
+    marker_map = MarkerMap.load(map_file)
+    assert marker_map.keypoint_names == ("BASE_LF", "NOSE", "TAIL", "BLUE")
+    views = []
+    for cam in left:
+        kp = track_frames([img[:, :, ::-1] for img in frames.images[cam.name]], marker_map, 30.0, cam.name)
+        truth = cam.project(frames.markers[:, [frames.names.index(n) for n in ("NOSE", "TAIL")]])
+        np.testing.assert_array_less(np.linalg.norm(kp.xy[:, 1:3] - truth, axis=-1), 0.5)
+        assert (kp.confidence[:, 1:3] == 1).all() and (kp.confidence[:, 3] == 0).all()
+        views.append(kp)
+    seq = triangulate(CameraSet(tuple(left)), views).keypoints
+    truth3d = frames.markers[:, [frames.names.index(n) for n in ("NOSE", "TAIL")]]
+    assert _rms_mm(seq.positions[:, 1:3], truth3d) < 2.0
+    assert np.isnan(seq.position("BLUE")).all()
