@@ -143,7 +143,7 @@ def calibrate_intrinsics(views: CameraViews, board: Board, cfg: CalibrationConfi
     if len(keys) < cfg.min_views:
         raise InputError(
             f"{where}: board found in {len(keys)} of {views.frames_seen} frames, need at least {cfg.min_views} "
-            "(more views of the board, a better-lit board, or the right --board size)"
+            "(more views of the board, a better-lit board, or the right --squares)"
         )
     first = _calibrate_views(views, board, cfg, keys)
     med = float(np.median(list(first.view_errors.values())))
@@ -157,12 +157,17 @@ def calibrate_intrinsics(views: CameraViews, board: Board, cfg: CalibrationConfi
 
 def _calibrate_views(views: CameraViews, board: Board, cfg: CalibrationConfig, keys: list[str]) -> IntrinsicResult:
     import cv2
+
     obj_all = board.object_points().astype(np.float32)
     obj = [obj_all[views.detections[k].ids] for k in keys]
     img = [views.detections[k].xy.astype(np.float32).reshape(-1, 1, 2) for k in keys]
     flags = cv2.CALIB_FIX_K3 if cfg.fix_k3 else 0
     w, h = views.size
-    rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=flags)
+    try:
+        rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(obj, img, (w, h), None, None, flags=flags)
+    except cv2.error as exc:
+        raise InputError(f"camera '{views.name}' ({views.source}): OpenCV cannot calibrate from these views "
+                         f"({str(exc).strip().splitlines()[-1]})") from None
     dist = np.asarray(dist, dtype=float).ravel()
     cam = CameraModel(views.name, (w, h), k, dist, error=float(rms))
     poses, errors = {}, {}
@@ -198,9 +203,15 @@ def _stereo(a: CameraViews, b: CameraViews, ra: IntrinsicResult, rb: IntrinsicRe
         pa.append(da.xy[ia].astype(np.float32).reshape(-1, 1, 2))
         pb.append(db.xy[ib].astype(np.float32).reshape(-1, 1, 2))
     ca, cb = ra.camera, rb.camera
-    rms, *_, rot, trans, _, _ = cv2.stereoCalibrate(
-        obj, pa, pb, ca.matrix, ca.distortion, cb.matrix, cb.distortion, ca.size, flags=cv2.CALIB_FIX_INTRINSIC
-    )
+    if len(obj) < 1:
+        raise InputError(f"cameras '{a.name}' and '{b.name}': no shared view shows 6 common board corners")
+    try:
+        rms, *_, rot, trans, _, _ = cv2.stereoCalibrate(
+            obj, pa, pb, ca.matrix, ca.distortion, cb.matrix, cb.distortion, ca.size, flags=cv2.CALIB_FIX_INTRINSIC
+        )
+    except cv2.error as exc:
+        raise InputError(f"cameras '{a.name}' and '{b.name}': OpenCV cannot relate them "
+                         f"({str(exc).strip().splitlines()[-1]})") from None
     t = np.eye(4)
     t[:3, :3] = rot
     t[:3, 3] = np.asarray(trans).ravel()
