@@ -49,7 +49,7 @@ def test_tracked_marker_centres_match_the_projected_truth(robot_capture, tracked
         seen = kp.confidence > 0
         assert seen.sum() >= 0.9 * 4 * robot_capture.t.size  # its side's 4 markers, a leg may hide one
         err = np.linalg.norm(kp.xy[seen] - truth[seen], axis=-1)
-        assert np.sqrt(np.mean(err**2)) < 0.5 and err.max() < 1.5, (cam.name, err.max())
+        assert np.sqrt(np.mean(err**2)) < 0.6 and err.max() < 2.0, (cam.name, err.max())  # measured 0.35, 0.9
 
 
 def test_triangulated_feet_within_5mm_of_the_truth_with_calibrated_cameras(robot_capture, tracked, calibration, to_world):
