@@ -20,6 +20,9 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.validate",
     "dataset_tools.commands.info",
     "dataset_tools.commands.plot",
+    "dataset_tools.commands.calibrate",
+    "dataset_tools.commands.track",
+    "dataset_tools.commands.triangulate",
 ]
 
 PROG = "smsl-dataset"
