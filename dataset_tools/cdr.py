@@ -233,6 +233,43 @@ def decode_tf_message(data: bytes | memoryview) -> tuple[list[TransformMessage],
     return out, r.le
 
 
+# ---------------------------------------------------------------- sensor_msgs/msg/Imu
+
+
+@dataclass(frozen=True)
+class ImuLayout:
+    """Byte template of an Imu carrying an orientation only (angular velocity and linear
+    acceleration marked absent: covariance[0] = -1, the message's convention)."""
+
+    template: bytes
+    stamp_offset: int
+    orientation_offset: int  # 4 float64, x y z w
+
+
+def imu_layout(frame_id: str = "imu_link") -> ImuLayout:
+    w = _Writer()
+    stamp = w.offset
+    w.i32(0)
+    w.u32(0)
+    w.string(frame_id)
+    rot = w.f64s(np.array([0.0, 0.0, 0.0, 1.0]))
+    w.f64s(np.zeros(9))  # orientation covariance: unknown
+    for _ in range(2):  # angular velocity, linear acceleration: not provided
+        w.f64s(np.zeros(3))
+        w.f64s(np.r_[-1.0, np.zeros(8)])
+    return ImuLayout(bytes(w.buf), stamp, rot)
+
+
+def decode_imu_orientation(data: bytes | memoryview) -> tuple[int, np.ndarray]:
+    """(header stamp ns, orientation (4,) x y z w) of a sensor_msgs/msg/Imu."""
+    r = _Reader(data)
+    sec, nanosec = r.i32(), r.u32()
+    r.string()
+    quat, _ = r.f64s(4)
+    r.f64s(9 + 3 + 9 + 3 + 9)  # the rest must be there
+    return sec * 1_000_000_000 + nanosec, quat
+
+
 # ---------------------------------------------------------------- std_msgs/msg/String
 
 

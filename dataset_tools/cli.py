@@ -20,6 +20,9 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.validate",
     "dataset_tools.commands.info",
     "dataset_tools.commands.plot",
+    "dataset_tools.commands.convert",
+    "dataset_tools.commands.record",
+    "dataset_tools.commands.replay",
 ]
 
 PROG = "smsl-dataset"

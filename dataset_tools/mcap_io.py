@@ -204,8 +204,8 @@ def write_clip(
     )
     js_layout = cdr.joint_state_layout(tuple(joint_names))
     tf_layout = cdr.transform_layout(ODOM_FRAME, base_frame)
-    js = _fill(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
-    tf = _fill(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
+    js = fill_message_rows(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
+    tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
     t0 = int(t_ns[0]) if T else 0
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -248,7 +248,7 @@ def write_clip(
         raise
 
 
-def _fill(template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray) -> np.ndarray:
+def fill_message_rows(template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray) -> np.ndarray:
     """(T, len(template)) uint8: the template with each frame's stamp and float64 values."""
     rows = np.tile(np.frombuffer(template, dtype=np.uint8), (T, 1))
     sec, nsec = cdr.split_ns(t_ns)
@@ -471,11 +471,17 @@ def _fast_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog | N
 
 
 def _generic_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog:
+    return decode_joint_state_messages(topic, _messages(scan, channel.id))
+
+
+def decode_joint_state_messages(topic: str, messages) -> JointStateLog:
+    """A JointStateLog from (log_time ns, CDR bytes) pairs in file order, one message at a time
+    (the generic path; also used for messages that come from other containers, e.g. sqlite3 bags)."""
     index: dict[str, int] = {}
     stamps, logs, rows = [], [], []
     first_names, first_change = None, None
     any_vel = any_eff = False
-    for k, (log_time, data) in enumerate(_messages(scan, channel.id)):
+    for k, (log_time, data) in enumerate(messages):
         try:
             msg = cdr.decode_joint_state(data)
         except cdr.CdrError as exc:
@@ -601,15 +607,24 @@ def read_clip_file(path: str | Path, scanned: McapScan | None = None, fast: bool
     return ClipFile(path, s, record, js, base, desc, problems)
 
 
-def read_joint_states(path: str | Path, topic: str | None = None) -> JointStateLog:
+def read_joint_states(
+    path: str | Path,
+    topic: str | None = None,
+    *,
+    scanned: McapScan | None = None,
+    allow_truncated: bool = False,
+) -> JointStateLog:
     """The JointState messages of an MCAP file that any ROS 2 tool wrote (generic reader).
 
     ``topic`` defaults to the one JointState topic in the file (``/joint_states`` if several).
-    Raises InputError with the reason when the file has no usable JointState topic."""
+    Raises InputError with the reason when the file has no usable JointState topic.
+    ``allow_truncated``: a file cut short (a recorder killed before it wrote its summary) gives
+    the messages of its complete chunks instead of an error."""
     path = Path(path)
-    s = scan(path)
-    if s.fatal:
-        raise InputError(s.fatal.message, path)
+    s = scanned if scanned is not None else scan(path)
+    fatal = s.fatal
+    if fatal and not (allow_truncated and fatal.id == "container.truncated" and s.chunks):
+        raise InputError(fatal.message, path)
     found = []
     for ch in s.channels.values():
         sch = s.schema_of(ch)

@@ -1,0 +1,312 @@
+"""The processing chain from a mapped JointLog (robot joints, rad) to clip pieces.
+
+Steps, in order, each recorded (a dict per step) in the provenance of the clips it made:
+sort by stamp, drop duplicate stamps, detect stale runs (bit-identical readings), detect gaps
+and split at those above ``max_gap_s``, unwrap angles, resample to ``fps`` (linear for joints,
+slerp for the base quaternion), optional zero-phase low-pass (Butterworth, ``scipy.signal.
+sosfiltfilt``), trim still stretches at the ends, cut ``segments`` (time ranges with a skill).
+Times in segments and in the provenance are seconds from the log's first sample.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dataset_tools.errors import InputError
+from dataset_tools.logs.joint_log import JointLog
+
+
+@dataclass(frozen=True)
+class Segment:
+    start_s: float  # from the log's first sample
+    end_s: float
+    skill: str | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> Segment:
+        """``A:B=skill`` or ``A:B`` (seconds from the log's first sample)."""
+        m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*:\s*([-+0-9.eE]+)\s*(?:=\s*([\w.-]+))?\s*", text)
+        if not m:
+            raise InputError(f"segment '{text}' is not START:END=skill (seconds, e.g. 12.0:20.5=trot)")
+        a, b = float(m.group(1)), float(m.group(2))
+        if not (np.isfinite(a) and np.isfinite(b) and 0 <= a < b):
+            raise InputError(f"segment '{text}': need 0 <= START < END")
+        return cls(a, b, m.group(3))
+
+
+@dataclass(frozen=True)
+class ProcessingConfig:
+    fps: float = 50.0  # clip rate, Hz: the policy rate (paper: 50 Hz control; sim dt 0.005 s x 4 substeps)
+    max_gap_s: float = 0.1  # a longer gap splits the log (5 clip frames: longer is not bridged by a straight line)
+    stale_s: float = 0.5  # bit-identical readings for this long are reported as a stale run (a frozen sensor)
+    unwrap: bool = True  # undo 2 pi encoder wrap-around (np.unwrap per joint)
+    lowpass_hz: float | None = None  # zero-phase Butterworth cut-off; None: no filter
+    lowpass_order: int = 4  # Butterworth order (filtfilt doubles it)
+    trim_still: bool = True  # drop still stretches at the ends of each piece (not with segments)
+    still_tol_rad: float = 0.01  # a frame within 0.01 rad (0.6 deg) of the end frame on every joint is still
+    min_clip_s: float = 1.0  # shorter pieces are dropped (validate: clips under 1 s carry little motion)
+    segments: tuple[Segment, ...] = ()
+
+
+@dataclass
+class ClipPiece:
+    """One clip's worth of processed data."""
+
+    t_ns: np.ndarray  # (T,) int64 from 0 at the clip's first frame
+    q: np.ndarray  # (T, n) rad, robot order
+    base_quat_xyzw: np.ndarray  # (T, 4)
+    time_range_s: tuple[float, float]  # first and last frame, seconds from the log's first sample
+    skill: str | None
+    steps: list[dict] = field(default_factory=list)
+
+
+def _refuse_nonfinite(log: JointLog) -> None:
+    bad = ~np.isfinite(log.position)
+    if bad.any():
+        rows = np.flatnonzero(bad.any(axis=1))
+        i = int(rows[0])
+        cols = ", ".join(log.names[c] for c in np.flatnonzero(bad[i]))
+        at = f"{(log.t_ns[i] - log.t_ns.min()) * 1e-9:.3f} s"
+        raise InputError(
+            f"joint values are not numbers (NaN/inf) in {rows.size} samples, the first at sample {i} ({at}; {cols}): "
+            "fix or cut them out of the log",
+            log.path,
+        )
+
+
+def sort_dedupe(t_ns: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], int, int, int]:
+    """Sort by stamp (stable) and keep the first sample of each stamp.
+    Returns t, values, out-of-order count, duplicates dropped, duplicates whose values differed."""
+    back = int(np.count_nonzero(np.diff(t_ns) < 0))
+    if back:
+        order = np.argsort(t_ns, kind="stable")
+        t_ns = t_ns[order]
+        values = tuple(v[order] for v in values)
+    same = np.diff(t_ns) == 0
+    dup = int(np.count_nonzero(same))
+    conflicting = 0
+    if dup:
+        keep = np.r_[True, ~same]
+        idx = np.flatnonzero(same)
+        conflicting = int(sum(np.count_nonzero(np.any(v[idx + 1] != v[idx], axis=1)) for v in values))
+        t_ns = t_ns[keep]
+        values = tuple(v[keep] for v in values)
+    return t_ns, list(values), back, dup, conflicting
+
+
+def stale_runs(t_ns: np.ndarray, q: np.ndarray, min_s: float) -> list[tuple[int, int]]:
+    """(first, last) sample index of each run of bit-identical readings lasting >= min_s."""
+    if q.shape[0] < 2:
+        return []
+    same = np.all(q[1:] == q[:-1], axis=1)
+    edges = np.diff(np.r_[0, same.astype(np.int8), 0])
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)  # run of same[k]: samples k..end
+    out = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        if t_ns[b] - t_ns[a] >= min_s * 1e9:
+            out.append((a, b))
+    return out
+
+
+def resample_linear(t: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """(G, n): values (T, n) at stamps t (T,) increasing, linearly interpolated at grid (G,) inside [t0, t_end]."""
+    if t.size == 1:
+        return np.repeat(values[:1], grid.size, axis=0)
+    i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 2)
+    t0, t1 = t[i], t[i + 1]
+    w = ((grid - t0) / (t1 - t0))[:, None]
+    return values[i] + w * (values[i + 1] - values[i])
+
+
+def continuous_quats(quat: np.ndarray) -> np.ndarray:
+    """Unit quaternions with signs chosen so that neighbours lie in the same hemisphere."""
+    q = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    if q.shape[0] > 1:
+        flip = np.cumsum(np.r_[False, np.sum(q[1:] * q[:-1], axis=1) < 0]) % 2 == 1
+        q[flip] *= -1
+    return q
+
+
+def slerp(t: np.ndarray, quat: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, int]:
+    """(G, 4) spherical linear interpolation of continuous unit quaternions (T, 4) at stamps t,
+    holding the end values outside [t0, t_end]; also the number of grid points held."""
+    held = int(np.count_nonzero((grid < t[0]) | (grid > t[-1])))
+    if t.size == 1:
+        return np.repeat(quat[:1], grid.size, axis=0), held
+    g = np.clip(grid, t[0], t[-1])
+    i = np.clip(np.searchsorted(t, g, side="right") - 1, 0, t.size - 2)
+    w = ((g - t[i]) / (t[i + 1] - t[i]))[:, None]
+    q0, q1 = quat[i], quat[i + 1]
+    dot = np.clip(np.sum(q0 * q1, axis=1, keepdims=True), -1.0, 1.0)
+    theta = np.arccos(dot)
+    s = np.sin(theta)
+    small = s[:, 0] < 1e-9
+    safe = np.where(small[:, None], 1.0, s)
+    a = np.where(small[:, None], 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(small[:, None], w, np.sin(w * theta) / safe)
+    out = a * q0 + b * q1
+    return out / np.linalg.norm(out, axis=1, keepdims=True), held
+
+
+def lowpass(q: np.ndarray, fps: float, cutoff_hz: float, order: int) -> np.ndarray:
+    """Zero-phase Butterworth low-pass along time (scipy.signal.sosfiltfilt), q (T, n)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    sos = butter(order, cutoff_hz, btype="low", fs=fps, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1), q.shape[0] - 1)
+    return sosfiltfilt(sos, q, axis=0, padlen=padlen)
+
+
+def still_ends(q: np.ndarray, tol: float) -> tuple[int, int]:
+    """[a, b) frames to keep: the still frames at each end (within ``tol`` of the end frame on
+    every joint) are dropped, except the one next to the motion."""
+    dev0 = np.max(np.abs(q - q[0]), axis=1) > tol
+    dev1 = np.max(np.abs(q - q[-1]), axis=1) > tol
+    if not dev0.any():
+        return 0, 0
+    a = max(int(np.argmax(dev0)) - 1, 0)
+    b = min(q.shape[0] - int(np.argmax(dev1[::-1])) + 1, q.shape[0])
+    return a, b
+
+
+def _s(t_ns: int | float, t0: int) -> float:
+    return round((float(t_ns) - t0) * 1e-9, 6)
+
+
+def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[ClipPiece], list[str]]:
+    """Clip pieces from a mapped log (robot joints, rad), and notes for the user."""
+    cfg = cfg or ProcessingConfig()
+    if not (np.isfinite(cfg.fps) and cfg.fps > 0):
+        raise InputError(f"clip rate must be positive, got {cfg.fps}")
+    if cfg.lowpass_hz is not None and not 0 < cfg.lowpass_hz < cfg.fps / 2:
+        raise InputError(f"low-pass cut-off {cfg.lowpass_hz} Hz must lie in (0, {cfg.fps / 2}) Hz (half the clip rate)")
+    names = log.names
+    if log.num_samples == 0:
+        raise InputError("log has no samples", log.path)
+    _refuse_nonfinite(log)
+    notes: list[str] = []
+    steps: list[dict] = []
+
+    t, (q,), back, dup, conflicting = sort_dedupe(log.t_ns, log.position)
+    t0 = int(t[0])
+    steps.append({"step": "sort", "by": "header stamp", "samples_out_of_order": back})
+    steps.append({"step": "dedupe", "rule": "same stamp: keep the first", "dropped": dup, "with_other_values": conflicting})
+    if conflicting:
+        notes.append(f"{conflicting} duplicate stamps carried other values than the kept sample")
+
+    runs = stale_runs(t, q, cfg.stale_s)
+    steps.append({
+        "step": "stale", "rule": f"bit-identical readings for >= {cfg.stale_s} s",
+        "runs_s": [[_s(t[a], t0), _s(t[b], t0)] for a, b in runs],
+    })
+    for a, b in runs:
+        notes.append(f"stale readings (identical values) from {_s(t[a], t0):.3f} s to {_s(t[b], t0):.3f} s")
+
+    dt = np.diff(t)
+    median_dt = float(np.median(dt)) if dt.size else 0.0
+    split = np.flatnonzero(dt > cfg.max_gap_s * 1e9)
+    bridged = int(np.count_nonzero((dt > 1.5 * median_dt) & (dt <= cfg.max_gap_s * 1e9))) if dt.size else 0
+    steps.append({
+        "step": "gaps", "max_gap_s": cfg.max_gap_s, "source_rate_hz": round(1e9 / median_dt, 3) if median_dt else None,
+        "bridged_by_interpolation": bridged,
+        "split_at_s": [[_s(t[i], t0), _s(t[i + 1], t0)] for i in split.tolist()],
+    })
+    bounds = np.r_[0, split + 1, t.size]
+
+    base = None
+    if log.base_t_ns is not None and log.base_t_ns.size:
+        bq = log.base_quat_xyzw
+        bad = ~np.isfinite(bq).all(axis=1) | (np.linalg.norm(np.nan_to_num(bq), axis=1) < 0.5)
+        if bad.any():
+            raise InputError(
+                f"base orientation ({log.base_source}) is not a unit quaternion at {int(bad.sum())} samples "
+                f"(first: sample {int(np.flatnonzero(bad)[0])})", log.path,
+            )
+        bt, (bq,), _, bdup, _ = sort_dedupe(log.base_t_ns, bq)
+        base = (bt, continuous_quats(bq))
+        steps.append({"step": "base_orientation", "source": log.base_source, "samples": int(bt.size),
+                      "duplicates_dropped": bdup, "resample": "slerp, end values held outside its time range"})
+    else:
+        steps.append({"step": "base_orientation", "source": None,
+                      "assumption": "the log has no orientation source: base held level, identity quaternion"})
+
+    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]] = []
+    step_ns = 1e9 / cfg.fps
+    for k in range(bounds.size - 1):
+        a, b = int(bounds[k]), int(bounds[k + 1])
+        pt, pq = t[a:b], q[a:b]
+        psteps: list[dict] = [{"step": "piece", "index": k, "range_s": [_s(pt[0], t0), _s(pt[-1], t0)]}]
+        if (pt[-1] - pt[0]) < cfg.min_clip_s * 1e9:
+            notes.append(f"piece {k} ({_s(pt[0], t0):.3f}-{_s(pt[-1], t0):.3f} s) is shorter than {cfg.min_clip_s} s: dropped")
+            continue
+        if cfg.unwrap:
+            wraps = np.any(np.abs(np.diff(pq, axis=0)) > np.pi, axis=0)  # np.unwrap changes only these
+            changed = [names[j] for j in np.flatnonzero(wraps)]
+            if changed:
+                pq = pq.copy()
+                pq[:, wraps] = np.unwrap(pq[:, wraps], axis=0)
+            psteps.append({"step": "unwrap", "period_rad": "2 pi", "joints_changed": changed})
+        rel = (pt - pt[0]).astype(np.float64)
+        G = int(np.floor(rel[-1] / step_ns + 1e-9)) + 1
+        grid_rel = np.round(np.arange(G) * step_ns)
+        gq = resample_linear(rel, pq, grid_rel)
+        grid_abs = grid_rel + float(pt[0] - t0)  # ns from the log's first sample
+        if base is not None:
+            gquat, held = slerp((base[0] - t0).astype(np.float64), base[1], grid_abs)
+            if held:
+                notes.append(f"piece {k}: base orientation held at its end values for {held} frames outside its time range")
+        else:
+            gquat, held = np.tile([0.0, 0.0, 0.0, 1.0], (G, 1)), 0
+        psteps.append({"step": "resample", "fps": cfg.fps, "joints": "linear", "base": "slerp",
+                       "frames": G, "base_frames_held": held})
+        if cfg.lowpass_hz is not None:
+            gq = lowpass(gq, cfg.fps, cfg.lowpass_hz, cfg.lowpass_order)
+            psteps.append({"step": "lowpass", "filter": "butterworth, zero-phase (scipy.signal.sosfiltfilt)",
+                           "cutoff_hz": cfg.lowpass_hz, "order": cfg.lowpass_order})
+        if cfg.trim_still and not cfg.segments:
+            ka, kb = still_ends(gq, cfg.still_tol_rad)
+            psteps.append({"step": "trim_still", "tol_rad": cfg.still_tol_rad,
+                           "trimmed_start_s": round(ka / cfg.fps, 6), "trimmed_end_s": round((G - kb) / cfg.fps, 6)})
+            if kb - ka < 2:
+                notes.append(f"piece {k} does not move (all joints within {cfg.still_tol_rad} rad): dropped")
+                continue
+            gq, gquat, grid_abs = gq[ka:kb], gquat[ka:kb], grid_abs[ka:kb]
+        pieces.append((grid_abs, gq, gquat, psteps))
+
+    out: list[ClipPiece] = []
+    common = steps
+    if cfg.segments:
+        end_s = _s(t[-1], t0)
+        for seg in cfg.segments:
+            found = 0
+            for grid_abs, gq, gquat, psteps in pieces:
+                sel = (grid_abs >= seg.start_s * 1e9 - 0.5) & (grid_abs <= seg.end_s * 1e9 + 0.5)
+                if np.count_nonzero(sel) < 2:
+                    continue
+                found += 1
+                sl = np.flatnonzero(sel)
+                out.append(_piece(grid_abs[sl], gq[sl], gquat[sl], seg.skill,
+                                  common + psteps + [{"step": "segment", "range_s": [seg.start_s, seg.end_s],
+                                                      "skill": seg.skill}]))
+            if not found:
+                raise InputError(
+                    f"segment {seg.start_s}:{seg.end_s} holds no data (the log spans 0-{end_s:.3f} s"
+                    f"{', with gaps' if split.size else ''})", log.path,
+                )
+            if found > 1:
+                notes.append(f"segment {seg.start_s}:{seg.end_s} spans a gap: {found} clips")
+    else:
+        for grid_abs, gq, gquat, psteps in pieces:
+            out.append(_piece(grid_abs, gq, gquat, None, common + psteps))
+    if not out:
+        raise InputError("no clip left after processing: " + ("; ".join(notes) or "the log is empty"), log.path)
+    return out, notes
+
+
+def _piece(grid_abs, q, quat, skill, steps) -> ClipPiece:
+    t_ns = np.round(grid_abs - grid_abs[0]).astype(np.int64)
+    rng = (round(grid_abs[0] * 1e-9, 6), round(grid_abs[-1] * 1e-9, 6))
+    return ClipPiece(t_ns, np.ascontiguousarray(q), np.ascontiguousarray(quat), rng, skill, list(steps))
