@@ -107,7 +107,7 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
             meta = {
                 "converter": CONVERTER,
                 "converter_version": _version(),
-                "source": _source(path, log.format, params, piece.time_range_s, log.details) | {"processing": piece.steps},
+                "source": _source(path, log.format, params, piece.time_range_s, mapped.details) | {"processing": piece.steps},
                 "quality": {
                     "source_samples": log.num_samples,
                     "frames": int(piece.t_ns.size),
