@@ -122,8 +122,10 @@ def resample_linear(t: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.n
 
 
 def continuous_quats(quat: np.ndarray) -> np.ndarray:
-    """Unit quaternions with signs chosen so that neighbours lie in the same hemisphere."""
+    """Unit quaternions with signs chosen so that neighbours lie in the same hemisphere (the first with w >= 0)."""
     q = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    if q.shape[0] and q[0, 3] < 0:  # start in the w >= 0 hemisphere
+        q = -q
     if q.shape[0] > 1:
         flip = np.cumsum(np.r_[False, np.sum(q[1:] * q[:-1], axis=1) < 0]) % 2 == 1
         q[flip] *= -1
