@@ -1,0 +1,113 @@
+"""The standalone master-board bridge: packet logic without hardware, against smsl's decoder."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import socket
+import subprocess
+import sys
+import threading
+
+import numpy as np
+from conftest import REPO
+
+from dataset_tools.logs.record import record
+from dataset_tools.logs.rosbag import read_rosbag
+from dataset_tools.logs.udp import decode_line
+from dataset_tools.rotations import quat_from_rpy
+
+SCRIPT = REPO / "tools" / "solo8_masterboard_bridge.py"
+
+
+def _bridge():
+    spec = importlib.util.spec_from_file_location("solo8_masterboard_bridge", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_bridge_imports_nothing_from_smsl():
+    tree = ast.parse(SCRIPT.read_text())
+    roots = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    roots |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not roots & {"dataset_tools", "robots", "smsl_train", "numpy"}, roots
+    assert roots <= {"__future__", "argparse", "json", "math", "socket", "sys", "time", "libmaster_board_sdk_pywrap"}
+
+
+class _Board:
+    """Scripted sensor readings in the SDK's shape (motor positions on the motor side, IMU euler)."""
+
+    class _Motor:
+        def __init__(self, b, i):
+            self.b, self.i = b, i
+
+        def GetPosition(self):
+            return self.b.motor_pos[self.b.k][self.i]
+
+        def HasIndexBeenDetected(self):
+            return self.i % 2 == 0
+
+        def SetCurrentReference(self, c):
+            self.b.currents.append((self.b.k, self.i, c))
+
+    def __init__(self, motor_pos, rpy):
+        self.motor_pos, self.rpy, self.k = motor_pos, rpy, -1
+        self.currents, self.commands = [], 0
+        self.motors = [self._Motor(self, i) for i in range(8)]
+
+    def ParseSensorData(self):
+        self.k += 1
+
+    def GetMotor(self, i):
+        return self.motors[i]
+
+    def imu_data_attitude(self, axis):
+        return self.rpy[self.k][axis]
+
+    def SendCommand(self):
+        self.commands += 1
+
+
+def test_packets_carry_joint_side_angles_and_the_imu_quaternion_and_keep_the_motors_off():
+    mb = _bridge()
+    rng = np.random.default_rng(1)
+    motor_pos = rng.uniform(-20, 20, (5, 8))
+    rpy = rng.uniform(-0.5, 0.5, (5, 3))
+    board = _Board(motor_pos.tolist(), rpy.tolist())
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(5)
+        clock = iter(range(10**9, 10**9 + 5 * 2_000_000, 2_000_000))
+        bridge = mb.Bridge(board, tx, rx.getsockname(), clock_ns=lambda: next(clock))
+        lines = [bridge.step() for _ in range(5)]
+        received = [rx.recv(65507) for _ in range(5)]
+    assert received == lines
+    for k, line in enumerate(received):
+        s = decode_line(line)
+        assert (s.seq, s.t_ns, s.name) == (k, 10**9 + k * 2_000_000, [f"m{i}" for i in range(8)])
+        assert s.position == (motor_pos[k] / 9.0).tolist()
+        assert np.allclose(s.quat_xyzw, quat_from_rpy(rpy[k]), atol=1e-15)
+    assert board.commands == 5 and {c for *_, c in board.currents} == {0.0} and len(board.currents) == 40
+
+
+def test_fake_board_streams_into_record(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "raw.mcap"
+    ready = threading.Event()
+    stats = {}
+    th = threading.Thread(target=lambda: stats.setdefault("s", record(out, "127.0.0.1", port, duration_s=1.5,
+                                                                        on_ready=lambda a: ready.set())))
+    th.start()
+    assert ready.wait(10)
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--fake", "--udp", f"127.0.0.1:{port}", "--duration", "0.5",
+                           "--rate", "200"], capture_output=True, text=True, timeout=30)
+    th.join(timeout=10)
+    assert proc.returncode == 0, proc.stderr
+    sent = int(proc.stderr.split("sent ")[1].split()[0])
+    log = read_rosbag(out)
+    assert sent > 50 and log.num_samples == sent == stats["s"].frames
+    assert log.names == tuple(f"m{i}" for i in range(8)) and np.abs(log.position).max() <= 0.3 + 1e-12
+    assert log.base_quat_xyzw is not None
