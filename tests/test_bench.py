@@ -30,3 +30,14 @@ def test_clip_load_benchmark_runs_and_reports_its_three_figures():
     lines = proc.stdout.strip().splitlines()
     assert all(LINE.match(line) for line in lines), lines
     assert [line.split(":")[0] for line in lines] == ["clip_load_fast", "clip_load_generic", "clip_validate"]
+
+
+def test_convert_benchmark_runs_and_reports_its_figure():
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_convert.py"), "--seconds", "20", "--repeat", "1"],
+        capture_output=True, text=True, timeout=120, cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert all(LINE.match(line) for line in lines), lines
+    assert [line.split(":")[0] for line in lines] == ["convert_throughput"]
