@@ -177,8 +177,6 @@ def write_clip(
     writes the defective files that the validator's tests need."""
     import hashlib
 
-    from mcap.writer import CompressionType, Writer
-
     path = Path(path)
     t_ns = np.asarray(t_ns, dtype=np.int64)
     q = np.asarray(q, dtype=np.float64)
@@ -208,38 +206,39 @@ def write_clip(
     tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
     t0 = int(t_ns[0]) if T else 0
 
+    from mcap.records import Attachment, Channel, Metadata, Schema
+
+    from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
+
+    # ids as mcap's Writer numbers them (from 1, in registration order)
+    schemas = [Schema(id=i + 1, name=name, encoding="ros2msg", data=text.encode()) for i, (name, text) in enumerate(SCHEMAS.items())]
+    sid = {sch.name: sch.id for sch in schemas}
+    channels = [
+        Channel(id=1, topic=TOPIC_ROBOT_DESCRIPTION, message_encoding="cdr", schema_id=sid["std_msgs/msg/String"],
+                metadata={"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)}),
+        Channel(id=2, topic=TOPIC_JOINT_STATES, message_encoding="cdr", schema_id=sid["sensor_msgs/msg/JointState"],
+                metadata={"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)}),
+        Channel(id=3, topic=TOPIC_TF, message_encoding="cdr", schema_id=sid["tf2_msgs/msg/TFMessage"],
+                metadata={"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)}),
+    ]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as fh:
-            w = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
-            w.start(profile="ros2", library=f"smsl-dataset {_version()}")
-            ids = {name: w.register_schema(name, "ros2msg", text.encode()) for name, text in SCHEMAS.items()}
-            ch_desc = w.register_channel(
-                TOPIC_ROBOT_DESCRIPTION,
-                "cdr",
-                ids["std_msgs/msg/String"],
-                {"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
+            write_framed_mcap(
+                fh,
+                profile="ros2",
+                library=f"smsl-dataset {_version()}",
+                schemas=schemas,
+                channels=channels,
+                metadata=[Metadata(name=METADATA_NAME, metadata=record)],
+                attachments=[Attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)],
+                lead=[LeadMessage(1, t0, cdr.encode_string(urdf_text), 0)],
+                frame_channels=[2, 3],
+                frame_rows=[js, tf],
+                t_ns=t_ns,
+                chunk_size=chunk_size,
             )
-            ch_js = w.register_channel(
-                TOPIC_JOINT_STATES,
-                "cdr",
-                ids["sensor_msgs/msg/JointState"],
-                {"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
-            )
-            ch_tf = w.register_channel(
-                TOPIC_TF,
-                "cdr",
-                ids["tf2_msgs/msg/TFMessage"],
-                {"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
-            )
-            w.add_metadata(METADATA_NAME, record)
-            w.add_attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)
-            w.add_message(ch_desc, log_time=t0, data=cdr.encode_string(urdf_text), publish_time=t0, sequence=0)
-            for i, t in enumerate(t_ns.tolist()):
-                w.add_message(ch_js, log_time=t, data=js[i].tobytes(), publish_time=t, sequence=i)
-                w.add_message(ch_tf, log_time=t, data=tf[i].tobytes(), publish_time=t, sequence=i)
-            w.finish()
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
