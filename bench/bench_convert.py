@@ -6,7 +6,7 @@ Prints `name: value unit (reference: value unit, ratio R)`, the reference measur
 - convert_throughput: source samples/s of the whole conversion (target >= 500,000 samples/s) vs
   reading and decoding the same log alone (``read_rosbag``), the floor any conversion pays.
 
-    python bench/bench_convert.py [--seconds 3600] [--rate 500] [--repeat 1]
+    python bench/bench_convert.py [--seconds 3600] [--rate 500] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=3600.0, help="log length (default one hour)")
     p.add_argument("--rate", type=float, default=500.0, help="log sample rate, Hz")
-    p.add_argument("--repeat", type=int, default=1, help="best of this many runs")
+    p.add_argument("--repeat", type=int, default=3, help="best of this many runs")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_convert_") as tmp:
         raw = Path(tmp) / "raw.mcap"
@@ -59,8 +59,10 @@ def main(argv=None) -> None:
         t_conv, result = best_of(lambda: convert_log(raw, Path(tmp) / "clip.mcap"), args.repeat)
         assert result.log_samples == n and len(result.written) == 1
     conv, ref = n / t_conv, n / t_read
-    print(f"convert_throughput: {conv:,.0f} samples/s (reference: read/decode alone {ref:,.0f} samples/s, "
-          f"ratio {conv / ref:.2f})")
+    print(
+        f"convert_throughput: {conv:,.0f} samples/s (reference: read/decode alone {ref:,.0f} samples/s, "
+        f"ratio {conv / ref:.2f})"
+    )
 
 
 if __name__ == "__main__":

@@ -54,7 +54,9 @@ def _record(rec) -> bytes:
 
 
 def _message_bytes(m: LeadMessage) -> bytes:
-    head = np.zeros(1, dtype=[("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8")])
+    head = np.zeros(
+        1, dtype=[("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8")]
+    )
     head[0] = (Opcode.MESSAGE, MESSAGE_HEADER + len(m.data), m.channel_id, m.sequence, m.log_time, m.log_time)
     return head.tobytes() + m.data
 
@@ -136,8 +138,15 @@ def write_framed_mcap(
     for a in attachments:
         data = _record(a)
         attachment_indexes.append(
-            AttachmentIndex(offset=emit(data), length=len(data), log_time=a.log_time, create_time=a.create_time,
-                            data_size=len(a.data), name=a.name, media_type=a.media_type)
+            AttachmentIndex(
+                offset=emit(data),
+                length=len(data),
+                log_time=a.log_time,
+                create_time=a.create_time,
+                data_size=len(a.data),
+                name=a.name,
+                media_type=a.media_type,
+            )
         )
 
     rows, offsets = frame_records(frame_channels, frame_rows, t_ns)
@@ -156,11 +165,20 @@ def write_framed_mcap(
         if not body:
             continue
         times = t_ns[a:b]
-        chunk_times = ([m.log_time for m in lead] if k == 0 else []) + ([int(times.min()), int(times.max())] if b > a else [])
+        chunk_times = ([m.log_time for m in lead] if k == 0 else []) + (
+            [int(times.min()), int(times.max())] if b > a else []
+        )
         compressed = cctx.compress(body)
-        chunk = _record(Chunk(compression="zstd", data=compressed, message_start_time=min(chunk_times),
-                              message_end_time=max(chunk_times), uncompressed_crc=zlib.crc32(body),
-                              uncompressed_size=len(body)))
+        chunk = _record(
+            Chunk(
+                compression="zstd",
+                data=compressed,
+                message_start_time=min(chunk_times),
+                message_end_time=max(chunk_times),
+                uncompressed_crc=zlib.crc32(body),
+                uncompressed_size=len(body),
+            )
+        )
         chunk_start = emit(chunk)
         index_offsets, index_start = {}, pos
         lead_here = lead if k == 0 else []
@@ -184,10 +202,17 @@ def write_framed_mcap(
             counts[ch] += int(lt_arr.size)
             index_offsets[ch] = emit(_message_index(ch, lt_arr, off_arr))
         chunk_indexes.append(
-            ChunkIndex(message_start_time=min(chunk_times), message_end_time=max(chunk_times),
-                       chunk_start_offset=chunk_start, chunk_length=len(chunk), message_index_offsets=index_offsets,
-                       message_index_length=pos - index_start, compression="zstd", compressed_size=len(compressed),
-                       uncompressed_size=len(body))
+            ChunkIndex(
+                message_start_time=min(chunk_times),
+                message_end_time=max(chunk_times),
+                chunk_start_offset=chunk_start,
+                chunk_length=len(chunk),
+                message_index_offsets=index_offsets,
+                message_index_length=pos - index_start,
+                compression="zstd",
+                compressed_size=len(compressed),
+                uncompressed_size=len(body),
+            )
         )
     emit(_record(DataEnd(data_section_crc=crc)))
 
@@ -199,12 +224,19 @@ def write_framed_mcap(
         start = len(summary)
         for r in records:
             summary.extend(_record(r))
-        groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start, group_length=len(summary) - start))
+        groups.append(
+            SummaryOffset(group_opcode=opcode, group_start=summary_start + start, group_length=len(summary) - start)
+        )
 
     stats = Statistics(
-        message_count=sum(counts.values()), schema_count=len(schemas), channel_count=len(channels),
-        attachment_count=len(attachments), metadata_count=len(metadata), chunk_count=len(chunk_indexes),
-        message_start_time=min(all_times) if all_times else 0, message_end_time=max(all_times) if all_times else 0,
+        message_count=sum(counts.values()),
+        schema_count=len(schemas),
+        channel_count=len(channels),
+        attachment_count=len(attachments),
+        metadata_count=len(metadata),
+        chunk_count=len(chunk_indexes),
+        message_start_time=min(all_times) if all_times else 0,
+        message_end_time=max(all_times) if all_times else 0,
         channel_message_counts={ch: n for ch, n in counts.items() if n},
     )
     group(Opcode.SCHEMA, schemas)
@@ -219,6 +251,7 @@ def write_framed_mcap(
     footer_head = bytes([Opcode.FOOTER]) + np.array([20, summary_start, summary_offset_start], "<u8").tobytes()
     summary_crc = zlib.crc32(footer_head, zlib.crc32(bytes(summary)))
     fh.write(bytes(summary))
-    fh.write(_record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
-                            summary_crc=summary_crc)))
+    fh.write(
+        _record(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=summary_crc))
+    )
     fh.write(MAGIC)

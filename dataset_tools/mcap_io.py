@@ -211,15 +211,33 @@ def write_clip(
     from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
 
     # ids as mcap's Writer numbers them (from 1, in registration order)
-    schemas = [Schema(id=i + 1, name=name, encoding="ros2msg", data=text.encode()) for i, (name, text) in enumerate(SCHEMAS.items())]
+    schemas = [
+        Schema(id=i + 1, name=name, encoding="ros2msg", data=text.encode())
+        for i, (name, text) in enumerate(SCHEMAS.items())
+    ]
     sid = {sch.name: sch.id for sch in schemas}
     channels = [
-        Channel(id=1, topic=TOPIC_ROBOT_DESCRIPTION, message_encoding="cdr", schema_id=sid["std_msgs/msg/String"],
-                metadata={"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)}),
-        Channel(id=2, topic=TOPIC_JOINT_STATES, message_encoding="cdr", schema_id=sid["sensor_msgs/msg/JointState"],
-                metadata={"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)}),
-        Channel(id=3, topic=TOPIC_TF, message_encoding="cdr", schema_id=sid["tf2_msgs/msg/TFMessage"],
-                metadata={"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)}),
+        Channel(
+            id=1,
+            topic=TOPIC_ROBOT_DESCRIPTION,
+            message_encoding="cdr",
+            schema_id=sid["std_msgs/msg/String"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
+        ),
+        Channel(
+            id=2,
+            topic=TOPIC_JOINT_STATES,
+            message_encoding="cdr",
+            schema_id=sid["sensor_msgs/msg/JointState"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
+        ),
+        Channel(
+            id=3,
+            topic=TOPIC_TF,
+            message_encoding="cdr",
+            schema_id=sid["tf2_msgs/msg/TFMessage"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
+        ),
     ]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -232,7 +250,9 @@ def write_clip(
                 schemas=schemas,
                 channels=channels,
                 metadata=[Metadata(name=METADATA_NAME, metadata=record)],
-                attachments=[Attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)],
+                attachments=[
+                    Attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)
+                ],
                 lead=[LeadMessage(1, t0, cdr.encode_string(urdf_text), 0)],
                 frame_channels=[2, 3],
                 frame_rows=[js, tf],
@@ -247,7 +267,9 @@ def write_clip(
         raise
 
 
-def fill_message_rows(template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray) -> np.ndarray:
+def fill_message_rows(
+    template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray
+) -> np.ndarray:
     """(T, len(template)) uint8: the template with each frame's stamp and float64 values."""
     rows = np.tile(np.frombuffer(template, dtype=np.uint8), (T, 1))
     sec, nsec = cdr.split_ns(t_ns)

@@ -14,31 +14,68 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     d = ProcessingConfig()
     p = sub.add_parser("convert", help="convert a robot log (ROS 2 bag, CSV, NPZ) into validated clips")
     p.add_argument("log", metavar="LOG", help="bag folder, .mcap, .db3, .csv or .npz")
-    p.add_argument("-o", "--output", required=True, metavar="OUT",
-                   help="clip file (.mcap) for one clip, else OUT_01.mcap ...; a folder when OUT has no .mcap suffix")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="clip file (.mcap) for one clip, else OUT_01.mcap ...; a folder when OUT has no .mcap suffix",
+    )
     p.add_argument("--robot", default="solo8", help="robot name (default solo8)")
     p.add_argument("--mapping", metavar="TOML", help="joint mapping file: source names, sign, offset, deg/rad")
     p.add_argument("--format", help="input format, when the suffix does not tell (rosbag, csv, npz)")
     p.add_argument("--topic", help="sensor_msgs/JointState topic of a bag (needed when it has several)")
-    p.add_argument("--orientation", default="auto",
-                   help="base orientation: auto (the Imu topic, else /tf to base_link), none, or a topic")
+    p.add_argument(
+        "--orientation",
+        default="auto",
+        help="base orientation: auto (the Imu topic, else /tf to base_link), none, or a topic",
+    )
     p.add_argument("--fps", type=float, dest="fps_in", metavar="HZ", help="sample rate of a log without a time column")
     p.add_argument("--time-column", help="name of the CSV time column (default: time, t, timestamp, stamp, *_ns)")
     p.add_argument("--rate", type=float, default=d.fps, metavar="HZ", help=f"clip rate (default {d.fps:g} Hz)")
-    p.add_argument("--max-gap", type=float, default=d.max_gap_s, metavar="S",
-                   help=f"split the log at gaps longer than this (default {d.max_gap_s} s)")
-    p.add_argument("--stale", type=float, default=d.stale_s, metavar="S",
-                   help=f"report identical readings for this long as stale (default {d.stale_s} s)")
+    p.add_argument(
+        "--max-gap",
+        type=float,
+        default=d.max_gap_s,
+        metavar="S",
+        help=f"split the log at gaps longer than this (default {d.max_gap_s} s)",
+    )
+    p.add_argument(
+        "--stale",
+        type=float,
+        default=d.stale_s,
+        metavar="S",
+        help=f"report identical readings for this long as stale (default {d.stale_s} s)",
+    )
     p.add_argument("--no-unwrap", action="store_true", help="do not undo 2 pi wrap-around")
-    p.add_argument("--lowpass", type=float, metavar="HZ", help="zero-phase Butterworth low-pass cut-off (default: none)")
-    p.add_argument("--lowpass-order", type=int, default=d.lowpass_order, help=f"filter order (default {d.lowpass_order})")
+    p.add_argument(
+        "--lowpass", type=float, metavar="HZ", help="zero-phase Butterworth low-pass cut-off (default: none)"
+    )
+    p.add_argument(
+        "--lowpass-order", type=int, default=d.lowpass_order, help=f"filter order (default {d.lowpass_order})"
+    )
     p.add_argument("--no-trim", action="store_true", help="keep still stretches at the ends")
-    p.add_argument("--still-tol", type=float, default=d.still_tol_rad, metavar="RAD",
-                   help=f"still = every joint within this of the end frame (default {d.still_tol_rad} rad)")
-    p.add_argument("--min-clip", type=float, default=d.min_clip_s, metavar="S",
-                   help=f"drop pieces shorter than this (default {d.min_clip_s} s)")
-    p.add_argument("--segment", action="append", default=[], metavar="A:B=SKILL",
-                   help="cut a clip from A to B s (from the log's first sample), labelled SKILL; repeatable")
+    p.add_argument(
+        "--still-tol",
+        type=float,
+        default=d.still_tol_rad,
+        metavar="RAD",
+        help=f"still = every joint within this of the end frame (default {d.still_tol_rad} rad)",
+    )
+    p.add_argument(
+        "--min-clip",
+        type=float,
+        default=d.min_clip_s,
+        metavar="S",
+        help=f"drop pieces shorter than this (default {d.min_clip_s} s)",
+    )
+    p.add_argument(
+        "--segment",
+        action="append",
+        default=[],
+        metavar="A:B=SKILL",
+        help="cut a clip from A to B s (from the log's first sample), labelled SKILL; repeatable",
+    )
     p.add_argument("--skill", help="skill label of clips that no --segment labels")
     p.add_argument("--licence", help="licence of the data, stored in the clips")
     p.add_argument("--force", action="store_true", help="write clips even when validation finds errors")
@@ -53,14 +90,28 @@ def run(args: argparse.Namespace) -> int:
     if args.lowpass_order < 1:
         raise InputError("--lowpass-order must be at least 1")
     cfg = ProcessingConfig(
-        fps=args.rate, max_gap_s=args.max_gap, stale_s=args.stale, unwrap=not args.no_unwrap,
-        lowpass_hz=args.lowpass, lowpass_order=args.lowpass_order, trim_still=not args.no_trim,
-        still_tol_rad=args.still_tol, min_clip_s=args.min_clip,
+        fps=args.rate,
+        max_gap_s=args.max_gap,
+        stale_s=args.stale,
+        unwrap=not args.no_unwrap,
+        lowpass_hz=args.lowpass,
+        lowpass_order=args.lowpass_order,
+        trim_still=not args.no_trim,
+        still_tol_rad=args.still_tol,
+        min_clip_s=args.min_clip,
         segments=tuple(Segment.parse(s) for s in args.segment),
     )
     opts = ConvertOptions(
-        robot=args.robot, mapping=args.mapping, format=args.format, topic=args.topic, orientation=args.orientation,
-        fps_in=args.fps_in, time_column=args.time_column, processing=cfg, skill=args.skill, licence=args.licence,
+        robot=args.robot,
+        mapping=args.mapping,
+        format=args.format,
+        topic=args.topic,
+        orientation=args.orientation,
+        fps_in=args.fps_in,
+        time_column=args.time_column,
+        processing=cfg,
+        skill=args.skill,
+        licence=args.licence,
         force=args.force,
     )
     result = convert_log(args.log, args.output, opts)
@@ -69,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
     for path, report in zip(result.written, result.reports, strict=True):
         ne, nw = report.count(ERROR), report.count(WARNING)
         ids = ", ".join(sorted({f.id for f in report.findings}))
-        print(f"{path}: {report.frames} frames, {report.duration_s:.2f} s"
-              + (f"; {ne} errors, {nw} warnings ({ids})" if ne or nw else ""))
+        print(
+            f"{path}: {report.frames} frames, {report.duration_s:.2f} s"
+            + (f"; {ne} errors, {nw} warnings ({ids})" if ne or nw else "")
+        )
     return 0

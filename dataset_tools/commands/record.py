@@ -12,8 +12,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("record", help="capture live joint readings (UDP JSON lines) into a raw-log MCAP")
     p.add_argument("-o", "--output", required=True, metavar="RAW.mcap", help="the raw log to write (must not exist)")
-    p.add_argument("--source", default=f"udp://127.0.0.1:{DEFAULT_PORT}",
-                   help=f"udp://HOST:PORT to listen on (default udp://127.0.0.1:{DEFAULT_PORT}; no host: loopback)")
+    p.add_argument(
+        "--source",
+        default=f"udp://127.0.0.1:{DEFAULT_PORT}",
+        help=f"udp://HOST:PORT to listen on (default udp://127.0.0.1:{DEFAULT_PORT}; no host: loopback)",
+    )
     p.add_argument("--duration", type=float, metavar="S", help="stop after this many seconds (default: Ctrl-C/SIGTERM)")
     p.set_defaults(func=run)
 
@@ -48,13 +51,22 @@ def run(args: argparse.Namespace) -> int:
         print(f"record: listening on udp://{addr[0]}:{addr[1]}, writing {args.output}", file=sys.stderr, flush=True)
 
     try:
-        st = record(args.output, host, port, duration_s=args.duration, should_stop=lambda: stop["now"],
-                    status=status, on_ready=ready)
+        st = record(
+            args.output,
+            host,
+            port,
+            duration_s=args.duration,
+            should_stop=lambda: stop["now"],
+            status=status,
+            on_ready=ready,
+        )
     finally:
         for s, h in old.items():
             signal.signal(s, h)
     if tty:
         print(file=sys.stderr)
-    print(f"{args.output}: {st.frames} frames in {st.elapsed_s:.1f} s, {st.drops} dropped, {st.reordered} out of order, "
-          f"{st.bad} bad lines" + ("" if st.frames else " (no samples arrived)"))
+    print(
+        f"{args.output}: {st.frames} frames in {st.elapsed_s:.1f} s, {st.drops} dropped, {st.reordered} out of order, "
+        f"{st.bad} bad lines" + ("" if st.frames else " (no samples arrived)")
+    )
     return 0

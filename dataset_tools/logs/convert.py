@@ -61,12 +61,20 @@ def _source(path: Path, fmt: str, params: dict, time_range_s, details: dict) -> 
         src = source_provenance(path, fmt, params, time_range_s)
     else:  # a bag folder: one digest over its storage files (and metadata.yaml) in name order
         digest = hashlib.sha256()
-        files = sorted(p for p in path.iterdir() if p.is_file() and (p.suffix in (".mcap", ".db3") or p.name == "metadata.yaml"))
+        files = sorted(
+            p for p in path.iterdir() if p.is_file() and (p.suffix in (".mcap", ".db3") or p.name == "metadata.yaml")
+        )
         for p in files:
             digest.update(p.name.encode() + b"\0")
             digest.update(p.read_bytes())
-        src = {"format": fmt, "file": path.name, "sha256": digest.hexdigest(), "parameters": dict(params),
-               "time_range_s": list(time_range_s), "sha256_of": "file names and bytes of " + ", ".join(p.name for p in files)}
+        src = {
+            "format": fmt,
+            "file": path.name,
+            "sha256": digest.hexdigest(),
+            "parameters": dict(params),
+            "time_range_s": list(time_range_s),
+            "sha256_of": "file names and bytes of " + ", ".join(p.name for p in files),
+        }
     src["reader"] = details
     return src
 
@@ -79,8 +87,9 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
     opts = options or ConvertOptions()
     path, out = Path(path), Path(out)
     spec = robots.load(opts.robot)
-    log = read_log(path, opts.format, topic=opts.topic, orientation=opts.orientation, fps=opts.fps_in,
-                   time_column=opts.time_column)
+    log = read_log(
+        path, opts.format, topic=opts.topic, orientation=opts.orientation, fps=opts.fps_in, time_column=opts.time_column
+    )
     if opts.mapping is not None:
         mapping = load_mapping(opts.mapping, spec.joint_names)
         if mapping.robot and mapping.robot != spec.name:
@@ -92,10 +101,19 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
     notes = list(log.notes) + notes
     cfg = opts.processing
     params = {
-        "robot": spec.name, "topic": opts.topic, "orientation": opts.orientation, "fps_in": opts.fps_in,
-        "fps": cfg.fps, "max_gap_s": cfg.max_gap_s, "stale_s": cfg.stale_s, "unwrap": cfg.unwrap,
-        "lowpass_hz": cfg.lowpass_hz, "lowpass_order": cfg.lowpass_order, "trim_still": cfg.trim_still,
-        "still_tol_rad": cfg.still_tol_rad, "min_clip_s": cfg.min_clip_s,
+        "robot": spec.name,
+        "topic": opts.topic,
+        "orientation": opts.orientation,
+        "fps_in": opts.fps_in,
+        "fps": cfg.fps,
+        "max_gap_s": cfg.max_gap_s,
+        "stale_s": cfg.stale_s,
+        "unwrap": cfg.unwrap,
+        "lowpass_hz": cfg.lowpass_hz,
+        "lowpass_order": cfg.lowpass_order,
+        "trim_still": cfg.trim_still,
+        "still_tol_rad": cfg.still_tol_rad,
+        "min_clip_s": cfg.min_clip_s,
         "segments": [[s.start_s, s.end_s, s.skill] for s in cfg.segments],
         "mapping": mapping.describe() if opts.mapping is not None else f"identity ({mapping.joints[0].units})",
     }
@@ -107,7 +125,8 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
             meta = {
                 "converter": CONVERTER,
                 "converter_version": _version(),
-                "source": _source(path, log.format, params, piece.time_range_s, mapped.details) | {"processing": piece.steps},
+                "source": _source(path, log.format, params, piece.time_range_s, mapped.details)
+                | {"processing": piece.steps},
                 "quality": {
                     "source_samples": log.num_samples,
                     "frames": int(piece.t_ns.size),
@@ -116,8 +135,16 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
             }
             if opts.licence:
                 meta["licence"] = opts.licence
-            clip = Clip(spec.name, spec.joint_names, cfg.fps, piece.t_ns, piece.q, piece.base_quat_xyzw,
-                        skill=piece.skill or opts.skill, meta=meta)
+            clip = Clip(
+                spec.name,
+                spec.joint_names,
+                cfg.fps,
+                piece.t_ns,
+                piece.q,
+                piece.base_quat_xyzw,
+                skill=piece.skill or opts.skill,
+                meta=meta,
+            )
             target.parent.mkdir(parents=True, exist_ok=True)
             tmp = target.with_name(f".{target.name}.{os.getpid()}.convert.mcap")
             temps.append(tmp)

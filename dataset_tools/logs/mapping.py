@@ -52,8 +52,10 @@ class JointMapping:
         return {
             "file": self.file,
             "sha256": self.sha256,
-            "joints": {j.robot_joint: {"source": j.source, "sign": j.sign, "offset": j.offset, "units": j.units}
-                       for j in self.joints},
+            "joints": {
+                j.robot_joint: {"source": j.source, "sign": j.sign, "offset": j.offset, "units": j.units}
+                for j in self.joints
+            },
         }
 
 
@@ -95,7 +97,9 @@ def load_mapping(path: str | Path, robot_names) -> JointMapping:
             raise InputError(f"joints.{name}: needs a source name (a string, or a table with source = ...)", path)
         extra = set(entry) - {"source", "sign", "offset", "units"}
         if extra:
-            raise InputError(f"joints.{name}: unknown keys {', '.join(sorted(extra))} (source, sign, offset, units)", path)
+            raise InputError(
+                f"joints.{name}: unknown keys {', '.join(sorted(extra))} (source, sign, offset, units)", path
+            )
         sign = entry.get("sign", 1)
         if sign not in (1, -1):
             raise InputError(f"joints.{name}: sign must be 1 or -1, got {sign!r}", path)
@@ -106,7 +110,9 @@ def load_mapping(path: str | Path, robot_names) -> JointMapping:
         if units not in UNIT_SCALE:
             raise InputError(f"joints.{name}: units = {units!r}: expected 'rad' or 'deg'", path)
         if entry["source"] in sources:
-            raise InputError(f"source joint '{entry['source']}' is mapped twice ({sources[entry['source']]}, {name})", path)
+            raise InputError(
+                f"source joint '{entry['source']}' is mapped twice ({sources[entry['source']]}, {name})", path
+            )
         sources[entry["source"]] = name
         out.append(JointMap(name, entry["source"], float(sign), float(offset), units))
     robot = doc.get("robot")
@@ -117,8 +123,11 @@ def apply_mapping(log: JointLog, mapping: JointMapping) -> JointLog:
     """The log in robot joints (mapping order) and rad. Refuses a log that does not carry every
     mapped source joint, naming the missing and the unknown (unmapped) source names."""
     pos = {n: i for i, n in enumerate(log.names)}
-    missing = [f"{j.source} (-> {j.robot_joint})" if j.source != j.robot_joint else j.source
-               for j in mapping.joints if j.source not in pos]
+    missing = [
+        f"{j.source} (-> {j.robot_joint})" if j.source != j.robot_joint else j.source
+        for j in mapping.joints
+        if j.source not in pos
+    ]
     if missing:
         wanted = {j.source for j in mapping.joints}
         unknown = [n for n in log.names if n not in wanted]
@@ -138,7 +147,15 @@ def apply_mapping(log: JointLog, mapping: JointMapping) -> JointLog:
     if ignored:
         details["ignored_log_joints"] = ignored
     return JointLog(
-        log.path, log.format, log.t_ns, [j.robot_joint for j in mapping.joints], q, units="rad",
-        base_t_ns=log.base_t_ns, base_quat_xyzw=log.base_quat_xyzw, base_source=log.base_source,
-        details=details, notes=list(log.notes),
+        log.path,
+        log.format,
+        log.t_ns,
+        [j.robot_joint for j in mapping.joints],
+        q,
+        units="rad",
+        base_t_ns=log.base_t_ns,
+        base_quat_xyzw=log.base_quat_xyzw,
+        base_source=log.base_source,
+        details=details,
+        notes=list(log.notes),
     )

@@ -195,15 +195,20 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
     t, (q,), back, dup, conflicting = sort_dedupe(log.t_ns, log.position)
     t0 = int(t[0])
     steps.append({"step": "sort", "by": "header stamp", "samples_out_of_order": back})
-    steps.append({"step": "dedupe", "rule": "same stamp: keep the first", "dropped": dup, "with_other_values": conflicting})
+    steps.append(
+        {"step": "dedupe", "rule": "same stamp: keep the first", "dropped": dup, "with_other_values": conflicting}
+    )
     if conflicting:
         notes.append(f"{conflicting} duplicate stamps carried other values than the kept sample")
 
     runs = stale_runs(t, q, cfg.stale_s)
-    steps.append({
-        "step": "stale", "rule": f"bit-identical readings for >= {cfg.stale_s} s",
-        "runs_s": [[_s(t[a], t0), _s(t[b], t0)] for a, b in runs],
-    })
+    steps.append(
+        {
+            "step": "stale",
+            "rule": f"bit-identical readings for >= {cfg.stale_s} s",
+            "runs_s": [[_s(t[a], t0), _s(t[b], t0)] for a, b in runs],
+        }
+    )
     for a, b in runs:
         notes.append(f"stale readings (identical values) from {_s(t[a], t0):.3f} s to {_s(t[b], t0):.3f} s")
 
@@ -211,11 +216,15 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
     median_dt = float(np.median(dt)) if dt.size else 0.0
     split = np.flatnonzero(dt > cfg.max_gap_s * 1e9)
     bridged = int(np.count_nonzero((dt > 1.5 * median_dt) & (dt <= cfg.max_gap_s * 1e9))) if dt.size else 0
-    steps.append({
-        "step": "gaps", "max_gap_s": cfg.max_gap_s, "source_rate_hz": round(1e9 / median_dt, 3) if median_dt else None,
-        "bridged_by_interpolation": bridged,
-        "split_at_s": [[_s(t[i], t0), _s(t[i + 1], t0)] for i in split.tolist()],
-    })
+    steps.append(
+        {
+            "step": "gaps",
+            "max_gap_s": cfg.max_gap_s,
+            "source_rate_hz": round(1e9 / median_dt, 3) if median_dt else None,
+            "bridged_by_interpolation": bridged,
+            "split_at_s": [[_s(t[i], t0), _s(t[i + 1], t0)] for i in split.tolist()],
+        }
+    )
     bounds = np.r_[0, split + 1, t.size]
 
     base = None
@@ -225,15 +234,28 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
         if bad.any():
             raise InputError(
                 f"base orientation ({log.base_source}) is not a unit quaternion at {int(bad.sum())} samples "
-                f"(first: sample {int(np.flatnonzero(bad)[0])})", log.path,
+                f"(first: sample {int(np.flatnonzero(bad)[0])})",
+                log.path,
             )
         bt, (bq,), _, bdup, _ = sort_dedupe(log.base_t_ns, bq)
         base = (bt, continuous_quats(bq))
-        steps.append({"step": "base_orientation", "source": log.base_source, "samples": int(bt.size),
-                      "duplicates_dropped": bdup, "resample": "slerp, end values held outside its time range"})
+        steps.append(
+            {
+                "step": "base_orientation",
+                "source": log.base_source,
+                "samples": int(bt.size),
+                "duplicates_dropped": bdup,
+                "resample": "slerp, end values held outside its time range",
+            }
+        )
     else:
-        steps.append({"step": "base_orientation", "source": None,
-                      "assumption": "the log has no orientation source: base held level, identity quaternion"})
+        steps.append(
+            {
+                "step": "base_orientation",
+                "source": None,
+                "assumption": "the log has no orientation source: base held level, identity quaternion",
+            }
+        )
 
     pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]] = []
     step_ns = 1e9 / cfg.fps
@@ -242,7 +264,9 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
         pt, pq = t[a:b], q[a:b]
         psteps: list[dict] = [{"step": "piece", "index": k, "range_s": [_s(pt[0], t0), _s(pt[-1], t0)]}]
         if (pt[-1] - pt[0]) < cfg.min_clip_s * 1e9:
-            notes.append(f"piece {k} ({_s(pt[0], t0):.3f}-{_s(pt[-1], t0):.3f} s) is shorter than {cfg.min_clip_s} s: dropped")
+            notes.append(
+                f"piece {k} ({_s(pt[0], t0):.3f}-{_s(pt[-1], t0):.3f} s) is shorter than {cfg.min_clip_s} s: dropped"
+            )
             continue
         if cfg.unwrap:
             wraps = np.any(np.abs(np.diff(pq, axis=0)) > np.pi, axis=0)  # np.unwrap changes only these
@@ -259,19 +283,41 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
         if base is not None:
             gquat, held = slerp((base[0] - t0).astype(np.float64), base[1], grid_abs)
             if held:
-                notes.append(f"piece {k}: base orientation held at its end values for {held} frames outside its time range")
+                notes.append(
+                    f"piece {k}: base orientation held at its end values for {held} frames outside its time range"
+                )
         else:
             gquat, held = np.tile([0.0, 0.0, 0.0, 1.0], (G, 1)), 0
-        psteps.append({"step": "resample", "fps": cfg.fps, "joints": "linear", "base": "slerp",
-                       "frames": G, "base_frames_held": held})
+        psteps.append(
+            {
+                "step": "resample",
+                "fps": cfg.fps,
+                "joints": "linear",
+                "base": "slerp",
+                "frames": G,
+                "base_frames_held": held,
+            }
+        )
         if cfg.lowpass_hz is not None:
             gq = lowpass(gq, cfg.fps, cfg.lowpass_hz, cfg.lowpass_order)
-            psteps.append({"step": "lowpass", "filter": "butterworth, zero-phase (scipy.signal.sosfiltfilt)",
-                           "cutoff_hz": cfg.lowpass_hz, "order": cfg.lowpass_order})
+            psteps.append(
+                {
+                    "step": "lowpass",
+                    "filter": "butterworth, zero-phase (scipy.signal.sosfiltfilt)",
+                    "cutoff_hz": cfg.lowpass_hz,
+                    "order": cfg.lowpass_order,
+                }
+            )
         if cfg.trim_still and not cfg.segments:
             ka, kb = still_ends(gq, cfg.still_tol_rad)
-            psteps.append({"step": "trim_still", "tol_rad": cfg.still_tol_rad,
-                           "trimmed_start_s": round(ka / cfg.fps, 6), "trimmed_end_s": round((G - kb) / cfg.fps, 6)})
+            psteps.append(
+                {
+                    "step": "trim_still",
+                    "tol_rad": cfg.still_tol_rad,
+                    "trimmed_start_s": round(ka / cfg.fps, 6),
+                    "trimmed_end_s": round((G - kb) / cfg.fps, 6),
+                }
+            )
             if kb - ka < 2:
                 notes.append(f"piece {k} does not move (all joints within {cfg.still_tol_rad} rad): dropped")
                 continue
@@ -290,13 +336,22 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
                     continue
                 found += 1
                 sl = np.flatnonzero(sel)
-                out.append(_piece(grid_abs[sl], gq[sl], gquat[sl], seg.skill,
-                                  common + psteps + [{"step": "segment", "range_s": [seg.start_s, seg.end_s],
-                                                      "skill": seg.skill}]))
+                out.append(
+                    _piece(
+                        grid_abs[sl],
+                        gq[sl],
+                        gquat[sl],
+                        seg.skill,
+                        common
+                        + psteps
+                        + [{"step": "segment", "range_s": [seg.start_s, seg.end_s], "skill": seg.skill}],
+                    )
+                )
             if not found:
                 raise InputError(
                     f"segment {seg.start_s}:{seg.end_s} holds no data (the log spans 0-{end_s:.3f} s"
-                    f"{', with gaps' if split.size else ''})", log.path,
+                    f"{', with gaps' if split.size else ''})",
+                    log.path,
                 )
             if found > 1:
                 notes.append(f"segment {seg.start_s}:{seg.end_s} spans a gap: {found} clips")

@@ -80,8 +80,11 @@ class RawLogWriter:
                     TOPIC_IMU, "cdr", sid, {"offered_qos_profiles": offered_qos_profiles(10, False)}
                 )
             self._w.add_message(
-                self._imu, log_time=log_time, data=_imu_bytes(self._imu_layout, t_ns, quat_xyzw),
-                publish_time=log_time, sequence=self.count,
+                self._imu,
+                log_time=log_time,
+                data=_imu_bytes(self._imu_layout, t_ns, quat_xyzw),
+                publish_time=log_time,
+                sequence=self.count,
             )
         self.count += 1
         self._pending = True
@@ -117,7 +120,9 @@ class RawLogWriter:
 def _imu_bytes(layout: cdr.ImuLayout, t_ns: int, quat_xyzw) -> bytes:
     buf = bytearray(layout.template)
     sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    buf[layout.stamp_offset : layout.stamp_offset + 8] = np.array([sec], "<i4").tobytes() + np.array([nsec], "<u4").tobytes()
+    buf[layout.stamp_offset : layout.stamp_offset + 8] = (
+        np.array([sec], "<i4").tobytes() + np.array([nsec], "<u4").tobytes()
+    )
     o = layout.orientation_offset
     buf[o : o + 32] = np.asarray(quat_xyzw, dtype="<f8").tobytes()
     return bytes(buf)
@@ -155,12 +160,18 @@ def write_raw_log(
         with open(tmp, "wb") as fh:
             w = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
             w.start(profile="ros2", library=f"smsl-dataset {_version()}")
-            sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", SCHEMAS["sensor_msgs/msg/JointState"].encode())
-            ch = w.register_channel(TOPIC_JOINT_STATES, "cdr", sid, {"offered_qos_profiles": offered_qos_profiles(10, False)})
+            sid = w.register_schema(
+                "sensor_msgs/msg/JointState", "ros2msg", SCHEMAS["sensor_msgs/msg/JointState"].encode()
+            )
+            ch = w.register_channel(
+                TOPIC_JOINT_STATES, "cdr", sid, {"offered_qos_profiles": offered_qos_profiles(10, False)}
+            )
             ch_imu = None
             if imu_rows is not None:
                 sid = w.register_schema(IMU_TYPE, "ros2msg", IMU_SCHEMA.encode())
-                ch_imu = w.register_channel(TOPIC_IMU, "cdr", sid, {"offered_qos_profiles": offered_qos_profiles(10, False)})
+                ch_imu = w.register_channel(
+                    TOPIC_IMU, "cdr", sid, {"offered_qos_profiles": offered_qos_profiles(10, False)}
+                )
             w.add_metadata(RAW_METADATA_NAME, {"source": "write_raw_log", "writer": f"smsl-dataset {_version()}"})
             add = w.add_message
             for i, t in enumerate(t_ns.tolist()):

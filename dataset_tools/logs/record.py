@@ -23,8 +23,10 @@ class RecordStats:
     rate_hz: float = 0.0  # over the last status interval
 
     def line(self) -> str:
-        return (f"record: {self.rate_hz:7.1f} Hz  {self.frames} frames  {self.drops} drops  "
-                f"{self.bad} bad  {self.elapsed_s:6.1f} s")
+        return (
+            f"record: {self.rate_hz:7.1f} Hz  {self.frames} frames  {self.drops} drops  "
+            f"{self.bad} bad  {self.elapsed_s:6.1f} s"
+        )
 
 
 def record(
@@ -81,8 +83,14 @@ def record(
                         elif s.seq <= last_seq:
                             stats.reordered += 1
                     last_seq = s.seq if last_seq is None else max(last_seq, s.seq)
-                    writer.add(s.t_ns, s.name, s.position, quat_xyzw=s.quat_xyzw, velocity=s.velocity or (),
-                               log_time_ns=recv_ns)
+                    writer.add(
+                        s.t_ns,
+                        s.name,
+                        s.position,
+                        quat_xyzw=s.quat_xyzw,
+                        velocity=s.velocity or (),
+                        log_time_ns=recv_ns,
+                    )
                     stats.frames += 1
             now = time.monotonic()
             writer.flush_if_due(now)

@@ -30,7 +30,9 @@ def replay_samples(log: JointLog) -> list[Sample]:
             quat = log.base_quat_xyzw[bo]
         else:
             bt = log.base_t_ns[bo]
-            quat, _ = slerp((bt - bt[0]).astype(float), continuous_quats(log.base_quat_xyzw[bo]), (t - bt[0]).astype(float))
+            quat, _ = slerp(
+                (bt - bt[0]).astype(float), continuous_quats(log.base_quat_xyzw[bo]), (t - bt[0]).astype(float)
+            )
     names = list(log.names)
     finite = np.isfinite(pos)
     out = []

@@ -188,7 +188,9 @@ def _merge(logs: list[JointStateLog]) -> tuple[np.ndarray, tuple[str, ...], np.n
 def _choose(candidates: list[str], wanted: str | None, what: str, path: Path, listing: str) -> str:
     if wanted is not None:
         if wanted not in candidates:
-            raise InputError(f"no {what} topic '{wanted}'; {what} topics: {', '.join(candidates) or 'none'}; {listing}", path)
+            raise InputError(
+                f"no {what} topic '{wanted}'; {what} topics: {', '.join(candidates) or 'none'}; {listing}", path
+            )
         return wanted
     if not candidates:
         raise InputError(f"no {what} topic; topics: {listing}", path)
@@ -264,7 +266,9 @@ def _add_orientation(log, opened, topics, orientation, base_frame, path) -> None
         chosen = orientation
         if chosen not in imu and chosen not in tf:
             cands = ", ".join(imu + tf) or "none"
-            raise InputError(f"orientation topic '{chosen}' is not an Imu or TFMessage topic here (candidates: {cands})", path)
+            raise InputError(
+                f"orientation topic '{chosen}' is not an Imu or TFMessage topic here (candidates: {cands})", path
+            )
     stamps, quats = [], []
     is_imu = chosen in imu
     for f in opened:

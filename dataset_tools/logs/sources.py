@@ -60,10 +60,18 @@ def _read_npz(path, *, fps=None, **_):
 
 SOURCE_READERS: list[SourceReader] = [
     SourceReader("rosbag", "ROS 2 bag: folder (with or without metadata.yaml), .mcap or .db3", _is_bag, _read_bag),
-    SourceReader("csv", "CSV log with a header of joint names (and a time column or --fps)",
-                 lambda p: p.suffix.lower() in (".csv", ".tsv", ".txt"), _read_csv),
-    SourceReader("npz", "NumPy .npz log (names, position, t/t_ns or fps)",
-                 lambda p: p.suffix.lower() == ".npz" or _head(p, 4) == b"PK\x03\x04", _read_npz),
+    SourceReader(
+        "csv",
+        "CSV log with a header of joint names (and a time column or --fps)",
+        lambda p: p.suffix.lower() in (".csv", ".tsv", ".txt"),
+        _read_csv,
+    ),
+    SourceReader(
+        "npz",
+        "NumPy .npz log (names, position, t/t_ns or fps)",
+        lambda p: p.suffix.lower() == ".npz" or _head(p, 4) == b"PK\x03\x04",
+        _read_npz,
+    ),
 ]
 
 

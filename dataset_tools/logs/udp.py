@@ -42,8 +42,13 @@ class Sample:
 
 
 def encode_sample(s: Sample) -> bytes:
-    obj = {"v": PROTOCOL_VERSION, "seq": int(s.seq), "t_ns": int(s.t_ns), "name": list(s.name),
-           "position": [float(x) for x in s.position]}
+    obj = {
+        "v": PROTOCOL_VERSION,
+        "seq": int(s.seq),
+        "t_ns": int(s.t_ns),
+        "name": list(s.name),
+        "position": [float(x) for x in s.position],
+    }
     if s.quat_xyzw is not None:
         obj["quat_xyzw"] = [float(x) for x in s.quat_xyzw]
     if s.velocity is not None:

@@ -72,7 +72,9 @@ def write_bag(
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=9, storage_plugin=plugin) as w:
         conn = w.add_connection(joint_topic, "sensor_msgs/msg/JointState", typestore=ts)
-        conn2 = w.add_connection("/other_joints", "sensor_msgs/msg/JointState", typestore=ts) if extra_joint_topic else None
+        conn2 = (
+            w.add_connection("/other_joints", "sensor_msgs/msg/JointState", typestore=ts) if extra_joint_topic else None
+        )
         imu = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts) if imu_hz else None
         w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
         for n, i in enumerate(order + dups):
@@ -98,10 +100,15 @@ def write_bag(
             for j in range(ti.size):
                 ns = T0_NS + int(ti[j])
                 x, y, z, wq = qi[j]
-                m = Imu(header=Header(stamp=_stamp(ts, ns), frame_id="imu"),
-                        orientation=Quaternion(x=x, y=y, z=z, w=wq), orientation_covariance=np.zeros(9),
-                        angular_velocity=zero, angular_velocity_covariance=np.zeros(9),
-                        linear_acceleration=zero, linear_acceleration_covariance=np.zeros(9))
+                m = Imu(
+                    header=Header(stamp=_stamp(ts, ns), frame_id="imu"),
+                    orientation=Quaternion(x=x, y=y, z=z, w=wq),
+                    orientation_covariance=np.zeros(9),
+                    angular_velocity=zero,
+                    angular_velocity_covariance=np.zeros(9),
+                    linear_acceleration=zero,
+                    linear_acceleration_covariance=np.zeros(9),
+                )
                 w.write(imu, ns, ts.serialize_cdr(m, "sensor_msgs/msg/Imu"))
     return {"t_rel_ns": t_rel_ns, "q": q, "duplicates": duplicates, "swaps": swaps}
 

@@ -61,12 +61,17 @@ def test_bag_with_shuffled_names_imu_gap_and_duplicates_matches_truth(bags, tmp_
 
 def test_bag_without_metadata_single_files_and_split_files_give_the_same_clips(bags, tmp_path):
     root, _ = bags
-    ref = [load_clip(p) for p in convert_log(root / "mcap", tmp_path / "ref", ConvertOptions(processing=NO_TRIM)).written]
+    ref = [
+        load_clip(p) for p in convert_log(root / "mcap", tmp_path / "ref", ConvertOptions(processing=NO_TRIM)).written
+    ]
     # one storage file on its own (no metadata.yaml next to it), both storages
     for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
         single = tmp_path / f"single{suffix}"
         shutil.copy(root / storage / f"{storage}{suffix}", single)
-        got = [load_clip(p) for p in convert_log(single, tmp_path / f"s_{storage}", ConvertOptions(processing=NO_TRIM)).written]
+        got = [
+            load_clip(p)
+            for p in convert_log(single, tmp_path / f"s_{storage}", ConvertOptions(processing=NO_TRIM)).written
+        ]
         assert len(got) == 2 and all(np.array_equal(a.q, b.q) for a, b in zip(got, ref, strict=True))
     # a bag split over two files: with its metadata.yaml, and as a bare folder
     split = tmp_path / "split"
@@ -94,7 +99,9 @@ def test_several_joint_state_topics_are_listed_and_topic_chooses(tmp_path):
     write_bag(tmp_path / "two", "mcap", duration_s=2.0, gap_s=None, extra_joint_topic=True, imu_hz=None)
     with pytest.raises(InputError, match=r"several .*JointState topics \(/joint_states, /other_joints\)"):
         convert_log(tmp_path / "two", tmp_path / "o.mcap")
-    result = convert_log(tmp_path / "two", tmp_path / "o.mcap", ConvertOptions(topic="/other_joints", processing=NO_TRIM))
+    result = convert_log(
+        tmp_path / "two", tmp_path / "o.mcap", ConvertOptions(topic="/other_joints", processing=NO_TRIM)
+    )
     clip = load_clip(result.written[0])
     assert _truth_error(clip)[0] < 1e-6
     # no orientation source: identity, and the assumption is written down
@@ -117,15 +124,23 @@ def test_csv_with_time_and_a_degree_mapping_with_signs_and_offsets(tmp_path):
     t = np.arange(0, 4.0 + 1e-9, 0.004)  # 250 Hz
     mapping, sign, offset = _mapping_file(tmp_path / "map.toml")
     raw_deg = (q_true(t) / (np.pi / 180) - offset) * sign  # so that q = sign * raw * k + offset * k
-    csv = write_csv(tmp_path / "log.csv", t, [f"enc{i}" for i in range(8)] + ["temperature"],
-                    np.hstack([raw_deg, np.full((t.size, 1), 31.5)]))
+    csv = write_csv(
+        tmp_path / "log.csv",
+        t,
+        [f"enc{i}" for i in range(8)] + ["temperature"],
+        np.hstack([raw_deg, np.full((t.size, 1), 31.5)]),
+    )
     result = convert_log(csv, tmp_path / "clip.mcap", ConvertOptions(mapping=mapping, processing=NO_TRIM))
     assert result.written == [tmp_path / "clip.mcap"]
     clip = load_clip(result.written[0])
     assert np.sqrt(np.mean((clip.q - q_true(clip.t_s)) ** 2)) < 1e-6
     assert clip.meta["source"]["reader"]["ignored_log_joints"] == ["temperature"]
     assert clip.meta["source"]["parameters"]["mapping"]["joints"]["FL_KFE"] == {
-        "source": "enc1", "sign": -1.0, "offset": -5.0, "units": "deg"}
+        "source": "enc1",
+        "sign": -1.0,
+        "offset": -5.0,
+        "units": "deg",
+    }
 
 
 def test_csv_without_time_needs_fps(tmp_path):
@@ -139,9 +154,16 @@ def test_csv_without_time_needs_fps(tmp_path):
 
 def test_npz_log_with_base_orientation(tmp_path):
     t = np.arange(0, 2.5 + 1e-9, 0.002)
-    np.savez(tmp_path / "log.npz", names=np.array(SOLO8), position=q_true(t), t_ns=np.round(t * 1e9).astype(np.int64),
-             base_quat_xyzw=quat_true(t))
-    clip = load_clip(convert_log(tmp_path / "log.npz", tmp_path / "c.mcap", ConvertOptions(processing=NO_TRIM)).written[0])
+    np.savez(
+        tmp_path / "log.npz",
+        names=np.array(SOLO8),
+        position=q_true(t),
+        t_ns=np.round(t * 1e9).astype(np.int64),
+        base_quat_xyzw=quat_true(t),
+    )
+    clip = load_clip(
+        convert_log(tmp_path / "log.npz", tmp_path / "c.mcap", ConvertOptions(processing=NO_TRIM)).written[0]
+    )
     rmse, qerr = _truth_error(clip)
     assert rmse < 1e-6 and qerr < 1e-9
 
@@ -159,7 +181,9 @@ def test_segments_skills_trim_and_lowpass(tmp_path):
     assert _steps(trimmed)["trim_still"]["trimmed_start_s"] == pytest.approx(start, abs=1e-6)
 
     segs = (Segment.parse("1.5:3.5=trot"), Segment.parse("4.0:6.02=walk"))
-    result = convert_log(tmp_path / "log.npz", tmp_path / "segs", ConvertOptions(processing=ProcessingConfig(segments=segs)))
+    result = convert_log(
+        tmp_path / "log.npz", tmp_path / "segs", ConvertOptions(processing=ProcessingConfig(segments=segs))
+    )
     assert [p.name for p in result.written] == ["log_01_trot.mcap", "log_02_walk.mcap"]
     trot, walk = (load_clip(p) for p in result.written)
     assert (trot.skill, walk.skill) == ("trot", "walk")
@@ -225,7 +249,10 @@ def _bad_inputs(tmp_path):
     q = q_true(t)
     q[50, 3] = np.nan
     q[51, :] = np.nan
-    cases["nan rows"] = (write_csv(tmp_path / "nan.csv", t, SOLO8, q), "not numbers (NaN/inf) in 2 samples, the first at sample 50")
+    cases["nan rows"] = (
+        write_csv(tmp_path / "nan.csv", t, SOLO8, q),
+        "not numbers (NaN/inf) in 2 samples, the first at sample 50",
+    )
     return cases
 
 

@@ -45,7 +45,11 @@ def _start_recorder(out, port):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     proc = subprocess.Popen(
         [sys.executable, "-m", "dataset_tools.cli", "record", "-o", str(out), "--source", f"udp://127.0.0.1:{port}"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=REPO,
     )
     deadline = time.monotonic() + 20
     line = proc.stderr.readline()  # "record: listening on ..." once the socket is bound
@@ -133,7 +137,8 @@ def test_record_counts_drops_and_bad_lines_and_stops_after_its_duration(tmp_path
             s.sendto(encode_sample(Sample(seq, T0 + seq * 10**7, names, [0.1 * seq] * 8)), ("127.0.0.1", port))
         s.sendto(b'{"v": 1, "seq": 6}\nnot json\n', ("127.0.0.1", port))  # two bad lines
         two = encode_sample(Sample(6, T0 + 6 * 10**7, names, [0.6] * 8)) + encode_sample(
-            Sample(7, T0 + 7 * 10**7, names, [0.7] * 8))
+            Sample(7, T0 + 7 * 10**7, names, [0.7] * 8)
+        )
         s.sendto(two, ("127.0.0.1", port))  # one datagram, two samples
     th.join(timeout=10)
     st = result["stats"]
@@ -171,4 +176,7 @@ def test_replay_sends_the_joints_each_sample_carries():
     pos = np.array([[3.0, 3.5], [1.0, np.nan], [2.0, 2.5]])
     samples = replay_samples(JointLog("mem", "t", t_ns, ["a", "b"], pos))
     assert [(s.seq, s.t_ns, s.name, s.position) for s in samples] == [
-        (0, 10, ["a"], [1.0]), (1, 20, ["a", "b"], [2.0, 2.5]), (2, 30, ["a", "b"], [3.0, 3.5])]
+        (0, 10, ["a"], [1.0]),
+        (1, 20, ["a", "b"], [2.0, 2.5]),
+        (2, 30, ["a", "b"], [3.0, 3.5]),
+    ]
