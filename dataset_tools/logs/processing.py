@@ -78,8 +78,10 @@ def _refuse_nonfinite(log: JointLog) -> None:
 
 
 def sort_dedupe(t_ns: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], int, int, int]:
-    """Sort by stamp (stable) and keep the first sample of each stamp.
-    Returns t, values, out-of-order count, duplicates dropped, duplicates whose values differed."""
+    """Sort by stamp (stable) and merge samples with the same stamp: each value is the first
+    finite one among them (the first sample wins; messages that carry different joints at one
+    stamp combine). Returns t, values, out-of-order count, duplicates merged, duplicates whose
+    finite values differed from the kept ones."""
     back = int(np.count_nonzero(np.diff(t_ns) < 0))
     if back:
         order = np.argsort(t_ns, kind="stable")
@@ -89,12 +91,50 @@ def sort_dedupe(t_ns: np.ndarray, *values: np.ndarray) -> tuple[np.ndarray, list
     dup = int(np.count_nonzero(same))
     conflicting = 0
     if dup:
-        keep = np.r_[True, ~same]
-        idx = np.flatnonzero(same)
-        conflicting = int(sum(np.count_nonzero(np.any(v[idx + 1] != v[idx], axis=1)) for v in values))
-        t_ns = t_ns[keep]
-        values = tuple(v[keep] for v in values)
+        starts = np.flatnonzero(np.r_[True, ~same])
+        group = np.cumsum(np.r_[True, ~same]) - 1  # group index of every sample
+        merged = []
+        for v in values:
+            if np.isfinite(v).all():
+                kept = v[starts]
+            else:
+                n = v.shape[0]
+                first = np.minimum.reduceat(np.where(np.isfinite(v), np.arange(n)[:, None], n), starts, axis=0)
+                has = first < n
+                kept = np.full((starts.size, v.shape[1]), np.nan)
+                rows, cols = np.nonzero(has)
+                kept[rows, cols] = v[first[rows, cols], cols]
+            later = np.flatnonzero(np.r_[False, same])  # samples merged into an earlier one
+            a, b = kept[group[later]], v[later]
+            conflicting += int(np.count_nonzero(np.any(np.isfinite(a) & np.isfinite(b) & (a != b), axis=1)))
+            merged.append(kept)
+        t_ns = t_ns[starts]
+        values = tuple(merged)
     return t_ns, list(values), back, dup, conflicting
+
+
+def fill_partial(t_ns: np.ndarray, q: np.ndarray, names) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """Joints missing from some samples (messages that carry a subset of the joints): samples
+    before every joint has been seen and after one has been seen last are dropped (no
+    extrapolation), the rest filled by linear interpolation over that joint's own samples.
+    Returns t, q and the filled count per joint."""
+    filled = {}
+    bad = ~np.isfinite(q)
+    if not bad.any():
+        return t_ns, q, filled
+    seen = ~bad
+    if not seen.any(axis=0).all():
+        missing = [names[j] for j in np.flatnonzero(~seen.any(axis=0))]
+        raise InputError(f"joints {', '.join(missing)} have no value in any sample")
+    a = int(np.max(np.argmax(seen, axis=0)))
+    b = q.shape[0] - int(np.max(np.argmax(seen[::-1], axis=0)))
+    q = q.copy()
+    t = (t_ns - t_ns[0]).astype(np.float64)
+    for j in np.flatnonzero(bad.any(axis=0)):
+        ok = ~bad[:, j]
+        q[bad[:, j], j] = np.interp(t[bad[:, j]], t[ok], q[ok, j])
+        filled[names[j]] = int(bad[a:b, j].sum())
+    return t_ns[a:b], q[a:b], filled
 
 
 def stale_runs(t_ns: np.ndarray, q: np.ndarray, min_s: float) -> list[tuple[int, int]]:
@@ -188,7 +228,9 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
     names = log.names
     if log.num_samples == 0:
         raise InputError("log has no samples", log.path)
-    _refuse_nonfinite(log)
+    partial = bool(log.details.get("names_vary"))  # messages carry different joint sets: NaN = not carried
+    if not partial:
+        _refuse_nonfinite(log)
     notes: list[str] = []
     steps: list[dict] = []
 
@@ -196,10 +238,23 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
     t0 = int(t[0])
     steps.append({"step": "sort", "by": "header stamp", "samples_out_of_order": back})
     steps.append(
-        {"step": "dedupe", "rule": "same stamp: keep the first", "dropped": dup, "with_other_values": conflicting}
+        {
+            "step": "dedupe",
+            "rule": "same stamp: merged, the first finite value of each joint kept",
+            "dropped": dup,
+            "with_other_values": conflicting,
+        }
     )
     if conflicting:
         notes.append(f"{conflicting} duplicate stamps carried other values than the kept sample")
+    if partial:
+        try:
+            t, q, filled = fill_partial(t, q, names)
+        except InputError as exc:
+            raise InputError(exc.problem, log.path) from None
+        steps.append(
+            {"step": "partial_messages", "rule": "joints a message does not carry: linear in time", "filled": filled}
+        )
 
     runs = stale_runs(t, q, cfg.stale_s)
     steps.append(

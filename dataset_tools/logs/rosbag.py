@@ -241,6 +241,7 @@ def read_rosbag(
             "files": [p.name for p in files],
             "files_found_by": found_by,
             "messages": int(t_ns.size),
+            "names_vary": any(x.names_vary for x in logs) or len({x.names for x in logs}) > 1,
         },
     )
     for f in opened:

@@ -301,3 +301,43 @@ def test_stamps_are_header_stamps_not_log_times(tmp_path):
     assert log.t_ns.size == facts["t_rel_ns"].size + facts["duplicates"]
     assert np.count_nonzero(np.diff(log.t_ns) < 0) >= facts["swaps"]
     assert set((log.t_ns - T0_NS).tolist()) == set(facts["t_rel_ns"].tolist())
+
+
+def _split_publisher_bag(path, offset_ns: int):
+    """Front and hind legs published as separate JointState messages on one topic (two drivers),
+    the hind legs' stamps ``offset_ns`` after the front legs'."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    JointState, Header, Time = (
+        ts.types[n] for n in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+    )
+    t = np.arange(0, 2.0 + 1e-9, 0.002)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        for k, tk in enumerate(t):
+            for legs, off in ((slice(0, 4), 0), (slice(4, 8), offset_ns)):
+                ns = T0_NS + int(round(tk * 1e9)) + off
+                q = q_true(np.array([(ns - T0_NS) * 1e-9]))[0, legs]
+                msg = JointState(
+                    header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=""),
+                    name=list(SOLO8[legs]),
+                    position=q,
+                    velocity=np.zeros(0),
+                    effort=np.zeros(0),
+                )
+                w.write(conn, ns, ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+
+@pytest.mark.parametrize("offset_ns, tol", [(0, 1e-12), (1_000_000, 2e-5)])
+def test_messages_carrying_joint_subsets_are_merged(tmp_path, offset_ns, tol):
+    _split_publisher_bag(tmp_path / "bag", offset_ns)
+    clip = load_clip(convert_log(tmp_path / "bag", tmp_path / "c.mcap", ConvertOptions(processing=NO_TRIM)).written[0])
+    t = clip.meta["source"]["time_range_s"][0] + clip.t_s
+    assert np.abs(clip.q - q_true(t)).max() < tol  # 1 ms apart: linear interpolation at 500 Hz, error ~1e-5 rad
+    steps = _steps(clip)
+    if offset_ns == 0:
+        assert steps["dedupe"]["dropped"] == 1001 and steps["partial_messages"]["filled"] == {}
+    else:
+        assert set(steps["partial_messages"]["filled"]) == set(SOLO8)
