@@ -316,7 +316,7 @@ def _split_publisher_bag(path, offset_ns: int):
     t = np.arange(0, 2.0 + 1e-9, 0.002)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
-        for k, tk in enumerate(t):
+        for tk in t:
             for legs, off in ((slice(0, 4), 0), (slice(4, 8), offset_ns)):
                 ns = T0_NS + int(round(tk * 1e9)) + off
                 q = q_true(np.array([(ns - T0_NS) * 1e-9]))[0, legs]
