@@ -260,14 +260,15 @@ def imu_layout(frame_id: str = "imu_link") -> ImuLayout:
     return ImuLayout(bytes(w.buf), stamp, rot)
 
 
-def decode_imu_orientation(data: bytes | memoryview) -> tuple[int, np.ndarray]:
-    """(header stamp ns, orientation (4,) x y z w) of a sensor_msgs/msg/Imu."""
+def decode_imu_orientation(data: bytes | memoryview) -> tuple[int, np.ndarray, int, bool]:
+    """(header stamp ns, orientation (4,) x y z w, byte offset of the orientation, little-endian)
+    of a sensor_msgs/msg/Imu."""
     r = _Reader(data)
     sec, nanosec = r.i32(), r.u32()
     r.string()
-    quat, _ = r.f64s(4)
+    quat, offset = r.f64s(4)
     r.f64s(9 + 3 + 9 + 3 + 9)  # the rest must be there
-    return sec * 1_000_000_000 + nanosec, quat
+    return sec * 1_000_000_000 + nanosec, quat, offset, r.le
 
 
 # ---------------------------------------------------------------- std_msgs/msg/String

@@ -275,18 +275,23 @@ def _add_orientation(log, opened, topics, orientation, base_frame, path) -> None
     for f in opened:
         if chosen not in f.topics:
             continue
+        fast = _fast_imu(f, chosen) if is_imu else None
+        if fast is not None:
+            stamps.append(fast[0])
+            quats.append(fast[1])
+            continue
         for k, (_, data) in enumerate(_messages(f, chosen)):
             try:
                 if is_imu:
-                    st, q = cdr.decode_imu_orientation(data)
-                    stamps.append(st)
-                    quats.append(q)
+                    st, q, _, _ = cdr.decode_imu_orientation(data)
+                    stamps.append(np.array([st], dtype=np.int64))
+                    quats.append(q[None])
                 else:
                     transforms, _ = cdr.decode_tf_message(data)
                     for tr in transforms:
                         if tr.child == base_frame:
-                            stamps.append(tr.stamp_ns)
-                            quats.append(tr.rotation_xyzw)
+                            stamps.append(np.array([tr.stamp_ns], dtype=np.int64))
+                            quats.append(tr.rotation_xyzw[None])
             except cdr.CdrError as exc:
                 raise InputError(f"{chosen} message {k} does not decode: {exc}", f.path) from None
     if not stamps:
@@ -294,6 +299,31 @@ def _add_orientation(log, opened, topics, orientation, base_frame, path) -> None
             what = "messages" if is_imu else f"transforms to '{base_frame}'"
             raise InputError(f"orientation topic {chosen} has no {what}", path)
         return
-    log.base_t_ns = np.array(stamps, dtype=np.int64)
-    log.base_quat_xyzw = np.array(quats, dtype=np.float64).reshape(-1, 4)
+    log.base_t_ns = np.concatenate(stamps).astype(np.int64)
+    log.base_quat_xyzw = np.concatenate(quats).astype(np.float64).reshape(-1, 4)
     log.base_source = f"{chosen} ({topics[chosen].type}" + ("" if is_imu else f", child {base_frame}") + ")"
+
+
+def _fast_imu(f: _StorageFile, topic: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Stamps (K,) and orientations (K, 4) of an Imu topic in an MCAP file, all at once, when its
+    messages share one length and one frame id (so the orientation sits at one offset); else None."""
+    from dataset_tools.mcap_io import _columns, _constant_except, _fixed_rows, _stamps
+
+    if f.storage != "mcap":
+        return None
+    ids = [ch.id for ch in f.scan.channels.values() if ch.topic == topic]
+    if len(ids) != 1:
+        return None
+    fixed = _fixed_rows(f.scan, ids[0])
+    if fixed is None:
+        return None
+    blocks, _ = fixed
+    try:
+        _, _, off, le = cdr.decode_imu_orientation(blocks[0][0].tobytes())
+    except cdr.CdrError:
+        return None
+    width = blocks[0].shape[1]
+    # the header up to the orientation (encapsulation, frame id) is the same in every message
+    if not le or not _constant_except(blocks, [(4, 12), (off, width)]):
+        return None
+    return _stamps(blocks, 4), _columns(blocks, off, off + 32, "<f8").astype(np.float64)

@@ -341,3 +341,15 @@ def test_messages_carrying_joint_subsets_are_merged(tmp_path, offset_ns, tol):
         assert steps["dedupe"]["dropped"] == 1001 and steps["partial_messages"]["filled"] == {}
     else:
         assert set(steps["partial_messages"]["filled"]) == set(SOLO8)
+
+
+def test_imu_fast_path_equals_message_by_message_decode(bags):
+    from dataset_tools import cdr
+    from dataset_tools.logs.rosbag import _fast_imu, _messages, _open
+
+    root, _ = bags
+    f = _open(root / "mcap" / "mcap.mcap")
+    stamps, quats = _fast_imu(f, "/imu/data")
+    slow = [cdr.decode_imu_orientation(data) for _, data in _messages(f, "/imu/data")]
+    assert stamps.tolist() == [s[0] for s in slow] and stamps.size == 601
+    assert np.array_equal(quats, np.array([s[1] for s in slow]))
