@@ -235,8 +235,16 @@ def _bad_inputs(tmp_path):
     with Writer(tmp_path / "nothing", version=9, storage_plugin=StoragePlugin.SQLITE3):
         pass
     cases["no topics"] = (tmp_path / "nothing", "no sensor_msgs/msg/JointState topic; topics: none")
-    write_bag(tmp_path / "imuonly_src", "mcap", duration_s=1.0, gap_s=None)
-    cases["no JointState"] = (tmp_path / "imuonly_src", None)
+    with Writer(tmp_path / "imuonly", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        w.write(conn, 1, ts.serialize_cdr(ts.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
+        w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
+    cases["no JointState"] = (
+        tmp_path / "imuonly",
+        "no sensor_msgs/msg/JointState topic; topics: /chatter (std_msgs/msg/String), /imu/data (sensor_msgs/msg/Imu)",
+    )
+    write_bag(tmp_path / "bag", "mcap", duration_s=1.0, gap_s=None)
+    cases["topic not there"] = (tmp_path / "bag", "no sensor_msgs/msg/JointState topic '/imu/data'")
     garbage = tmp_path / "corrupt.mcap"
     garbage.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
     cases["corrupt mcap"] = (garbage, "corrupt.mcap: ")
@@ -260,10 +268,7 @@ def test_bad_input_gives_one_line_errors_and_writes_nothing(tmp_path, capsys):
     cases = _bad_inputs(tmp_path)
     out = tmp_path / "out"
     for name, (path, expected) in cases.items():
-        argv = ["convert", path, "-o", out]
-        if name == "no JointState":
-            argv += ["--topic", "/imu/data"]
-            expected = "no sensor_msgs/msg/JointState topic '/imu/data'"
+        argv = ["convert", path, "-o", out] + (["--topic", "/imu/data"] if name == "topic not there" else [])
         code, stdout, err = _cli(capsys, *argv)
         assert code == 2, (name, err)
         assert err.startswith("smsl-dataset: error: ") and err.count("\n") == 1, (name, err)
@@ -353,3 +358,45 @@ def test_imu_fast_path_equals_message_by_message_decode(bags):
     slow = [cdr.decode_imu_orientation(data) for _, data in _messages(f, "/imu/data")]
     assert stamps.tolist() == [s[0] for s in slow] and stamps.size == 601
     assert np.array_equal(quats, np.array([s[1] for s in slow]))
+
+
+def test_base_orientation_from_tf(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    t = np.arange(0, 2.0 + 1e-9, 0.002)
+    q = q_true(t)
+    quat = quat_true(t)
+    with Writer(tmp_path / "tf", version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        ct = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        for k, tk in enumerate(t):
+            ns = T0_NS + int(round(tk * 1e9))
+            stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+            head = T["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+            js = T["sensor_msgs/msg/JointState"](
+                header=head, name=list(SOLO8), position=q[k], velocity=np.zeros(0), effort=np.zeros(0)
+            )
+            w.write(cj, ns, ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+            x, y, z, qw = quat[k]
+
+            def tr(child, rot, stamp=stamp):
+                return T["geometry_msgs/msg/TransformStamped"](
+                    header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="odom"),
+                    child_frame_id=child,
+                    transform=T["geometry_msgs/msg/Transform"](
+                        translation=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.3),
+                        rotation=T["geometry_msgs/msg/Quaternion"](x=rot[0], y=rot[1], z=rot[2], w=rot[3]),
+                    ),
+                )
+
+            msg = T["tf2_msgs/msg/TFMessage"](
+                transforms=[tr("camera", (0.0, 0.0, 0.0, 1.0)), tr("base_link", (x, y, z, qw))]
+            )
+            w.write(ct, ns, ts.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
+    clip = load_clip(convert_log(tmp_path / "tf", tmp_path / "c.mcap", ConvertOptions(processing=NO_TRIM)).written[0])
+    rmse, qerr = _truth_error(clip)
+    assert rmse < 1e-6 and qerr < 1e-9
+    assert _steps(clip)["base_orientation"]["source"] == "/tf (tf2_msgs/msg/TFMessage, child base_link)"

@@ -58,7 +58,8 @@ def _start_recorder(out, port):
     return proc
 
 
-def test_replay_at_200_hz_arrives_complete_with_identical_values_and_sigterm_closes_cleanly(tmp_path):
+@pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGINT])
+def test_replay_at_200_hz_arrives_complete_with_identical_values_and_a_signal_closes_cleanly(tmp_path, stop):
     port = _free_port()
     out = tmp_path / "raw.mcap"
     proc = _start_recorder(out, port)
@@ -66,7 +67,7 @@ def test_replay_at_200_hz_arrives_complete_with_identical_values_and_sigterm_clo
         log = _log(1.5)
         sent = replay(log, "127.0.0.1", port)
         time.sleep(0.3)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(stop)
         stdout, stderr = proc.communicate(timeout=15)
     finally:
         proc.kill() if proc.poll() is None else None
