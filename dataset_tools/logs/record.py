@@ -61,37 +61,38 @@ def record(
     next_status = start + status_every_s
     frames_at_status, time_at_status = 0, start
     writer = RawLogWriter(out, source=f"udp://{host}:{port}", flush_s=flush_s)
+
+    def take(data: bytes) -> None:
+        nonlocal last_seq
+        recv_ns = time.time_ns()
+        samples, bad = decode_datagram(data)
+        stats.bad += bad
+        for s in samples:
+            if last_seq is not None:
+                if s.seq > last_seq + 1:
+                    stats.drops += s.seq - last_seq - 1
+                elif s.seq <= last_seq:
+                    stats.reordered += 1
+            last_seq = s.seq if last_seq is None else max(last_seq, s.seq)
+            writer.add(
+                s.t_ns, s.name, s.position, quat_xyzw=s.quat_xyzw, velocity=s.velocity or (), log_time_ns=recv_ns
+            )
+            stats.frames += 1
+
     try:
         if on_ready is not None:
             on_ready(sock.getsockname())
         while True:
             now = time.monotonic()
             if (duration_s is not None and now - start >= duration_s) or should_stop():
+                _drain(sock, take)
                 break
             try:
                 data, _ = sock.recvfrom(MAX_DATAGRAM)
             except TimeoutError:
                 data = None
             if data:
-                recv_ns = time.time_ns()
-                samples, bad = decode_datagram(data)
-                stats.bad += bad
-                for s in samples:
-                    if last_seq is not None:
-                        if s.seq > last_seq + 1:
-                            stats.drops += s.seq - last_seq - 1
-                        elif s.seq <= last_seq:
-                            stats.reordered += 1
-                    last_seq = s.seq if last_seq is None else max(last_seq, s.seq)
-                    writer.add(
-                        s.t_ns,
-                        s.name,
-                        s.position,
-                        quat_xyzw=s.quat_xyzw,
-                        velocity=s.velocity or (),
-                        log_time_ns=recv_ns,
-                    )
-                    stats.frames += 1
+                take(data)
             now = time.monotonic()
             writer.flush_if_due(now)
             if now >= next_status:
@@ -108,3 +109,14 @@ def record(
         sock.close()
         stats.elapsed_s = time.monotonic() - start
     return stats
+
+
+def _drain(sock: socket.socket, take: Callable[[bytes], None], limit: int = 100_000) -> None:
+    """Write what already waits in the socket's buffer (it arrived before the stop)."""
+    sock.setblocking(False)
+    for _ in range(limit):
+        try:
+            data, _ = sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError):
+            return
+        take(data)

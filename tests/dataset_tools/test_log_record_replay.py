@@ -124,10 +124,12 @@ def test_record_counts_drops_and_bad_lines_and_stops_after_its_duration(tmp_path
     port = _free_port()
     out = tmp_path / "raw.mcap"
     ready = threading.Event()
-    result = {}
+    result, lines = {}, []
 
     def run():
-        result["stats"] = record(out, "127.0.0.1", port, duration_s=1.5, on_ready=lambda addr: ready.set())
+        result["stats"] = record(
+            out, "127.0.0.1", port, duration_s=1.5, on_ready=lambda addr: ready.set(), status=lines.append
+        )
 
     th = threading.Thread(target=run)
     th.start()
@@ -144,6 +146,7 @@ def test_record_counts_drops_and_bad_lines_and_stops_after_its_duration(tmp_path
     th.join(timeout=10)
     st = result["stats"]
     assert (st.frames, st.drops, st.bad) == (6, 2, 2) and 1.4 < st.elapsed_s < 3.0
+    assert len(lines) >= 2 and "6 frames  2 drops  2 bad" in lines[-1].line()  # the live status line
     raw = read_rosbag(out)
     assert raw.position[:, 0].tolist() == [0.0, 0.1, 0.2, 0.5, 0.6, 0.7]
     with pytest.raises(InputError, match="output exists"):

@@ -96,22 +96,27 @@ def test_fake_board_streams_into_record(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "raw.mcap"
-    ready = threading.Event()
+    ready, done = threading.Event(), threading.Event()
     stats = {}
-    th = threading.Thread(
-        target=lambda: stats.setdefault(
-            "s", record(out, "127.0.0.1", port, duration_s=1.5, on_ready=lambda a: ready.set())
+
+    def run():
+        stats["s"] = record(
+            out, "127.0.0.1", port, duration_s=60, should_stop=done.is_set, on_ready=lambda a: ready.set()
         )
-    )
+
+    th = threading.Thread(target=run)
     th.start()
     assert ready.wait(10)
-    proc = subprocess.run(
-        [sys.executable, str(SCRIPT), "--fake", "--udp", f"127.0.0.1:{port}", "--duration", "0.5", "--rate", "200"],
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
-    th.join(timeout=10)
+    try:
+        proc = subprocess.run(
+            [sys.executable, str(SCRIPT), "--fake", "--udp", f"127.0.0.1:{port}", "--duration", "0.5", "--rate", "200"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+    finally:
+        done.set()
+        th.join(timeout=10)
     assert proc.returncode == 0, proc.stderr
     sent = int(proc.stderr.split("sent ")[1].split()[0])
     log = read_rosbag(out)
