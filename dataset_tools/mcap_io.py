@@ -10,6 +10,9 @@ Layout (profile ``ros2``, CDR messages, ``ros2msg`` schemas, zstd chunks):
 - Channel metadata ``offered_qos_profiles`` as rosbag2 writes it (YAML list).
 - Metadata record ``smsl.clip`` (see ``clip_record``), the URDF as an attachment.
 
+The container is written by ``mcap_frames.write_framed_mcap`` (all message records of a chunk
+built at once with numpy).
+
 Readers: a vectorised fast path for the fixed per-frame layout our writer produces (all frames
 decoded at once with numpy), and a generic per-message path for JointState/TF files that other
 tools wrote (names in any order, per-message name sets, big-endian CDR). ``load_clip`` uses the
@@ -25,10 +28,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dataset_tools import cdr
 from dataset_tools.clip import PROVENANCE_KEYS, Clip
 from dataset_tools.errors import InputError
+from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
 from dataset_tools.mcap_scan import McapScan, scan
 
 TOPIC_JOINT_STATES = "/joint_states"
@@ -205,10 +210,6 @@ def write_clip(
     js = fill_message_rows(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
     tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
     t0 = int(t_ns[0]) if T else 0
-
-    from mcap.records import Attachment, Channel, Metadata, Schema
-
-    from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
 
     # ids as mcap's Writer numbers them (from 1, in registration order)
     schemas = [
