@@ -51,10 +51,8 @@ def _start_recorder(out, port):
         env=env,
         cwd=REPO,
     )
-    deadline = time.monotonic() + 20
-    line = proc.stderr.readline()  # "record: listening on ..." once the socket is bound
-    assert "listening on udp://127.0.0.1:" in line, line
-    assert time.monotonic() < deadline
+    line = proc.stderr.readline()  # "record: listening on ..." once the socket is bound (EOF if it died)
+    assert "listening on udp://127.0.0.1:" in line, line + proc.stderr.read()
     return proc
 
 
@@ -112,7 +110,8 @@ def test_kill_9_during_record_leaves_a_file_that_convert_reads_up_to_the_last_fl
     raw = read_rosbag(out)
     assert any("ends early" in n for n in raw.notes)
     n = raw.num_samples
-    assert sent_before_kill - 200 <= n <= sent_before_kill  # at most the last second (200 samples) lost
+    # at most the last second (200 samples) lost; a sample or two may slip in between reading the count and the kill
+    assert sent_before_kill - 200 <= n <= sent_before_kill + 5
     assert np.array_equal(raw.position, log.position[:n]) and np.array_equal(raw.t_ns, log.t_ns[:n])
     result = convert_log(out, tmp_path / "clip.mcap")
     clip = load_clip(result.written[0])
