@@ -23,6 +23,9 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.calibrate",
     "dataset_tools.commands.track",
     "dataset_tools.commands.triangulate",
+    "dataset_tools.commands.convert",
+    "dataset_tools.commands.record",
+    "dataset_tools.commands.replay",
 ]
 
 PROG = "smsl-dataset"

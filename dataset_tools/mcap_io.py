@@ -10,6 +10,9 @@ Layout (profile ``ros2``, CDR messages, ``ros2msg`` schemas, zstd chunks):
 - Channel metadata ``offered_qos_profiles`` as rosbag2 writes it (YAML list).
 - Metadata record ``smsl.clip`` (see ``clip_record``), the URDF as an attachment.
 
+The container is written by ``mcap_frames.write_framed_mcap`` (all message records of a chunk
+built at once with numpy).
+
 Readers: a vectorised fast path for the fixed per-frame layout our writer produces (all frames
 decoded at once with numpy), and a generic per-message path for JointState/TF files that other
 tools wrote (names in any order, per-message name sets, big-endian CDR). ``load_clip`` uses the
@@ -25,10 +28,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dataset_tools import cdr
 from dataset_tools.clip import PROVENANCE_KEYS, Clip
 from dataset_tools.errors import InputError
+from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
 from dataset_tools.mcap_scan import McapScan, scan
 
 TOPIC_JOINT_STATES = "/joint_states"
@@ -177,8 +182,6 @@ def write_clip(
     writes the defective files that the validator's tests need."""
     import hashlib
 
-    from mcap.writer import CompressionType, Writer
-
     path = Path(path)
     t_ns = np.asarray(t_ns, dtype=np.int64)
     q = np.asarray(q, dtype=np.float64)
@@ -204,42 +207,59 @@ def write_clip(
     )
     js_layout = cdr.joint_state_layout(tuple(joint_names))
     tf_layout = cdr.transform_layout(ODOM_FRAME, base_frame)
-    js = _fill(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
-    tf = _fill(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
+    js = fill_message_rows(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
+    tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
     t0 = int(t_ns[0]) if T else 0
 
+    # ids as mcap's Writer numbers them (from 1, in registration order)
+    schemas = [
+        Schema(id=i + 1, name=name, encoding="ros2msg", data=text.encode())
+        for i, (name, text) in enumerate(SCHEMAS.items())
+    ]
+    sid = {sch.name: sch.id for sch in schemas}
+    channels = [
+        Channel(
+            id=1,
+            topic=TOPIC_ROBOT_DESCRIPTION,
+            message_encoding="cdr",
+            schema_id=sid["std_msgs/msg/String"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
+        ),
+        Channel(
+            id=2,
+            topic=TOPIC_JOINT_STATES,
+            message_encoding="cdr",
+            schema_id=sid["sensor_msgs/msg/JointState"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
+        ),
+        Channel(
+            id=3,
+            topic=TOPIC_TF,
+            message_encoding="cdr",
+            schema_id=sid["tf2_msgs/msg/TFMessage"],
+            metadata={"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
+        ),
+    ]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as fh:
-            w = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
-            w.start(profile="ros2", library=f"smsl-dataset {_version()}")
-            ids = {name: w.register_schema(name, "ros2msg", text.encode()) for name, text in SCHEMAS.items()}
-            ch_desc = w.register_channel(
-                TOPIC_ROBOT_DESCRIPTION,
-                "cdr",
-                ids["std_msgs/msg/String"],
-                {"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
+            write_framed_mcap(
+                fh,
+                profile="ros2",
+                library=f"smsl-dataset {_version()}",
+                schemas=schemas,
+                channels=channels,
+                metadata=[Metadata(name=METADATA_NAME, metadata=record)],
+                attachments=[
+                    Attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)
+                ],
+                lead=[LeadMessage(1, t0, cdr.encode_string(urdf_text), 0)],
+                frame_channels=[2, 3],
+                frame_rows=[js, tf],
+                t_ns=t_ns,
+                chunk_size=chunk_size,
             )
-            ch_js = w.register_channel(
-                TOPIC_JOINT_STATES,
-                "cdr",
-                ids["sensor_msgs/msg/JointState"],
-                {"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
-            )
-            ch_tf = w.register_channel(
-                TOPIC_TF,
-                "cdr",
-                ids["tf2_msgs/msg/TFMessage"],
-                {"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
-            )
-            w.add_metadata(METADATA_NAME, record)
-            w.add_attachment(create_time=0, log_time=t0, name=urdf_name, media_type=URDF_MEDIA_TYPE, data=urdf_bytes)
-            w.add_message(ch_desc, log_time=t0, data=cdr.encode_string(urdf_text), publish_time=t0, sequence=0)
-            for i, t in enumerate(t_ns.tolist()):
-                w.add_message(ch_js, log_time=t, data=js[i].tobytes(), publish_time=t, sequence=i)
-                w.add_message(ch_tf, log_time=t, data=tf[i].tobytes(), publish_time=t, sequence=i)
-            w.finish()
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -248,7 +268,9 @@ def write_clip(
         raise
 
 
-def _fill(template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray) -> np.ndarray:
+def fill_message_rows(
+    template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray
+) -> np.ndarray:
     """(T, len(template)) uint8: the template with each frame's stamp and float64 values."""
     rows = np.tile(np.frombuffer(template, dtype=np.uint8), (T, 1))
     sec, nsec = cdr.split_ns(t_ns)
@@ -471,11 +493,17 @@ def _fast_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog | N
 
 
 def _generic_joint_states(scan: McapScan, channel, topic: str) -> JointStateLog:
+    return decode_joint_state_messages(topic, _messages(scan, channel.id))
+
+
+def decode_joint_state_messages(topic: str, messages) -> JointStateLog:
+    """A JointStateLog from (log_time ns, CDR bytes) pairs in file order, one message at a time
+    (the generic path; also used for messages that come from other containers, e.g. sqlite3 bags)."""
     index: dict[str, int] = {}
     stamps, logs, rows = [], [], []
     first_names, first_change = None, None
     any_vel = any_eff = False
-    for k, (log_time, data) in enumerate(_messages(scan, channel.id)):
+    for k, (log_time, data) in enumerate(messages):
         try:
             msg = cdr.decode_joint_state(data)
         except cdr.CdrError as exc:
@@ -601,15 +629,24 @@ def read_clip_file(path: str | Path, scanned: McapScan | None = None, fast: bool
     return ClipFile(path, s, record, js, base, desc, problems)
 
 
-def read_joint_states(path: str | Path, topic: str | None = None) -> JointStateLog:
+def read_joint_states(
+    path: str | Path,
+    topic: str | None = None,
+    *,
+    scanned: McapScan | None = None,
+    allow_truncated: bool = False,
+) -> JointStateLog:
     """The JointState messages of an MCAP file that any ROS 2 tool wrote (generic reader).
 
     ``topic`` defaults to the one JointState topic in the file (``/joint_states`` if several).
-    Raises InputError with the reason when the file has no usable JointState topic."""
+    Raises InputError with the reason when the file has no usable JointState topic.
+    ``allow_truncated``: a file cut short (a recorder killed before it wrote its summary) gives
+    the messages of its complete chunks instead of an error."""
     path = Path(path)
-    s = scan(path)
-    if s.fatal:
-        raise InputError(s.fatal.message, path)
+    s = scanned if scanned is not None else scan(path)
+    fatal = s.fatal
+    if fatal and not (allow_truncated and fatal.id == "container.truncated" and s.chunks):
+        raise InputError(fatal.message, path)
     found = []
     for ch in s.channels.values():
         sch = s.schema_of(ch)

@@ -1,4 +1,4 @@
-"""Benchmarks run and print the agreed line format (figures are not asserted: they are measured)."""
+"""Benchmarks run small and print the agreed line format (figures are measured, not asserted)."""
 
 import re
 import subprocess
@@ -9,46 +9,37 @@ from conftest import REPO
 LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
 
 
-def test_physics_benchmark_runs_and_reports_1_and_2_threads():
+def run_bench(script: str, *args: str, timeout: float = 120) -> list[str]:
+    """Run bench/<script> with small arguments; return its figure names, checking every line's format."""
     proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "bench_physics.py"), "--nsim", "64", "--steps", "20"],
-        capture_output=True, text=True, timeout=60,
+        [sys.executable, str(REPO / "bench" / script), *args],
+        capture_output=True, text=True, timeout=timeout, cwd=REPO,
     )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
-    assert all(LINE.match(line) for line in lines), lines
-    assert any(line.startswith("physics_batch_1thread:") for line in lines)
-    assert any(line.startswith("physics_batch_2thread:") for line in lines)
+    assert lines and all(LINE.match(line) for line in lines), lines
+    return [line.split(":")[0] for line in lines]
 
 
-def test_clip_load_benchmark_runs_and_reports_its_three_figures():
-    proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "bench_clip_load.py"), "--frames", "2000", "--repeat", "1"],
-        capture_output=True, text=True, timeout=120, cwd=REPO,
-    )
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
-    assert all(LINE.match(line) for line in lines), lines
-    assert [line.split(":")[0] for line in lines] == ["clip_load_fast", "clip_load_generic", "clip_validate"]
+def test_physics_benchmark_reports_1_and_2_threads():
+    names = run_bench("bench_physics.py", "--nsim", "64", "--steps", "20", timeout=60)
+    assert {"physics_batch_1thread", "physics_batch_2thread"} <= set(names)
+
+
+def test_clip_load_benchmark_reports_its_three_figures():
+    names = run_bench("bench_clip_load.py", "--frames", "2000", "--repeat", "1")
+    assert names == ["clip_load_fast", "clip_load_generic", "clip_validate"]
 
 
 def test_triangulation_benchmark_runs_small_and_checks_itself():
-    proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "bench_triangulation.py"), "--frames", "300", "--reference-frames", "20"],
-        capture_output=True, text=True, timeout=120, cwd=REPO,
-    )
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
-    assert all(LINE.match(line) for line in lines), lines
-    assert any(line.startswith("triangulation_4cam_12pt:") for line in lines)
+    names = run_bench("bench_triangulation.py", "--frames", "300", "--reference-frames", "20")
+    assert "triangulation_4cam_12pt" in names
 
 
 def test_video_pipeline_benchmark_runs_small():
-    proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "bench_video_pipeline.py"), "--frames", "3", "--views", "6"],
-        capture_output=True, text=True, timeout=300, cwd=REPO,
-    )
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
-    assert all(LINE.match(line) for line in lines), lines
-    assert [line.split(":")[0] for line in lines] == ["track_aruco_640x480", "markers_3d_rms_calibrated", "feet_3d_rms_calibrated"]
+    names = run_bench("bench_video_pipeline.py", "--frames", "3", "--views", "6", timeout=300)
+    assert names == ["track_aruco_640x480", "markers_3d_rms_calibrated", "feet_3d_rms_calibrated"]
+
+
+def test_convert_benchmark_reports_its_figure():
+    assert run_bench("bench_convert.py", "--seconds", "20", "--repeat", "1") == ["convert_throughput"]
