@@ -36,6 +36,11 @@ bench: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
+# The shipped expert clips: motions/*.mcap and motions/plots/*.png from motions/sources/*.toml,
+# byte for byte (dataset_tools/keyframes.py; README "Motions").
+.PHONY: motions
+motions: $(STAMP)
+	$(PY) -m dataset_tools.cli keyframes motions/sources/*.toml --out-dir motions --plot-dir motions/plots
 
 clean:
 	rm -rf $(VENV) build *.egg-info

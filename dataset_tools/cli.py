@@ -20,6 +20,7 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.validate",
     "dataset_tools.commands.info",
     "dataset_tools.commands.plot",
+    "dataset_tools.commands.keyframes",
 ]
 
 PROG = "smsl-dataset"

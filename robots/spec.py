@@ -65,6 +65,8 @@ class RobotSpec:
     joint_names: tuple[str, ...]
     foot_frames: tuple[str, ...]
     foot_radius: float
+    leg_names: tuple[str, ...]  # one per foot frame, e.g. "FL"; the leg's joints are <leg>_HFE, <leg>_KFE
+    knee_branch: tuple[int, ...]  # per leg (foot frame order): sign of KFE chosen by the leg IK (+1 or -1)
     default_pose: np.ndarray  # (n,) rad
     joint_limits: JointLimits  # training: simulator range and PD target range
     validation_limits: JointLimits  # what an expert clip may contain
@@ -153,6 +155,32 @@ def _limits(raw: dict[str, Any], section: str, joint_names: tuple[str, ...], pat
     return JointLimits(np.array(lower), np.array(upper))
 
 
+def _legs(
+    raw: dict[str, Any], joint_names: tuple[str, ...], default_pose: np.ndarray, path: Path
+) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """Leg names and knee branches; each leg needs <leg>_HFE and <leg>_KFE joints, and the default
+    pose must bend every knee to its declared branch (the branch's source)."""
+    names = tuple(str(n) for n in _get(raw, "legs.names", path))
+    branch = tuple(_get(raw, "legs.knee_branch", path))
+    feet = tuple(_get(raw, "feet.frames", path))
+    if len(names) != len(feet) or len(branch) != len(feet):
+        raise RobotDescriptionError(
+            f"{path.name}: legs.names and legs.knee_branch need one entry per foot frame ({len(feet)})"
+        )
+    for leg, sign in zip(names, branch, strict=True):
+        if sign not in (1, -1):
+            raise RobotDescriptionError(f"{path.name}: legs.knee_branch for {leg} must be +1 or -1, got {sign!r}")
+        for kind in ("HFE", "KFE"):
+            if f"{leg}_{kind}" not in joint_names:
+                raise RobotDescriptionError(f"{path.name}: leg {leg} has no joint {leg}_{kind} in joints.names")
+        kfe = default_pose[joint_names.index(f"{leg}_KFE")]
+        if np.sign(kfe) != sign:
+            raise RobotDescriptionError(
+                f"{path.name}: legs.knee_branch {sign:+d} for {leg} disagrees with the default pose's KFE {kfe:+.3f} rad"
+            )
+    return names, tuple(int(s) for s in branch)
+
+
 def _parse(raw: dict[str, Any], path: Path) -> RobotSpec:
     package = _get(raw, "urdf.package", path)
     urdf_path = resolve_file(package, _get(raw, "urdf.path", path), "URDF")
@@ -163,6 +191,7 @@ def _parse(raw: dict[str, Any], path: Path) -> RobotSpec:
         raise RobotDescriptionError(
             f"{path.name}: joints.default_pose has {default_pose.size} values for {len(joint_names)} joints"
         )
+    leg_names, knee_branch = _legs(raw, joint_names, default_pose, path)
     training = _limits(raw, "limits.training", joint_names, path)
     validation = _limits(raw, "limits.validation", joint_names, path)
     if np.any(validation.lower < training.lower) or np.any(validation.upper > training.upper):
@@ -178,6 +207,8 @@ def _parse(raw: dict[str, Any], path: Path) -> RobotSpec:
         joint_names=joint_names,
         foot_frames=tuple(_get(raw, "feet.frames", path)),
         foot_radius=float(_get(raw, "feet.radius", path)),
+        leg_names=leg_names,
+        knee_branch=knee_branch,
         default_pose=default_pose,
         joint_limits=training,
         validation_limits=validation,
