@@ -21,6 +21,7 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.info",
     "dataset_tools.commands.plot",
     "dataset_tools.commands.keyframes",
+    "dataset_tools.commands.preview",
 ]
 
 PROG = "smsl-dataset"
