@@ -265,7 +265,9 @@ def load_keyframes(path: str | Path, leg_names: tuple[str, ...] | None = None) -
             raise InputError(f"leg {leg} has two keys at the same phase", path)
         kind = kinds.pop()
         if kind == "joints" and leg in stance:
-            raise InputError(f"leg {leg} has a stance phase but joint keys: stance feet need foot keys {{ x, h }}", path)
+            raise InputError(
+                f"leg {leg} has a stance phase but joint keys: stance feet need foot keys {{ x, h }}", path
+            )
         legs[leg] = LegKeys(kind, phases, np.array([k[2] for k in keys], dtype=float))
     base_arrays = {}
     for bk, items in base_keys.items():
@@ -439,7 +441,6 @@ def _rotation_matrices(quat_xyzw: np.ndarray) -> np.ndarray:
 def synthesize(src: KeyframeSource, robot=None, config: KeyframeCheckConfig | None = None) -> KeyframeMotion:
     """Interpolate, solve the legs and check the motion; InputError (naming the file) on a failed check."""
     import robots as robots_pkg
-
     from dataset_tools.retarget.leg_ik import LegIK
     from dataset_tools.rotations import quat_from_rpy
 
@@ -516,7 +517,9 @@ def _check(src: KeyframeSource, robot, motion: KeyframeMotion, ik_result, cfg: K
     lat = np.abs(ik_result.lateral_residual)
     if lat.max(initial=0) > cfg.ik_tolerance:
         t, k = np.unravel_index(np.argmax(lat), lat.shape)
-        raise InputError(f"leg {legs[k]} target off its leg plane by {lat[t, k]:.3g} m at phase {phase_of[t]:.4f}", path)
+        raise InputError(
+            f"leg {legs[k]} target off its leg plane by {lat[t, k]:.3g} m at phase {phase_of[t]:.4f}", path
+        )
     reach = ik_result.reach_residual
     if reach.max(initial=0) > cfg.ik_tolerance:
         t, k = np.unravel_index(np.argmax(reach), reach.shape)
@@ -606,7 +609,6 @@ def _skate(motion: KeyframeMotion, dt: float) -> tuple[np.ndarray, float]:
 def keyframes_to_clip(path: str | Path, config: KeyframeCheckConfig | None = None) -> Clip:
     """The clip a keyframe file describes (checked; InputError naming the file when it fails)."""
     import robots
-
     from dataset_tools.mcap_io import _version
 
     src = load_keyframes(path)

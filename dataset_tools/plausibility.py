@@ -64,7 +64,6 @@ def track_held_base(clip: Clip, robot=None, contact_height: float = 1e-3) -> Tra
     moves linearly from frame to frame over the physics substeps. ``contact_height``: a foot whose
     kinematic playback height is below it (m) is one that the clip puts on the floor."""
     import robots
-
     from dataset_tools.playback import foot_heights, playback_qpos
 
     robot = robot or robots.load(clip.robot)

@@ -7,7 +7,7 @@ spot and its stance feet slide over the floor at the walking speed). Output by s
 
 - ``.mp4``: OpenCV VideoWriter ("mp4v", a project dependency), every frame (or ``fps``);
 - ``.gif``: Pillow (installed with matplotlib), 25 frames/s by default to keep files small;
-- ``.png``: a strip of frames side by side (``strip_times``), for documentation.
+- ``.png``: a strip of frames side by side (``strip_times``; 256-colour palette), for documentation.
 
 Files are written to a temporary name in the same folder and renamed when complete.
 """
@@ -166,4 +166,6 @@ def _write_png_strip(frames: Iterator[np.ndarray], path: Path) -> None:
     from PIL import Image
 
     strip = np.concatenate(list(frames), axis=1)
-    Image.fromarray(strip).save(path, format="PNG", optimize=True)
+    # A 256-colour palette keeps documentation pictures at a few tens of KB.
+    image = Image.fromarray(strip).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    image.save(path, format="PNG", optimize=True)

@@ -158,8 +158,8 @@ def _limits(raw: dict[str, Any], section: str, joint_names: tuple[str, ...], pat
 def _legs(
     raw: dict[str, Any], joint_names: tuple[str, ...], default_pose: np.ndarray, path: Path
 ) -> tuple[tuple[str, ...], tuple[int, ...]]:
-    """Leg names and knee branches; each leg needs <leg>_HFE and <leg>_KFE joints, and the default
-    pose must bend every knee to its declared branch (the branch's source)."""
+    """Leg names and knee branches (a leg's joints are <leg>_HFE and <leg>_KFE); the default pose
+    must bend every knee to its declared branch (the branch's source)."""
     names = tuple(str(n) for n in _get(raw, "legs.names", path))
     branch = tuple(_get(raw, "legs.knee_branch", path))
     feet = tuple(_get(raw, "feet.frames", path))
@@ -170,9 +170,8 @@ def _legs(
     for leg, sign in zip(names, branch, strict=True):
         if sign not in (1, -1):
             raise RobotDescriptionError(f"{path.name}: legs.knee_branch for {leg} must be +1 or -1, got {sign!r}")
-        for kind in ("HFE", "KFE"):
-            if f"{leg}_{kind}" not in joint_names:
-                raise RobotDescriptionError(f"{path.name}: leg {leg} has no joint {leg}_{kind} in joints.names")
+        if f"{leg}_KFE" not in joint_names:
+            continue  # a joint-name mismatch is the models' to report (pinocchio_model, mujoco_model)
         kfe = default_pose[joint_names.index(f"{leg}_KFE")]
         if np.sign(kfe) != sign:
             raise RobotDescriptionError(

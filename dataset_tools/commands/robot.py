@@ -25,6 +25,8 @@ def describe(spec: robots.RobotSpec) -> str:
         f"urdf         {spec.urdf_path}",
         f"urdf sha256  {spec.urdf_sha256}",
         f"feet         {', '.join(spec.foot_frames)}  (sphere radius {spec.foot_radius} m)",
+        f"legs         {', '.join(f'{leg} knee {b:+d}' for leg, b in zip(spec.leg_names, spec.knee_branch, strict=True))}"
+        "  (knee branch: sign of KFE the leg IK picks)",
         f"control      kp {spec.control.kp}  kd {spec.control.kd}  action scale {spec.control.action_scale}  "
         f"dt {spec.control.sim_dt} s x {spec.control.substeps} = {spec.control.policy_dt:g} s policy step",
         f"limits       velocity {spec.velocity_limit} rad/s, torque {spec.torque_limit} N m",

@@ -162,7 +162,9 @@ class LegIK:
                 return leg
         raise KeyError(f"no leg '{name}' (legs: {', '.join(leg.name for leg in self.legs)})")
 
-    def solve(self, feet_base: np.ndarray, q_init: np.ndarray | None = None, legs: tuple[str, ...] | None = None) -> IKResult:
+    def solve(
+        self, feet_base: np.ndarray, q_init: np.ndarray | None = None, legs: tuple[str, ...] | None = None
+    ) -> IKResult:
         """Joint angles for foot targets.
 
         feet_base: (T, L, 3) m, one target per leg in ``self.legs`` order, in the base frame.

@@ -98,8 +98,18 @@ def test_convert_writes_the_same_bytes_every_time(tmp_path):
 @pytest.mark.parametrize(
     ("source", "old", "new", "message"),
     [
-        (TROT, "FL = { x = 0.045, h = 0.0 }    # FL", "# (FL touchdown key removed)", "leg FL needs a key at its touchdown phase 0"),
-        (TROT, "FR = { x = 0.0, h = 0.05 }", "FR = { x = 0.0, h = 0.05 }\nFL = { x = 0.01, h = 0.0 }", "key at phase 0.25 is in stance but off the straight stance line"),
+        (
+            TROT,
+            "FL = { x = 0.045, h = 0.0 }    # FL",
+            "# (FL touchdown key removed)",
+            "leg FL needs a key at its touchdown phase 0",
+        ),
+        (
+            TROT,
+            "FR = { x = 0.0, h = 0.05 }",
+            "FR = { x = 0.0, h = 0.05 }\nFL = { x = 0.01, h = 0.0 }",
+            "key at phase 0.25 is in stance but off the straight stance line",
+        ),
         (TROT, "HR = { x = 0.045, h = 0.0 }", "HR = { x = 0.06, h = 0.0 }", "_FOOT skates 7.50 mm"),
         (TROT, "FR = { x = 0.0, h = 0.05 }", "FR = { x = 0.35, h = 0.05 }", "leg FR foot target out of reach"),
         (TROT, "FR = { x = 0.0, h = 0.05 }", "FR = { hfe = 0.8, kfe = -1.6 }", "leg FR mixes foot keys and joint keys"),
@@ -108,7 +118,12 @@ def test_convert_writes_the_same_bytes_every_time(tmp_path):
         (TROT, 'skill = "quadruped"', "skill = 3", "skill must be a non-empty string"),
         (TROT, "[clip]", "[clip\n", "not valid TOML"),
         (BIPED, "HL = { x = 0.085, h = 0.0 }      # HL touches down", "HL = { x = 0.0, h = 0.0 }", "HL_HFE = 2.18"),
-        (BIPED, "[[pose]]", "[[pose]]\nphase = 0.0\nHL = { x = 0.085, h = 0.0 }\n\n[[pose]]", "leg HL has two keys at the same phase"),
+        (
+            BIPED,
+            "[[pose]]",
+            "[[pose]]\nphase = 0.0\nHL = { x = 0.085, h = 0.0 }\n\n[[pose]]",
+            "leg HL has two keys at the same phase",
+        ),
         (BIPED, "HL = [0.0, 0.55]", "HL = [0.0, 0.55]\nFL = [0.2, 0.3]", "leg FL has a stance phase but joint keys"),
     ],
 )
@@ -121,3 +136,16 @@ def test_bad_keyframe_files_give_one_line_errors_and_no_output(tmp_path, capsys,
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"smsl-dataset: error: {path}: ") and "\n" not in err
     assert not out.exists() and not list(tmp_path.glob(".*tmp"))
+
+
+def test_keyframes_cli_writes_clip_and_plot(tmp_path, capsys):
+    out = tmp_path / "clips" / "trot.mcap"
+    assert main(["keyframes", str(TROT), "-o", str(out), "--plot-dir", str(tmp_path / "plots")]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"wrote {out} (360 frames, 7.18 s, quadruped, base speed +0.30 m/s")
+    assert out.read_bytes() == (REPO / "motions" / "trot_forward.mcap").read_bytes()
+    assert (tmp_path / "plots" / "trot.png").stat().st_size > 10_000
+    assert main(["keyframes", str(TROT), str(BIPED), "-o", str(out)]) == 2
+    assert "-o takes one FILE, got 2" in capsys.readouterr().err
+    assert main(["keyframes", str(tmp_path / "missing.toml"), "-o", str(out)]) == 2
+    assert "missing.toml: cannot read" in capsys.readouterr().err
