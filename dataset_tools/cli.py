@@ -26,6 +26,8 @@ VERB_MODULES: list[str] = [
     "dataset_tools.commands.convert",
     "dataset_tools.commands.record",
     "dataset_tools.commands.replay",
+    "dataset_tools.commands.keyframes",
+    "dataset_tools.commands.preview",
 ]
 
 PROG = "smsl-dataset"
