@@ -10,6 +10,8 @@ at the switch step -> subset resets -> observations. No per-environment Python l
                            switch: for rows with done set it is the terminal state, the true s'
                            of the transition (the returned obs holds the next episode's start)
   "goal"       (N,)        r^G of the step (unweighted), for ACSM; "skill" (N,) long: its skill
+  "state"      ResetStates the pre-reset state s' of every row (what STA keeps), with
+  "base_pos"   (N, 3) m    its base position and "velocity_command" (N,) m/s the step's c_v
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
                            term's skill, "/termination/<cause>" fraction of environments per step
 """
@@ -28,7 +30,7 @@ from smsl_train.env.backend import MujocoBatchBackend, PhysicsBackend
 from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations
-from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, StateSampler
+from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, ResetStates, StateSampler
 from smsl_train.env.rewards import TERMS, GoalRewards
 from smsl_train.env.state import RobotState
 from smsl_train.env.terminations import TerminationRule
@@ -95,6 +97,15 @@ class SkillEnv(VecEnv):
     def set_state_sampler(self, sampler: StateSampler | None) -> None:
         self.resets.state_sampler = sampler
 
+    def set_commands(self, skill: torch.Tensor | int, velocity: torch.Tensor | float) -> TensorDict:
+        """Command every environment (skill index, c_v m/s) from now on and return the
+        observations with the new command (evaluation and ``play``; training draws commands itself)."""
+        with single_torch_thread():
+            self.commands.skill[:] = torch.as_tensor(skill, dtype=torch.long)
+            self.commands.velocity[:] = torch.as_tensor(velocity, dtype=torch.float32)
+            self.obs = self._observe()
+        return self.obs
+
     def robot_state(self) -> RobotState:
         """The current state of every environment (after this step's resets)."""
         return RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
@@ -127,6 +138,7 @@ class SkillEnv(VecEnv):
 
         state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
         skill = self.commands.skill.clone()
+        velocity_command = self.commands.velocity.clone()
         terms = self.goal_rewards.compute(state, skill, self.commands.velocity)
         ends = self.terminations.evaluate(
             state, skill, failed, self.episode_length_buf, self.max_episode_length, self.backend.terrain_half_size()
@@ -154,6 +166,9 @@ class SkillEnv(VecEnv):
             "next_obs": next_obs,
             "goal": terms["goal"],
             "skill": skill,
+            "state": ResetStates.from_robot_state(state),
+            "base_pos": state.base_pos.clone(),
+            "velocity_command": velocity_command,
             "log": self._log(terms, skill, ends),
         }
         return obs, self.cfg.rewards.w_goal * terms["goal"], dones, extras

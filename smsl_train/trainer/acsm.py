@@ -1,0 +1,95 @@
+"""Adaptive command selection (paper section 4.2, eqs. 5-6): train the weaker skill more often.
+
+Eq. 5: rbar_x = mean over the steps of environments commanded skill x of r^G (one rollout).
+Eq. 6: score_x = rbar_x / r*_x, r*_x the goal reward per step of an optimal state of skill x
+       (:func:`optimal_goal_rewards`, derived from the reward definitions and their config).
+Weights: w_x = clip(1 - score_x, floor, 1); sampling probability p_x = w_x / sum(w) (the
+paper's "minimum sampling probability of 50%" read as the floor of w, DOMAIN.md s1). Until a
+skill has been seen its score is 0 (weight 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, GoalRewardConfig
+
+
+def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:
+    """r*_x per skill (SKILLS order), per policy step, of a robot doing its skill perfectly:
+
+    - gait (eq. 9 / 15): phases held exactly t^g* and equally long (t^e = 0) pay w t^g* once per
+      phase of t^g*, i.e. w dt per step on average;
+    - quadruped foot lift (eq. 10): the swing feet of the gait pattern at h*, its stance feet on
+      the ground (h = 0), mean over the four feet;
+    - front-feet height (eq. 13-14): every threshold passed and the pitch at its target: the sum of
+      the step values, times w^B_gait (eq. 15);
+    - velocity (eqs. 11, 16) and base height (eq. 17): exact tracking, their weights.
+    """
+    quad_pattern = torch.tensor(cfg.quad_gaits[0], dtype=torch.float32)
+    stance_value = math.exp(-cfg.foot_lift_target / cfg.sigma_foot_lift)
+    foot_lift = cfg.w_foot_lift * float((quad_pattern * stance_value + (1 - quad_pattern)).mean())
+    quad = cfg.w_quad_gait * dt + foot_lift + cfg.w_velocity
+    biped = cfg.w_biped_gait * (dt + sum(cfg.front_feet_values)) + cfg.w_velocity + cfg.w_biped_base
+    out = torch.zeros(len(SKILLS))
+    out[QUADRUPED] = quad
+    out[BIPED] = biped
+    return out
+
+
+def skill_weights(score: torch.Tensor, floor: float) -> torch.Tensor:
+    """w_x = clip(1 - score_x, floor, 1)."""
+    return (1.0 - score).clamp(min=floor, max=1.0)
+
+
+class ACSMSampler:
+    """The env's SkillSampler: skills drawn with p = w / sum(w), w updated once per rollout."""
+
+    def __init__(self, optimal: torch.Tensor, floor: float = 0.5, smoothing: float = 1.0):
+        if not 0.0 <= floor <= 1.0:
+            raise ValueError(f"ACSM weight floor must be in [0, 1], is {floor}")
+        if (optimal <= 0).any():
+            raise ValueError(f"ACSM optimal goal rewards must be positive, are {optimal.tolist()}")
+        self.optimal = optimal.float()
+        self.floor = floor
+        self.smoothing = smoothing
+        k = len(optimal)
+        self.goal_sum = torch.zeros(k)  # this rollout's r^G sums and step counts per skill
+        self.count = torch.zeros(k)
+        self.mean_goal = torch.zeros(k)  # rbar_x (smoothed)
+        self.seen = torch.zeros(k, dtype=torch.bool)
+        self.score = torch.zeros(k)
+        self.weights = torch.ones(k)
+        self.probs = torch.full((k,), 1.0 / k)
+
+    def record(self, goal: torch.Tensor, skill: torch.Tensor) -> None:
+        """One step: goal (N,) r^G, skill (N,) long."""
+        k = len(self.optimal)
+        self.goal_sum += torch.bincount(skill.cpu(), weights=goal.float().cpu(), minlength=k)
+        self.count += torch.bincount(skill.cpu(), minlength=k).float()
+
+    def update(self) -> None:
+        """End of a rollout: eqs. 5-6, the weights and probabilities for the next one."""
+        have = self.count > 0
+        mean = torch.where(have, self.goal_sum / self.count.clamp_min(1), self.mean_goal)
+        a = self.smoothing
+        blend = torch.where(self.seen, (1 - a) * self.mean_goal + a * mean, mean)
+        self.mean_goal = torch.where(have, blend, self.mean_goal)
+        self.seen |= have
+        self.score = torch.where(self.seen, self.mean_goal / self.optimal, torch.zeros_like(self.optimal))
+        self.weights = skill_weights(self.score, self.floor)
+        self.probs = self.weights / self.weights.sum()
+        self.goal_sum.zero_()
+        self.count.zero_()
+
+    def sample(self, env_ids: torch.Tensor, previous: torch.Tensor | None, generator: torch.Generator) -> torch.Tensor:
+        return torch.multinomial(self.probs, len(env_ids), replacement=True, generator=generator).to(env_ids.device)
+
+    def state_dict(self) -> dict:
+        return {k: getattr(self, k).clone() for k in ("mean_goal", "seen", "score", "weights", "probs")}
+
+    def load_state_dict(self, data: dict) -> None:
+        for k, v in data.items():
+            setattr(self, k, v.clone())

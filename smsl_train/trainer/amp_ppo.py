@@ -1,0 +1,240 @@
+"""AMPPPO: rsl-rl's PPO with the AMP discriminator, STA and ACSM (paper sections 3.1, 4.1-4.3).
+
+Selected by ``cfg["algorithm"]["class_name"] = "smsl_train.trainer.amp_ppo:AMPPPO"``; the keys
+``amp``, ``sta`` and ``acsm`` of ``cfg["algorithm"]`` (dicts of the trainer config) become its
+constructor arguments, the rest goes to PPO. :meth:`attach` connects it to the env and the
+expert clips (the runner calls it right after construction).
+
+Per rollout step (``process_env_step``, under ``torch.inference_mode``):
+  - the discriminator scores the transition (s, s') of joint positions, with s' the pre-reset
+    state the step reached (``extras["next_obs"]``), so terminal transitions are true ones;
+  - reward (eq. 3): r = w^I r^I + (env reward = w^G r^G), r^I from eq. 2;
+  - (s, s') go into the policy replay ring; s' with r^G and the episode end into the STA record;
+  - r^G per skill into ACSM.
+After the rollout (``compute_returns``): PPO's returns, then STA's eqs. 7-8 on the rollout and
+ACSM's weight update (both before ``update()``, which clears the storage).
+``update()``: PPO's update, then the discriminator's (own AdamW optimiser, eq. 1).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDict
+
+from rsl_rl.algorithms import PPO
+from smsl_train.env.config import SKILLS
+from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion
+from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards
+from smsl_train.trainer.config import AcsmConfig, AmpConfig, StaConfig
+from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_reward
+from smsl_train.trainer.expert_data import ExpertTransitions
+from smsl_train.trainer.replay import TransitionReplay
+from smsl_train.trainer.sta import RolloutStates, STABuffer, select_good_states
+
+
+def _cfg(cls, value):
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in value.items()})
+
+
+class AMPPPO(PPO):
+    def __init__(self, actor, critic, storage, amp: dict | None = None, sta: dict | None = None,
+                 acsm: dict | None = None, seed: int = 0, **ppo_kwargs):
+        super().__init__(actor, critic, storage, **ppo_kwargs)
+        self.amp_cfg: AmpConfig = _cfg(AmpConfig, amp)
+        self.sta_cfg: StaConfig = _cfg(StaConfig, sta)
+        self.acsm_cfg: AcsmConfig = _cfg(AcsmConfig, acsm)
+        state_dim = storage.observations["amp"].shape[-1]
+        a = self.amp_cfg
+        self.discriminator = Discriminator(state_dim, a.hidden_dims, a.activation, a.normalize_input).to(self.device)
+        self.disc_optimizer = torch.optim.AdamW(
+            self.discriminator.parameter_groups(a.weight_decay_trunk, a.weight_decay_head), lr=a.learning_rate
+        )
+        self.replay = TransitionReplay(a.replay_size, state_dim, self.device)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.expert: ExpertTransitions | None = None
+        self.env = None
+        self.sta_buffer: STABuffer | None = None
+        self.rollout_states: RolloutStates | None = None
+        self.acsm: ACSMSampler | None = None
+        self.iteration_stats: dict[str, float] = {}
+        self._rollout_sums = torch.zeros(4)  # style, goal, STA resets, all resets
+
+    # --- wiring ---
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env, cfg: dict, device: str) -> AMPPPO:
+        if "amp" not in obs.keys():
+            raise ValueError("AMPPPO needs an 'amp' observation group (joint positions) from the env")
+        return PPO.construct_algorithm(obs, env, cfg, device)  # resolves class_name back to this class
+
+    def attach(self, env, motions: Sequence[ExpertMotion]) -> None:
+        """Connect to the env (STA state sampler, ACSM skill sampler) and the expert clips."""
+        self.env = env
+        self.expert = ExpertTransitions(motions, env.dt, self.amp_cfg.clip_weights)
+        num_steps = self.storage.num_transitions_per_env
+        self.acsm = ACSMSampler(
+            optimal_goal_rewards(env.cfg.rewards, env.dt), self.acsm_cfg.weight_floor, self.acsm_cfg.smoothing
+        )
+        if self.acsm_cfg.enabled:
+            env.set_skill_sampler(self.acsm)
+        if self.sta_cfg.enabled:
+            self.sta_buffer = STABuffer(self.sta_cfg.capacity, env.num_actions, self.sta_cfg.match_skill)
+            self.rollout_states = RolloutStates(num_steps, env.num_envs, env.num_actions)
+            env.set_state_sampler(self.sta_buffer)
+
+    # --- rollout ---
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        step = self.storage.step
+        s = self.transition.observations["amp"]
+        s_next = extras["next_obs"]["amp"].to(self.device)
+        d = self.discriminator(s, s_next)
+        r_style = style_reward(d)
+        total = rewards + self.amp_cfg.w_style * r_style
+        self.replay.insert(s, s_next)
+        if self.rollout_states is not None:
+            self.rollout_states.write(step, extras, dones)
+        if self.acsm is not None:
+            self.acsm.record(extras["goal"], extras["skill"])
+        resets = dones.bool().cpu()
+        n_sta = (self.env.reset_source[resets] == SOURCE_STATE_SAMPLER).sum() if self.env is not None else 0
+        self._rollout_sums += torch.tensor(
+            [float(r_style.mean()), float(extras["goal"].mean()), float(n_sta), float(resets.sum())]
+        )
+        log = extras.setdefault("log", {})
+        log["/reward/style"] = r_style.mean()
+        log["/reward/style_weighted"] = self.amp_cfg.w_style * r_style.mean()
+        log["/reward/goal"] = extras["goal"].mean()
+        log["/reward/total"] = total.mean()
+        log["/amp/d_policy_rollout"] = d.mean()
+        super().process_env_step(obs, total, dones, extras)
+
+    def compute_returns(self, obs: TensorDict) -> None:
+        super().compute_returns(obs)
+        start = time.perf_counter()
+        stats = {}
+        if self.sta_buffer is not None:
+            st = self.storage
+            last_values = self.critic(obs).detach()[:, 0]
+            next_values = torch.cat((st.values[1:, :, 0], last_values[None]), dim=0)
+            r = self.rollout_states
+            selected, mu, threshold = select_good_states(
+                r.goal, next_values, r.valid, self.sta_cfg.w_sta, self.gamma, self.sta_cfg.k
+            )
+            added = self.sta_buffer.add_selected(
+                r, selected, mu, self.sta_cfg.max_insert_per_iteration, self.generator
+            )
+            valid = r.valid.float()
+            stats.update({
+                "STA/mean_mu": float((mu * valid).sum() / valid.sum().clamp_min(1)),
+                "STA/mean_threshold": float(threshold.mean()),
+                "STA/selected": float(selected.sum()),
+                "STA/added": float(added),
+                "STA/buffer_size": float(len(self.sta_buffer)),
+            })
+        sums = self._rollout_sums
+        steps = self.storage.num_transitions_per_env
+        stats["STA/reset_share"] = float(sums[2] / sums[3].clamp_min(1))
+        stats["Reward/style_mean"] = float(sums[0] / steps)
+        stats["Reward/goal_mean"] = float(sums[1] / steps)
+        self._rollout_sums.zero_()
+        if self.acsm is not None:
+            self.acsm.update()
+            for k, name in enumerate(SKILLS):
+                stats[f"ACSM/weight_{name}"] = float(self.acsm.weights[k])
+                stats[f"ACSM/probability_{name}"] = float(self.acsm.probs[k])
+                stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
+                stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
+        stats["Perf/sta_acsm_time"] = time.perf_counter() - start
+        self.iteration_stats = stats
+
+    # --- learning ---
+    def update(self) -> dict[str, float]:
+        policy_states = self.storage.observations["amp"].flatten(0, 1)
+        start = time.perf_counter()
+        losses = super().update()
+        mid = time.perf_counter()
+        losses.update(self.update_discriminator(policy_states))
+        end = time.perf_counter()
+        self.iteration_stats["Perf/ppo_update_time"] = mid - start
+        self.iteration_stats["Perf/discriminator_update_time"] = end - mid
+        return losses
+
+    def update_discriminator(self, policy_states: torch.Tensor | None = None) -> dict[str, float]:
+        """Eq. 1 over num_epochs x num_mini_batches batches of replayed policy and expert transitions."""
+        if self.expert is None:
+            raise RuntimeError("AMPPPO.attach(env, motions) was not called")
+        a = self.amp_cfg
+        disc = self.discriminator
+        n = a.mini_batch_size
+        if policy_states is not None:
+            disc.update_normalization(policy_states)
+            e_s, _ = self.expert.sample(len(policy_states), self.generator)
+            disc.update_normalization(e_s.to(self.device))
+        sums = torch.zeros(7)
+        steps = a.num_epochs * a.num_mini_batches
+        for _ in range(steps):
+            p_s, p_next = self.replay.sample(n, self.generator)
+            e_s, e_next = self.expert.sample(n, self.generator)
+            x_e = disc.normalize(e_s.to(self.device), e_next.to(self.device))
+            d_e, gp = disc.output_and_penalty(x_e)
+            d_p = disc(p_s, p_next)
+            l_e, l_p = lsgan_loss(d_e, d_p)
+            loss = l_e + l_p + a.w_gradient_penalty * gp
+            if a.logit_regularization > 0:
+                loss = loss + a.logit_regularization * disc.logit_regularization()
+            self.disc_optimizer.zero_grad()
+            loss.backward()
+            self.disc_optimizer.step()
+            with torch.no_grad():
+                sums += torch.tensor([
+                    loss.item(), l_e.item(), l_p.item(), gp.item(), d_e.mean().item(), d_p.mean().item(),
+                    0.5 * ((d_e > 0).float().mean() + (d_p < 0).float().mean()).item(),
+                ])
+        m = (sums / steps).tolist()
+        self.iteration_stats.update({
+            "AMP/d_expert": m[4], "AMP/d_policy": m[5], "AMP/accuracy": m[6],
+            "AMP/lsgan_expert": m[1], "AMP/lsgan_policy": m[2], "AMP/gradient_penalty": m[3],
+        })
+        return {"discriminator": m[0], "grad_penalty": m[3]}
+
+    def train_mode(self) -> None:
+        super().train_mode()
+        self.discriminator.train()
+
+    def eval_mode(self) -> None:
+        super().eval_mode()
+        self.discriminator.eval()
+
+    # --- checkpoints ---
+    def save(self) -> dict:
+        out = super().save()
+        out["discriminator_state_dict"] = self.discriminator.state_dict()
+        out["discriminator_optimizer_state_dict"] = self.disc_optimizer.state_dict()
+        out["replay"] = self.replay.state_dict()
+        out["generator_state"] = self.generator.get_state()
+        if self.sta_buffer is not None:
+            out["sta_buffer"] = self.sta_buffer.state_dict()
+        if self.acsm is not None:
+            out["acsm"] = self.acsm.state_dict()
+        return out
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
+        iteration = super().load(loaded_dict, load_cfg, strict)
+        want = load_cfg or {"discriminator": True, "replay": True, "sta": True, "acsm": True}
+        if want.get("discriminator") and "discriminator_state_dict" in loaded_dict:
+            self.discriminator.load_state_dict(loaded_dict["discriminator_state_dict"], strict=strict)
+            self.disc_optimizer.load_state_dict(loaded_dict["discriminator_optimizer_state_dict"])
+        if want.get("replay") and "replay" in loaded_dict:
+            self.replay.load_state_dict(loaded_dict["replay"])
+            self.generator.set_state(loaded_dict["generator_state"])
+        if want.get("sta") and self.sta_buffer is not None and "sta_buffer" in loaded_dict:
+            self.sta_buffer.load_state_dict(loaded_dict["sta_buffer"])
+        if want.get("acsm") and self.acsm is not None and "acsm" in loaded_dict:
+            self.acsm.load_state_dict(loaded_dict["acsm"])
+        return iteration

@@ -1,0 +1,182 @@
+"""Typed configuration of the SMSL trainer (AMP + STA + ACSM on rsl-rl PPO) and its presets.
+
+Sources: the SMSL paper (../shared/paper/smsl_paper.txt) sections 3.1, 4.1-4.3 and Table 2;
+where the paper gives no value, the anchor implementations named in ../shared/notes/DOMAIN.md
+section 4 (AMP_for_hardware on the A1, Cassi on the Solo8), each marked at its value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from smsl_train.env.config import EnvConfig, ResetConfig
+
+
+@dataclass(frozen=True)
+class AmpConfig:
+    """Discriminator and reward mix (eqs. 1-3)."""
+
+    w_style: float = 0.02  # omega^I (Table 2)
+    w_goal: float = 1.0  # omega^G (Table 2); the env already multiplies r^G by its own w_goal (1.0)
+    hidden_dims: tuple[int, ...] = (512, 256)  # Cassi (Solo8)
+    activation: str = "relu"
+    w_gradient_penalty: float = 5.0  # w^GP of eq. 1 (not given in the paper; Cassi uses 5)
+    learning_rate: float = 1e-4  # own optimiser (Cassi: lr 1e-4)
+    # AdamW weight decay of the hidden layers / of the output layer (AMP_for_hardware 1e-3 / 1e-1).
+    weight_decay_trunk: float = 1e-3
+    weight_decay_head: float = 1e-1
+    logit_regularization: float = 0.0  # x ||W_out||^2, optional (others use 0.01-0.05); off
+    replay_size: int = 100_000  # policy transitions kept (Cassi 1e5)
+    num_epochs: int = 1  # discriminator passes per iteration over num_mini_batches batches
+    num_mini_batches: int = 4
+    mini_batch_size: int = 4096  # policy and as many expert transitions per discriminator step
+    normalize_input: bool = True  # running mean/std of joint positions (policy and expert data)
+    # Sampling weight of each expert clip (None: equal). Clips are sampled by weight, then a time
+    # uniformly inside the clip; (q(t), q(t + policy dt)) are interpolated from the clip's frames.
+    clip_weights: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class StaConfig:
+    """Self-trajectory augmentation (section 4.3, eqs. 7-8)."""
+
+    enabled: bool = True
+    w_sta: float = 0.01  # omega^STA (Table 2)
+    k: float = 1.2  # scaling factor of eq. 8 (not given in the paper; our choice: the top states)
+    capacity: int = 50_000  # states in B_STA
+    # Eviction: first in, first out (a ring): the buffer follows the current policy's good states.
+    # At most this many selected states enter per iteration (a uniform random subset of them), so
+    # that one iteration cannot flush the buffer.
+    max_insert_per_iteration: int = 5_000
+    # Reset share p (Table 2: P = 0.3) lives in the env config: EnvConfig.resets.p_state_sampler.
+    # Skill of a reset: the new episode's commanded skill is kept (ACSM chooses it) and the stored
+    # state is drawn from all skills' states, so that a biped state can start a quadruped episode
+    # (the transitions the buffer is for). match_skill=True draws only states of the same skill.
+    match_skill: bool = False
+
+
+@dataclass(frozen=True)
+class AcsmConfig:
+    """Adaptive command selection (section 4.2, eqs. 5-6)."""
+
+    enabled: bool = True
+    # w_x = clip(1 - score_x, floor, 1), p_x = w_x / sum(w): the paper's "minimum sampling
+    # probability of 50%" read as the floor of the unnormalised weight (DOMAIN.md s1).
+    weight_floor: float = 0.5
+    # Exponential smoothing of the per-skill mean goal reward across iterations (1 = this
+    # iteration's mean only, the paper's eq. 5).
+    smoothing: float = 1.0
+
+
+@dataclass(frozen=True)
+class PpoConfig:
+    """PPO and networks (rsl-rl keys). Cassi (Solo8): policy [128, 128, 128], 24 steps per env."""
+
+    num_steps_per_env: int = 24
+    actor_hidden_dims: tuple[int, ...] = (128, 128, 128)
+    critic_hidden_dims: tuple[int, ...] = (128, 128, 128)
+    activation: str = "elu"
+    init_noise_std: float = 1.0
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    learning_rate: float = 1e-3
+    gamma: float = 0.99
+    lam: float = 0.95
+    entropy_coef: float = 0.01
+    desired_kl: float = 0.01
+    clip_param: float = 0.2
+    max_grad_norm: float = 1.0
+    use_mixed_precision: bool = False  # bf16 autocast of the PPO update (CPU AMX), rsl-rl 5.5
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    name: str = "smsl"
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PpoConfig = field(default_factory=PpoConfig)
+    amp: AmpConfig = field(default_factory=AmpConfig)
+    sta: StaConfig = field(default_factory=StaConfig)
+    acsm: AcsmConfig = field(default_factory=AcsmConfig)
+    max_iterations: int = 5000  # Cassi: 5000 iterations x 4096 envs x 24 steps
+    save_interval: int = 50  # iterations between checkpoints
+    seed: int = 0
+    torch_threads: int = 2  # torch threads outside env.step (the env steps on 1; see README figures)
+    device: str = "cpu"
+
+
+PRESETS = ("smsl", "no-sta", "no-acsm", "amp")
+SIZES = ("cpu", "paper")
+
+
+def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
+    """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
+    resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
+    ``cpu`` size (2 cores) or the ``paper`` size (4,096 environments)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
+    if size not in SIZES:
+        raise ValueError(f"unknown preset size '{size}' (known: {', '.join(SIZES)})")
+    if size == "paper":
+        env = EnvConfig(num_envs=4096)
+        ppo = PpoConfig()
+        amp = AmpConfig()
+        sta = StaConfig(capacity=200_000, max_insert_per_iteration=20_000)
+        iterations = 5000
+    else:
+        # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
+        # steps/s, DOMAIN.md s3); smaller discriminator and bf16 PPO update keep the learning
+        # side under the collection time (figures in README "The trainer").
+        env = EnvConfig(num_envs=1024)
+        ppo = PpoConfig(use_mixed_precision=True)
+        amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096)
+        sta = StaConfig()
+        iterations = 1500
+    acsm = AcsmConfig()
+    if name in ("no-sta", "amp"):
+        sta = dataclasses.replace(sta, enabled=False)
+    if name in ("no-acsm", "amp"):
+        acsm = dataclasses.replace(acsm, enabled=False)
+    if name == "amp":
+        env = dataclasses.replace(env, resets=ResetConfig(p_state_sampler=0.0, p_random=0.15))
+    cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations)
+    return dataclasses.replace(cfg, **changes)
+
+
+def to_dict(cfg) -> dict:
+    """Plain JSON-compatible dict of a (nested) config dataclass."""
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(data: dict) -> TrainConfig:
+    """Inverse of :func:`to_dict` (tuples restored from JSON lists)."""
+    return _build(TrainConfig, data)
+
+
+def _build(cls, data):
+    kwargs = {}
+    hints = {f.name: f for f in dataclasses.fields(cls)}
+    for key, value in data.items():
+        if key not in hints:
+            raise ValueError(f"config: unknown key '{key}' for {cls.__name__}")
+        default = getattr(cls(), key) if _has_defaults(cls) else None
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = _build(type(default), value)
+        elif isinstance(default, tuple) and default and dataclasses.is_dataclass(default[0]):
+            kwargs[key] = tuple(_build(type(default[0]), v) for v in value)
+        elif isinstance(value, list):
+            kwargs[key] = _tuples(value)
+        else:
+            kwargs[key] = value
+    return cls(**kwargs)
+
+
+def _has_defaults(cls) -> bool:
+    return all(
+        f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+        for f in dataclasses.fields(cls)
+    )
+
+
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value

@@ -1,0 +1,81 @@
+"""The AMP discriminator on joint-position transitions (s, s') and its losses (paper section 3.1).
+
+    loss (eq. 1) = E_expert[(d - 1)^2] + E_policy[(d + 1)^2] + w_GP E_expert[||grad_x d||^2]
+    style reward (eq. 2) r^I = max(0, 1 - 0.25 (d(s, s') - 1)^2)
+
+LSGAN targets: +1 expert, -1 policy. The gradient penalty is taken with respect to the
+discriminator's (normalised) input on expert samples. Inputs are normalised with a running
+mean/std of the joint positions (one normaliser for s and s'), updated from policy and expert data.
+"""
+
+from __future__ import annotations
+
+import torch
+from rsl_rl.modules import MLP, EmpiricalNormalization
+from torch import nn
+
+
+def style_reward(d: torch.Tensor) -> torch.Tensor:
+    """Eq. 2: max(0, 1 - 0.25 (d - 1)^2), in [0, 1]; 1 at d = 1, 0 at d <= -1 (and d >= 3)."""
+    return (1.0 - 0.25 * (d - 1.0).square()).clamp(min=0.0)
+
+
+def lsgan_loss(d_expert: torch.Tensor, d_policy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The two LSGAN terms of eq. 1: mean (d_expert - 1)^2 and mean (d_policy + 1)^2."""
+    return (d_expert - 1.0).square().mean(), (d_policy + 1.0).square().mean()
+
+
+class Discriminator(nn.Module):
+    """d(s, s'): MLP on [norm(s), norm(s')], s and s' joint positions (n,) rad, output a scalar."""
+
+    def __init__(self, state_dim: int, hidden_dims: tuple[int, ...], activation: str = "relu", normalize: bool = True):
+        super().__init__()
+        self.state_dim = state_dim
+        self.normalizer = EmpiricalNormalization(state_dim) if normalize else nn.Identity()
+        self.mlp = MLP(2 * state_dim, 1, list(hidden_dims), activation)
+
+    @property
+    def head(self) -> nn.Linear:
+        return [m for m in self.mlp.modules() if isinstance(m, nn.Linear)][-1]
+
+    def normalize(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        """(B, n), (B, n) -> (B, 2n) network input."""
+        return torch.cat((self.normalizer(s), self.normalizer(s_next)), dim=-1)
+
+    def forward_normalized(self, x: torch.Tensor) -> torch.Tensor:
+        return self.mlp(x).squeeze(-1)
+
+    def forward(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        """(B,) discriminator output."""
+        return self.forward_normalized(self.normalize(s, s_next))
+
+    def update_normalization(self, states: torch.Tensor) -> None:
+        """states (B, n) rad, policy or expert joint positions."""
+        if isinstance(self.normalizer, EmpiricalNormalization):
+            self.normalizer.update(states)
+
+    def gradient_penalty(self, x: torch.Tensor) -> torch.Tensor:
+        """Eq. 1's last term without its weight: mean over x (B, 2n) of ||grad_x d(x)||^2."""
+        x = x.detach().requires_grad_(True)
+        d = self.forward_normalized(x)
+        (grad,) = torch.autograd.grad(d.sum(), x, create_graph=True)
+        return grad.square().sum(-1).mean()
+
+    def output_and_penalty(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """d(x) (B,) and the penalty of :meth:`gradient_penalty` from one forward pass."""
+        x = x.detach().requires_grad_(True)
+        d = self.forward_normalized(x)
+        (grad,) = torch.autograd.grad(d.sum(), x, create_graph=True)
+        return d, grad.square().sum(-1).mean()
+
+    def logit_regularization(self) -> torch.Tensor:
+        """||W_out||^2 of the output layer (optional regulariser)."""
+        return self.head.weight.square().sum()
+
+    def parameter_groups(self, weight_decay_trunk: float, weight_decay_head: float) -> list[dict]:
+        head = set(id(p) for p in self.head.parameters())
+        trunk = [p for p in self.mlp.parameters() if id(p) not in head]
+        return [
+            {"params": trunk, "weight_decay": weight_decay_trunk},
+            {"params": list(self.head.parameters()), "weight_decay": weight_decay_head},
+        ]

@@ -1,0 +1,65 @@
+"""Expert transitions (s, s') for the discriminator, sampled from the clips at the policy rate.
+
+A clip is drawn by its weight, then a time t uniformly in [0, duration - dt]; s = q(t) and
+s' = q(t + dt) are linearly interpolated between the clip's frames, dt = the policy step (0.02 s
+on the Solo8), so clips recorded at any frame rate give transitions of the same time step as the
+policy's. Only joint positions enter (paper section 3.1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from smsl_train.env.resets import ExpertMotion
+
+
+class ExpertTransitions:
+    def __init__(self, motions: Sequence[ExpertMotion], dt: float, weights: Sequence[float] | None = None):
+        if not motions:
+            raise ValueError("expert transitions: no clips")
+        if weights is not None and len(weights) != len(motions):
+            raise ValueError(f"expert transitions: {len(weights)} clip weights for {len(motions)} clips")
+        self.dt = dt
+        self.q: list[torch.Tensor] = []  # per clip (T, n) rad
+        self.fps: list[float] = []
+        durations = []
+        for k, m in enumerate(motions):
+            q = torch.as_tensor(np.asarray(m.q), dtype=torch.float32)
+            duration = (len(q) - 1) / float(m.fps)
+            if duration <= dt:
+                raise ValueError(
+                    f"clip {m.name or k}: {duration:.3f} s long, shorter than one policy step ({dt} s)"
+                )
+            self.q.append(q)
+            self.fps.append(float(m.fps))
+            durations.append(duration)
+        self.durations = torch.tensor(durations)
+        w = torch.ones(len(motions)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
+        if (w < 0).any() or w.sum() <= 0:
+            raise ValueError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
+        self.weights = w / w.sum()
+        self.state_dim = self.q[0].shape[1]
+
+    def _at(self, clip: int, t: torch.Tensor) -> torch.Tensor:
+        """q of clip at times t (B,) s, linear between frames."""
+        q = self.q[clip]
+        x = t * self.fps[clip]
+        i = x.floor().long().clamp(0, len(q) - 2)
+        a = (x - i).clamp(0, 1)[:, None]
+        return (1 - a) * q[i] + a * q[i + 1]
+
+    def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(n, joints) s and s' rad."""
+        clips = torch.multinomial(self.weights, n, replacement=True, generator=generator)
+        u = torch.rand(n, generator=generator)
+        s = torch.empty(n, self.state_dim)
+        s_next = torch.empty(n, self.state_dim)
+        for c in torch.unique(clips).tolist():
+            rows = torch.nonzero(clips == c).flatten()
+            t = u[rows] * (self.durations[c] - self.dt)
+            s[rows] = self._at(c, t)
+            s_next[rows] = self._at(c, t + self.dt)
+        return s, s_next

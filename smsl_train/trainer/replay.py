@@ -1,0 +1,53 @@
+"""A fixed-size ring of policy transitions (s, s') for the discriminator."""
+
+from __future__ import annotations
+
+import torch
+
+
+class TransitionReplay:
+    """Keeps the last ``capacity`` transitions; the oldest are overwritten first (ring).
+
+    Storage is allocated at construction (outside ``torch.inference_mode``) and filled in place, so
+    the rollout can insert under inference mode and the discriminator can train on samples later.
+    """
+
+    def __init__(self, capacity: int, state_dim: int, device: str | torch.device = "cpu"):
+        if capacity < 1:
+            raise ValueError(f"replay capacity must be positive, is {capacity}")
+        self.capacity = capacity
+        self.states = torch.zeros(capacity, state_dim, device=device)
+        self.next_states = torch.zeros(capacity, state_dim, device=device)
+        self.position = 0  # next row to write
+        self.size = 0
+
+    def insert(self, s: torch.Tensor, s_next: torch.Tensor) -> None:
+        """s, s_next (B, n); B larger than the capacity keeps the last ``capacity`` rows."""
+        n = s.shape[0]
+        if n > self.capacity:
+            s, s_next, n = s[-self.capacity :], s_next[-self.capacity :], self.capacity
+        rows = (self.position + torch.arange(n, device=self.states.device)) % self.capacity
+        self.states[rows] = s
+        self.next_states[rows] = s_next
+        self.position = (self.position + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+
+    def sample(self, batch_size: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.size == 0:
+            raise RuntimeError("replay buffer is empty")
+        rows = torch.randint(self.size, (batch_size,), generator=generator, device=self.states.device)
+        return self.states[rows], self.next_states[rows]
+
+    def state_dict(self) -> dict:
+        return {
+            "states": self.states[: self.size].clone(),
+            "next_states": self.next_states[: self.size].clone(),
+            "position": self.position,
+        }
+
+    def load_state_dict(self, data: dict) -> None:
+        n = min(len(data["states"]), self.capacity)
+        self.states[:n] = data["states"][:n]
+        self.next_states[:n] = data["next_states"][:n]
+        self.size = n
+        self.position = int(data["position"]) % self.capacity if n == self.capacity else n

@@ -1,0 +1,209 @@
+"""Build and run SMSL training: clips -> env -> rsl-rl OnPolicyRunner with AMPPPO.
+
+    cfg = preset("smsl", "cpu")
+    runner = build_runner(cfg, load_motions(["motions/trot.mcap", ...]), log_dir="runs/x")
+    train(runner, iterations=100)          # checkpoints every cfg.save_interval, Ctrl-C saves
+
+A run folder holds ``config.json`` (the TrainConfig and the clip paths), TensorBoard event files,
+``model_<it>.pt`` checkpoints (PPO, discriminator, replay, STA buffer, ACSM state) and
+``exported/`` (see export.py).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.logger import Logger
+
+from dataset_tools.errors import InputError
+from smsl_train.env import SKILLS, ExpertMotion, SkillEnv
+from smsl_train.trainer.config import TrainConfig, from_dict, to_dict
+
+ALGORITHM = "smsl_train.trainer.amp_ppo:AMPPPO"
+
+
+def clip_skill(label: str | None, path: object) -> str:
+    """Env skill of a clip's label: a name of SKILLS, or a label starting with 'biped' / 'quad' or
+    'trot' (e.g. 'biped_walk', 'trot_forward')."""
+    if label in SKILLS:
+        return label
+    low = (label or "").lower()
+    if low.startswith("biped"):
+        return "biped"
+    if low.startswith(("quad", "trot")):
+        return "quadruped"
+    raise InputError(f"clip skill label {label!r} names no skill (known: {', '.join(SKILLS)}, biped*, quad*, trot*)", path)
+
+
+def find_motions(folder: str | Path) -> list[Path]:
+    folder = Path(folder)
+    if folder.is_file():
+        return [folder]
+    paths = sorted(folder.glob("*.mcap"))
+    if not paths:
+        raise InputError("no expert clips (*.mcap) in this folder; make or copy clips there first", folder)
+    return paths
+
+
+def load_motions(paths: Sequence[str | Path]) -> list[ExpertMotion]:
+    from dataset_tools import load_clip
+
+    motions = []
+    for p in paths:
+        clip = load_clip(p)
+        motions.append(ExpertMotion.from_clip(clip, skill=clip_skill(clip.skill, p), name=Path(p).stem))
+    if not motions:
+        raise InputError("no expert clips given")
+    return motions
+
+
+def rsl_rl_config(cfg: TrainConfig) -> dict:
+    """The train_cfg dict of rsl-rl's OnPolicyRunner for a TrainConfig."""
+    p = cfg.ppo
+    return {
+        "num_steps_per_env": p.num_steps_per_env,
+        "save_interval": cfg.save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
+        "logger": "tensorboard",
+        "run_name": cfg.name,
+        "algorithm": {
+            "class_name": ALGORITHM,
+            "num_learning_epochs": p.num_learning_epochs,
+            "num_mini_batches": p.num_mini_batches,
+            "learning_rate": p.learning_rate,
+            "gamma": p.gamma,
+            "lam": p.lam,
+            "entropy_coef": p.entropy_coef,
+            "desired_kl": p.desired_kl,
+            "clip_param": p.clip_param,
+            "max_grad_norm": p.max_grad_norm,
+            "use_mixed_precision": p.use_mixed_precision,
+            "amp": to_dict(cfg.amp),
+            "sta": to_dict(cfg.sta),
+            "acsm": to_dict(cfg.acsm),
+            "seed": cfg.seed,
+        },
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(p.actor_hidden_dims),
+            "activation": p.activation,
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_noise_std},
+        },
+        "critic": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(p.critic_hidden_dims),
+            "activation": p.activation,
+            "obs_normalization": True,
+        },
+    }
+
+
+class SMSLLogger(Logger):
+    """rsl-rl's logger plus the algorithm's per-iteration quantities (AMP, STA, ACSM, timings)."""
+
+    def __init__(self, alg, **kwargs):
+        super().__init__(**kwargs)
+        self.alg = alg
+
+    def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
+        if self.writer is not None:
+            stats = dict(self.alg.iteration_stats)
+            sta_time = stats.get("Perf/sta_acsm_time", 0.0)
+            stats["Perf/collection_env_policy_time"] = collect_time - sta_time
+            steps = self.cfg["num_steps_per_env"] * self.num_envs
+            stats["Perf/policy_steps_per_s"] = steps / max(collect_time + learn_time, 1e-9)
+            for key, value in stats.items():
+                self.writer.add_scalar(key, value, it)
+            keys = ("AMP/d_expert", "AMP/d_policy", "Reward/style_mean", "Reward/goal_mean", "STA/buffer_size",
+                    "STA/reset_share", *(f"ACSM/probability_{s}" for s in SKILLS))
+            line = "  ".join(f"{k.split('/')[1]}={stats[k]:.3g}" for k in keys if k in stats)
+            print(f"[smsl it {it}] {line}")
+        super().log(it=it, start_it=start_it, total_it=total_it, collect_time=collect_time, learn_time=learn_time,
+                    **kwargs)
+
+
+class SMSLRunner(OnPolicyRunner):
+    """OnPolicyRunner with AMPPPO attached to the env and clips, and the SMSL logger."""
+
+    def __init__(self, env: SkillEnv, train_cfg: dict, motions: Sequence[ExpertMotion], log_dir: str | None = None,
+                 device: str = "cpu"):
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        self.alg.attach(env, motions)
+        self.logger = SMSLLogger(
+            self.alg, log_dir=log_dir, cfg=self.cfg, env_cfg=env.cfg, num_envs=env.num_envs,
+            is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
+            gpu_global_rank=self.gpu_global_rank, device=self.device,
+        )
+
+    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
+        infos = super().load(path, load_cfg, strict, map_location)
+        self.current_learning_iteration += 1  # the checkpoint's iteration is done: continue with the next
+        return infos
+
+
+def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str | Path | None = None,
+                 motion_paths: Sequence[str | Path] = ()) -> SMSLRunner:
+    """Seed, set torch threads, make the env and the runner; write config.json into log_dir."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.torch_threads)
+    env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
+    env = SkillEnv(env_cfg, expert=motions)
+    if log_dir is not None:
+        log_dir = Path(log_dir)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        write_run_config(log_dir, cfg, motion_paths)
+    return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
+                      device=cfg.device)
+
+
+def _replace(obj, **changes):
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
+
+
+def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path]) -> Path:
+    path = log_dir / "config.json"
+    tmp = path.with_name(".config.json.partial")
+    tmp.write_text(json.dumps({"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]},
+                              indent=1))
+    os.replace(tmp, path)
+    return path
+
+
+def read_run_config(run_dir: str | Path) -> tuple[TrainConfig, list[Path]]:
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise InputError("not a training run folder (no config.json)", run_dir)
+    data = json.loads(path.read_text())
+    return from_dict(data["train"]), [Path(p) for p in data["motions"]]
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path:
+    ckpts = sorted(Path(run_dir).glob("model_*.pt"), key=lambda p: os.path.getmtime(p))
+    if not ckpts:
+        raise InputError("no checkpoint (model_*.pt) in this run folder", run_dir)
+    return ckpts[-1]
+
+
+def train(runner: SMSLRunner, iterations: int) -> Path | None:
+    """Run ``iterations`` more iterations. Ctrl-C saves ``model_<it>_interrupted.pt`` and re-raises
+    KeyboardInterrupt (the CLI exits cleanly). Returns the last checkpoint written."""
+    log_dir = runner.logger.log_dir
+    try:
+        runner.learn(num_learning_iterations=iterations)
+    except KeyboardInterrupt:
+        if log_dir is not None:
+            path = Path(log_dir) / f"model_{runner.current_learning_iteration}_interrupted.pt"
+            runner.save(str(path))
+            print(f"smsl-train: interrupted, saved {path}")
+        raise
+    if log_dir is None:
+        return None
+    return Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"

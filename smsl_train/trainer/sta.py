@@ -1,0 +1,163 @@
+"""Self-trajectory augmentation (paper section 4.3): keep good visited states, start episodes there.
+
+Eq. 7: mu_{t+1}^n = r^G_{t,n} + w_STA gamma V_n(s_{t+1})
+Eq. 8: threshold_{t+1} = k mean_n mu_{t+1}^n
+A state s_{t+1} enters B_STA when mu_{t+1} > threshold_{t+1}. Decisions:
+- The mean runs over the environments whose transition t -> t+1 did not end the episode; a
+  transition that ended it (fall or time-out) never adds its state: a fallen robot is no start
+  state, and V(s_{t+1}) of the pre-reset state is not in the rollout (its V is the reset state's).
+- V(s_{t+1}) is the critic's value of the next rollout step (the last step uses V of the
+  observation after the rollout), the values PPO's advantage estimate uses.
+- The stored state is the full simulator state of s_{t+1}: base position and quaternion, joint
+  positions and velocities, base linear (world) and angular (base frame) velocity, the skill and c_v.
+  A reset writes all but the base position (the env places the lowest foot on the ground and
+  draws the position and yaw itself).
+- Eviction: first in, first out; each iteration adds at most ``max_insert`` of its selected
+  states (a uniform random subset), so one iteration cannot replace the whole buffer.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from smsl_train.env.resets import ResetStates
+
+FIELDS = ("base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel", "base_ang_vel")
+
+
+def select_good_states(
+    goal: torch.Tensor, next_values: torch.Tensor, valid: torch.Tensor, w_sta: float, gamma: float, k: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Eqs. 7-8 over a rollout. goal, next_values, valid: (T, N) (valid: the transition did not end
+    the episode). Returns (selected (T, N) bool, mu (T, N), threshold (T,))."""
+    mu = goal + w_sta * gamma * next_values
+    validf = valid.float()
+    count = validf.sum(-1).clamp_min(1.0)
+    threshold = k * (mu * validf).sum(-1) / count
+    selected = valid & (mu > threshold[:, None])
+    return selected, mu, threshold
+
+
+class RolloutStates:
+    """Per-step storage of one rollout's s_{t+1} states, r^G_t and episode ends, (T, N, ...).
+    Allocated outside inference mode, filled in place during the rollout."""
+
+    def __init__(self, num_steps: int, num_envs: int, num_joints: int, device: str | torch.device = "cpu"):
+        t, n, j = num_steps, num_envs, num_joints
+        dims = {"base_pos": 3, "base_quat": 4, "joint_pos": j, "joint_vel": j, "base_lin_vel": 3, "base_ang_vel": 3}
+        self.data = {name: torch.zeros(t, n, d, device=device) for name, d in dims.items()}
+        self.skill = torch.zeros(t, n, dtype=torch.long, device=device)
+        self.velocity_command = torch.zeros(t, n, device=device)
+        self.goal = torch.zeros(t, n, device=device)
+        self.valid = torch.zeros(t, n, dtype=torch.bool, device=device)
+
+    def write(self, step: int, extras: dict, dones: torch.Tensor) -> None:
+        state: ResetStates = extras["state"]
+        self.data["base_pos"][step] = extras["base_pos"]
+        self.data["base_quat"][step] = state.base_quat
+        self.data["joint_pos"][step] = state.joint_pos
+        self.data["joint_vel"][step] = state.joint_vel
+        self.data["base_lin_vel"][step] = state.base_lin_vel
+        self.data["base_ang_vel"][step] = state.base_ang_vel
+        self.skill[step] = extras["skill"]
+        self.velocity_command[step] = extras["velocity_command"]
+        self.goal[step] = extras["goal"]
+        self.valid[step] = ~dones.bool().view(-1)
+
+
+class STABuffer:
+    """B_STA: a bounded FIFO of simulator states; the env's state sampler (resets draw from it)."""
+
+    def __init__(self, capacity: int, num_joints: int, match_skill: bool = False, device: str | torch.device = "cpu"):
+        if capacity < 1:
+            raise ValueError(f"STA capacity must be positive, is {capacity}")
+        j = num_joints
+        dims = {"base_pos": 3, "base_quat": 4, "joint_pos": j, "joint_vel": j, "base_lin_vel": 3, "base_ang_vel": 3}
+        self.capacity = capacity
+        self.match_skill = match_skill
+        self.data = {name: torch.zeros(capacity, d, device=device) for name, d in dims.items()}
+        self.skill = torch.zeros(capacity, dtype=torch.long, device=device)
+        self.velocity_command = torch.zeros(capacity, device=device)
+        self.mu = torch.zeros(capacity, device=device)
+        self.position = 0
+        self.size = 0
+        self.draws = 0  # states handed out for resets since construction
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, fields: dict[str, torch.Tensor], skill: torch.Tensor, velocity_command: torch.Tensor, mu: torch.Tensor) -> None:
+        """Rows (B, ...) in FIFO order; the oldest rows are overwritten once the buffer is full."""
+        n = len(skill)
+        if n == 0:
+            return
+        if n > self.capacity:
+            keep = slice(n - self.capacity, n)
+            fields = {k: v[keep] for k, v in fields.items()}
+            skill, velocity_command, mu, n = skill[keep], velocity_command[keep], mu[keep], self.capacity
+        rows = (self.position + torch.arange(n, device=self.skill.device)) % self.capacity
+        for name in FIELDS:
+            self.data[name][rows] = fields[name]
+        self.skill[rows] = skill
+        self.velocity_command[rows] = velocity_command
+        self.mu[rows] = mu
+        self.position = (self.position + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+
+    def add_selected(
+        self, rollout: RolloutStates, selected: torch.Tensor, mu: torch.Tensor, max_insert: int, generator: torch.Generator
+    ) -> int:
+        """Add the selected (T, N) states of a rollout (at most max_insert, a uniform subset). Returns the count."""
+        idx = torch.nonzero(selected.flatten()).flatten()
+        if len(idx) > max_insert:
+            idx = idx[torch.randperm(len(idx), generator=generator)[:max_insert]].sort().values
+        fields = {name: rollout.data[name].flatten(0, 1)[idx] for name in FIELDS}
+        self.add(fields, rollout.skill.flatten()[idx], rollout.velocity_command.flatten()[idx], mu.flatten()[idx])
+        return len(idx)
+
+    # --- env StateSampler hook ---
+    def sample(self, n: int, skills: torch.Tensor, generator: torch.Generator) -> ResetStates | None:
+        if self.size == 0:
+            return None
+        if self.match_skill:
+            rows = torch.empty(n, dtype=torch.long)
+            stored = self.skill[: self.size].cpu()
+            for s in torch.unique(skills).tolist():
+                want = torch.nonzero(skills.cpu() == s).flatten()
+                pool = torch.nonzero(stored == s).flatten()
+                if len(pool) == 0:
+                    pool = torch.arange(self.size)
+                rows[want] = pool[torch.randint(len(pool), (len(want),), generator=generator)]
+        else:
+            rows = torch.randint(self.size, (n,), generator=generator)
+        self.draws += n
+        d = self.data
+        return ResetStates(
+            d["joint_pos"][rows].clone(),
+            d["base_quat"][rows].clone(),
+            d["joint_vel"][rows].clone(),
+            d["base_lin_vel"][rows].clone(),
+            d["base_ang_vel"][rows].clone(),
+        )
+
+    def state_dict(self) -> dict:
+        out = {f"data.{k}": v[: self.size].clone() for k, v in self.data.items()}
+        out.update(
+            skill=self.skill[: self.size].clone(),
+            velocity_command=self.velocity_command[: self.size].clone(),
+            mu=self.mu[: self.size].clone(),
+            position=self.position,
+            draws=self.draws,
+        )
+        return out
+
+    def load_state_dict(self, data: dict) -> None:
+        n = min(len(data["skill"]), self.capacity)
+        for k in self.data:
+            self.data[k][:n] = data[f"data.{k}"][:n]
+        self.skill[:n] = data["skill"][:n]
+        self.velocity_command[:n] = data["velocity_command"][:n]
+        self.mu[:n] = data["mu"][:n]
+        self.size = n
+        self.position = int(data["position"]) % self.capacity if n == self.capacity else n
+        self.draws = int(data.get("draws", 0))
