@@ -6,12 +6,17 @@ import argparse
 import importlib
 import sys
 
+from dataset_tools.errors import InputError
 from robots.errors import RobotDescriptionError
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
     "smsl_train.commands.demo",
     "smsl_train.commands.render_env",
+    "smsl_train.commands.train",
+    "smsl_train.commands.resume",
+    "smsl_train.commands.play",
+    "smsl_train.commands.export",
 ]
 
 PROG = "smsl-train"
@@ -31,6 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (RobotDescriptionError, ValueError) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -65,6 +65,8 @@ class AMPPPO(PPO):
         self.acsm: ACSMSampler | None = None
         self.iteration_stats: dict[str, float] = {}
         self._rollout_sums = torch.zeros(4)  # style, goal, STA resets, all resets
+        self._rollout_start = None
+        self.timings: list[dict[str, float]] = []  # per iteration: collection, ppo, discriminator, sta_acsm (s)
 
     # --- wiring ---
     @staticmethod
@@ -89,6 +91,11 @@ class AMPPPO(PPO):
             env.set_state_sampler(self.sta_buffer)
 
     # --- rollout ---
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        if self.storage.step == 0:
+            self._rollout_start = time.perf_counter()
+        return super().act(obs)
+
     def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
         step = self.storage.step
         s = self.transition.observations["amp"]
@@ -115,9 +122,11 @@ class AMPPPO(PPO):
         super().process_env_step(obs, total, dones, extras)
 
     def compute_returns(self, obs: TensorDict) -> None:
+        t0 = time.perf_counter()
+        collection = t0 - (self._rollout_start or t0)
         super().compute_returns(obs)
         start = time.perf_counter()
-        stats = {}
+        stats = {"Perf/collection_env_policy_time": collection, "Perf/returns_time": start - t0}
         if self.sta_buffer is not None:
             st = self.storage
             last_values = self.critic(obs).detach()[:, 0]
@@ -161,8 +170,13 @@ class AMPPPO(PPO):
         mid = time.perf_counter()
         losses.update(self.update_discriminator(policy_states))
         end = time.perf_counter()
-        self.iteration_stats["Perf/ppo_update_time"] = mid - start
-        self.iteration_stats["Perf/discriminator_update_time"] = end - mid
+        stats = self.iteration_stats
+        stats["Perf/ppo_update_time"] = mid - start
+        stats["Perf/discriminator_update_time"] = end - mid
+        self.timings.append({
+            "collection": stats["Perf/collection_env_policy_time"], "ppo": mid - start,
+            "discriminator": end - mid, "sta_acsm": stats["Perf/sta_acsm_time"], "returns": stats["Perf/returns_time"],
+        })
         return losses
 
     def update_discriminator(self, policy_states: torch.Tensor | None = None) -> dict[str, float]:

@@ -44,6 +44,8 @@ def find_motions(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     if folder.is_file():
         return [folder]
+    if not folder.is_dir():
+        raise InputError("no such clip file or folder", folder)
     paths = sorted(folder.glob("*.mcap"))
     if not paths:
         raise InputError("no expert clips (*.mcap) in this folder; make or copy clips there first", folder)
@@ -114,8 +116,6 @@ class SMSLLogger(Logger):
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
         if self.writer is not None:
             stats = dict(self.alg.iteration_stats)
-            sta_time = stats.get("Perf/sta_acsm_time", 0.0)
-            stats["Perf/collection_env_policy_time"] = collect_time - sta_time
             steps = self.cfg["num_steps_per_env"] * self.num_envs
             stats["Perf/policy_steps_per_s"] = steps / max(collect_time + learn_time, 1e-9)
             for key, value in stats.items():
@@ -207,3 +207,34 @@ def train(runner: SMSLRunner, iterations: int) -> Path | None:
     if log_dir is None:
         return None
     return Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"
+
+
+def load_actor(checkpoint: str | Path, cfg: TrainConfig, env: SkillEnv):
+    """The trained actor (rsl-rl MLPModel with its observation normaliser) of a checkpoint, built
+    for env's observations; no clips, discriminator or buffers needed."""
+    from rsl_rl.models import MLPModel
+    from rsl_rl.utils import resolve_class
+
+    path = Path(checkpoint)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+        state = data["actor_state_dict"]
+    except (OSError, RuntimeError, KeyError, EOFError) as exc:
+        raise InputError(f"not a readable SMSL checkpoint ({type(exc).__name__}: {exc})", path) from None
+    train_cfg = rsl_rl_config(cfg)
+    actor_class, actor_cfg = resolve_class(train_cfg["actor"])
+    actor: MLPModel = actor_class(env.get_observations(), train_cfg["obs_groups"], "actor", env.num_actions,
+                                  **actor_cfg)
+    actor.load_state_dict(state)
+    return actor.eval()
+
+
+def resolve_checkpoint(run_dir: str | Path, checkpoint: str | Path | None) -> Path:
+    if checkpoint is None:
+        return latest_checkpoint(run_dir)
+    path = Path(checkpoint)
+    if not path.is_absolute() and not path.exists():
+        path = Path(run_dir) / path
+    if not path.is_file():
+        raise InputError("checkpoint not found", path)
+    return path

@@ -1,0 +1,43 @@
+"""``smsl-train train``: train a policy from expert clips with a preset (smsl, no-sta, no-acsm, amp)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+from smsl_train.trainer.config import PRESETS, SIZES, preset
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a policy (AMP + STA + ACSM on PPO) from expert clips")
+    p.add_argument("--preset", choices=PRESETS, default="smsl")
+    p.add_argument("--size", choices=SIZES, default="cpu", help="cpu: 1,024 envs for 2 cores; paper: 4,096 envs")
+    p.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
+    p.add_argument("--out", default=None, help="run folder (default runs/<preset>-<UTC time>)")
+    p.add_argument("--iterations", type=int, default=None, help="default: the preset's")
+    p.add_argument("--num-envs", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints")
+    p.add_argument("--torch-threads", type=int, default=None)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from smsl_train.trainer.runner import build_runner, find_motions, load_motions, train
+
+    cfg = preset(args.preset, args.size, seed=args.seed)
+    if args.num_envs is not None:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.num_envs))
+    if args.save_interval is not None:
+        cfg = dataclasses.replace(cfg, save_interval=args.save_interval)
+    if args.torch_threads is not None:
+        cfg = dataclasses.replace(cfg, torch_threads=args.torch_threads)
+    paths = find_motions(args.motions)
+    motions = load_motions(paths)
+    out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
+    runner = build_runner(cfg, motions, log_dir=out, motion_paths=paths)
+    last = train(runner, args.iterations or cfg.max_iterations)
+    print(f"train: wrote {last} (run folder {out})")
+    return 0

@@ -1,0 +1,130 @@
+"""Export the actor (with its observation normaliser, deterministic mean action) for deployment.
+
+Writes into a folder:
+  policy.pt     TorchScript; metadata JSON as the extra file ``metadata.json``
+  policy.onnx   ONNX (opset 18), input "obs" (B, 32), output "actions" (B, 8); the same
+                metadata JSON as the model property ``smsl.metadata``
+  policy.json   the metadata: joint order, default pose (rad), action scale (target = default +
+                scale x action), control rate, observation layout (name, columns, scale, unit)
+and checks that TorchScript and ONNX Runtime give the actions of the in-Python actor.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from smsl_train.env.config import SKILLS, EnvConfig
+from smsl_train.env.observations import POLICY_LAYOUT, layout_slices
+
+METADATA_KEY = "smsl.metadata"
+
+
+def observation_layout(env_cfg: EnvConfig) -> list[dict]:
+    sc = env_cfg.obs_scales
+    info = {
+        "base_quat": ("x y z w, sign with w >= 0", 1.0, ""),
+        "base_height": ("base origin above the ground under it", sc.base_height, "m"),
+        "joint_pos": ("joint position minus the default pose, robot joint order", sc.joint_pos, "rad"),
+        "joint_vel": ("joint velocity, robot joint order", sc.joint_vel, "rad/s"),
+        "last_action": ("previous action (clipped)", 1.0, ""),
+        "command": (f"[c_v (m/s), one-hot skill {list(SKILLS)}]", 1.0, ""),
+    }
+    out = []
+    for name, sl in layout_slices(POLICY_LAYOUT).items():
+        text, scale, unit = info[name]
+        out.append({"name": name, "start": sl.start, "stop": sl.stop, "scale": scale, "unit": unit,
+                    "description": text})
+    return out
+
+
+def policy_metadata(robot, env_cfg: EnvConfig, obs_dim: int, extra: dict | None = None) -> dict:
+    return {
+        "robot": robot.name,
+        "joint_names": list(robot.joint_names),
+        "default_pose": [float(v) for v in robot.default_pose],
+        "action_scale": float(robot.control.action_scale),
+        "action_clip": float(env_cfg.action_clip),
+        "policy_dt": float(robot.control.policy_dt),
+        "observation_dim": int(obs_dim),
+        "observation_layout": observation_layout(env_cfg),
+        "skills": list(SKILLS),
+        **(extra or {}),
+    }
+
+
+def _write_atomic(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def export_policy(actor, metadata: dict, out_dir: str | Path, check_obs: torch.Tensor | None = None) -> dict:
+    """Write policy.pt, policy.onnx and policy.json for an rsl-rl MLPModel actor.
+
+    ``check_obs`` (B, obs_dim): observations on which the exported models must reproduce the actor's
+    deterministic actions (default: 64 random observations). Returns the largest differences.
+    """
+    import onnx
+    import onnxruntime as ort
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta_json = json.dumps(metadata, indent=1)
+    obs_dim = metadata["observation_dim"]
+
+    jit_model = torch.jit.script(actor.as_jit().to("cpu").eval())
+    _write_atomic(out / "policy.pt", lambda p: jit_model.save(str(p), _extra_files={"metadata.json": meta_json}))
+
+    onnx_model = actor.as_onnx().to("cpu").eval()
+
+    def write_onnx(p: Path) -> None:
+        torch.onnx.export(onnx_model, (torch.zeros(1, obs_dim),), str(p), input_names=["obs"],
+                          output_names=["actions"], opset_version=18, dynamo=False,
+                          dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}})
+        model = onnx.load(str(p))
+        entry = model.metadata_props.add()
+        entry.key, entry.value = METADATA_KEY, meta_json
+        onnx.save(model, str(p))
+
+    _write_atomic(out / "policy.onnx", write_onnx)
+    _write_atomic(out / "policy.json", lambda p: p.write_text(meta_json))
+
+    if check_obs is None:
+        check_obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        was_training = actor.training
+        actor.eval()
+        group = actor.obs_groups[0]
+        reference = actor(TensorDict({group: check_obs}, batch_size=[len(check_obs)]))  # the actor in Python
+        actor.train(was_training)
+        scripted = torch.jit.load(str(out / "policy.pt"))(check_obs)
+    session = ort.InferenceSession(str(out / "policy.onnx"), providers=["CPUExecutionProvider"])
+    onnx_actions = session.run(["actions"], {"obs": check_obs.numpy().astype(np.float32)})[0]
+    diffs = {
+        "torchscript_max_abs_diff": float((scripted - reference).abs().max()),
+        "onnx_max_abs_diff": float(np.abs(onnx_actions - reference.numpy()).max()),
+    }
+    return diffs
+
+
+def load_metadata(path: str | Path) -> dict:
+    """Metadata of an exported policy.pt or policy.onnx."""
+    path = Path(path)
+    if path.suffix == ".onnx":
+        import onnx
+
+        props = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+        return json.loads(props[METADATA_KEY])
+    files = {"metadata.json": ""}
+    torch.jit.load(str(path), _extra_files=files)
+    return json.loads(files["metadata.json"])
