@@ -1,0 +1,216 @@
+"""The trainer's parts on constructed inputs with known answers: style reward, LSGAN, gradient
+penalty, replay ring, expert sampling, STA selection and buffer, ACSM weights, configs."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from smsl_train.env.config import BIPED, QUADRUPED, GoalRewardConfig
+from smsl_train.env.resets import ExpertMotion
+from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards, skill_weights
+from smsl_train.trainer.config import PRESETS, SIZES, from_dict, preset, to_dict
+from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_reward
+from smsl_train.trainer.expert_data import ExpertTransitions
+from smsl_train.trainer.replay import TransitionReplay
+from smsl_train.trainer.sta import FIELDS, RolloutStates, STABuffer, select_good_states
+
+
+def test_style_reward_at_plus_one_minus_one_and_clamped():
+    d = torch.tensor([1.0, -1.0, 0.0, 2.0, 3.0, -3.0, 5.0])
+    expected = torch.tensor([1.0, 0.0, 0.75, 0.75, 0.0, 0.0, 0.0])  # max(0, 1 - 0.25 (d - 1)^2)
+    torch.testing.assert_close(style_reward(d), expected)
+    assert (style_reward(torch.linspace(-10, 10, 101)) >= 0).all()
+
+
+def test_lsgan_targets_are_plus_one_expert_minus_one_policy():
+    ones = torch.ones(5)
+    assert lsgan_loss(ones, -ones) == (0.0, 0.0)  # perfect: expert at +1, policy at -1
+    e, p = lsgan_loss(-ones, ones)  # swapped: each term (2)^2
+    assert e == 4.0 and p == 4.0
+    e, p = lsgan_loss(torch.zeros(3), torch.zeros(3))
+    assert e == 1.0 and p == 1.0
+
+
+def test_gradient_penalty_zero_for_constant_discriminator_and_positive_otherwise():
+    disc = Discriminator(8, (16, 16), normalize=False)
+    x = torch.randn(32, 16)
+    with torch.no_grad():
+        disc.head.weight.zero_()
+        disc.head.bias.fill_(0.7)
+    d, gp = disc.output_and_penalty(x)
+    torch.testing.assert_close(d, torch.full((32,), 0.7))
+    assert gp.item() == 0.0 and disc.gradient_penalty(x).item() == 0.0
+    # a linear discriminator w.x has penalty ||w||^2 exactly
+    lin = Discriminator(2, (4,), normalize=False)
+    lin.mlp = torch.nn.Sequential(torch.nn.Linear(4, 1))
+    with torch.no_grad():
+        lin.head.weight.copy_(torch.tensor([[1.0, -2.0, 0.5, 3.0]]))
+    assert math.isclose(lin.gradient_penalty(torch.randn(10, 4)).item(), 1 + 4 + 0.25 + 9, rel_tol=1e-6)
+
+
+def test_discriminator_separates_expert_from_random_transitions():
+    """Eq. 1 with Adam on a trot-like expert against uniformly random joint transitions."""
+    torch.manual_seed(0)
+    t = torch.arange(400) * 0.02
+    expert = torch.stack([0.3 * torch.sin(2 * math.pi * 2 * t + k) for k in range(8)], -1)
+    e_s, e_next = expert[:-1], expert[1:]
+    disc = Discriminator(8, (32, 32))
+    opt = torch.optim.Adam(disc.parameters(), lr=1e-3)
+    disc.update_normalization(torch.cat((expert, torch.rand(400, 8) * 2 - 1)))
+    for _ in range(200):
+        rows = torch.randint(len(e_s), (64,))
+        p_s, p_next = torch.rand(64, 8) * 2 - 1, torch.rand(64, 8) * 2 - 1
+        d_e, gp = disc.output_and_penalty(disc.normalize(e_s[rows], e_next[rows]))
+        l_e, l_p = lsgan_loss(d_e, disc(p_s, p_next))
+        loss = l_e + l_p + 1.0 * gp
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        d_expert = disc(e_s, e_next)
+        d_random = disc(torch.rand(500, 8) * 2 - 1, torch.rand(500, 8) * 2 - 1)
+    assert d_expert.mean() > 0.5 and d_random.mean() < -0.5
+    assert style_reward(d_expert).mean() > 0.8 and style_reward(d_random).mean() < 0.3
+
+
+def test_replay_ring_wraps_around_and_keeps_the_newest():
+    ring = TransitionReplay(5, 1)
+    ring.insert(torch.tensor([[0.0], [1.0], [2.0]]), torch.tensor([[10.0], [11.0], [12.0]]))
+    assert ring.size == 3 and ring.position == 3
+    ring.insert(torch.tensor([[3.0], [4.0], [5.0], [6.0]]), torch.tensor([[13.0], [14.0], [15.0], [16.0]]))
+    assert ring.size == 5 and ring.position == 2
+    assert ring.states[:, 0].tolist() == [5.0, 6.0, 2.0, 3.0, 4.0]  # 0 and 1 overwritten first
+    assert (ring.next_states - ring.states == 10).all()
+    ring.insert(torch.arange(12.0)[:, None], torch.arange(12.0)[:, None] + 10)  # more than the capacity
+    assert sorted(ring.states[:, 0].tolist()) == [7.0, 8.0, 9.0, 10.0, 11.0]
+    s, s_next = ring.sample(100, torch.Generator().manual_seed(0))
+    assert set(s[:, 0].tolist()) <= {7.0, 8.0, 9.0, 10.0, 11.0} and (s_next - s == 10).all()
+    copy = TransitionReplay(5, 1)
+    copy.load_state_dict(ring.state_dict())
+    assert torch.equal(copy.states, ring.states) and copy.position == ring.position and copy.size == 5
+
+
+def test_expert_transitions_are_one_policy_step_apart_at_any_clip_rate():
+    dt = 0.02
+    # a ramp q = rate * t at 30 fps and 120 fps: s' - s = rate * dt exactly (linear interpolation)
+    motions = []
+    for fps, rate in ((30.0, 1.0), (120.0, -2.0)):
+        t = np.arange(int(2 * fps)) / fps
+        motions.append(ExpertMotion(np.tile(rate * t[:, None], (1, 8)), np.tile([0, 0, 0, 1.0], (len(t), 1)), fps, 1))
+    data = ExpertTransitions(motions, dt)
+    s, s_next = data.sample(2000, torch.Generator().manual_seed(1))
+    step = (s_next - s)[:, 0]
+    from_first = step > 0
+    torch.testing.assert_close(step[from_first], torch.full((int(from_first.sum()),), dt), atol=1e-5, rtol=0)
+    torch.testing.assert_close(step[~from_first], torch.full((int((~from_first).sum()),), -2 * dt), atol=1e-5, rtol=0)
+    assert 0.45 < from_first.float().mean() < 0.55  # equal clip weights
+    weighted = ExpertTransitions(motions, dt, weights=[3.0, 1.0])
+    s, s_next = weighted.sample(4000, torch.Generator().manual_seed(2))
+    assert 0.72 < ((s_next - s)[:, 0] > 0).float().mean() < 0.78
+    assert s[:, 0].min() >= -2 * 2 and s_next[:, 0].max() <= 2.0  # inside the clips
+    with pytest.raises(ValueError, match="shorter than one policy step"):
+        ExpertTransitions([ExpertMotion(np.zeros((1, 8)), np.tile([0, 0, 0, 1.0], (1, 1)), 50.0, 1)], dt)
+
+
+def test_sta_selects_exactly_mu_above_k_mean_and_skips_episode_ends():
+    goal = torch.tensor([[1.0, 2.0, 3.0, 10.0], [0.0, 0.0, 4.0, 4.0]])
+    values = torch.tensor([[100.0, 100.0, 100.0, 0.0], [0.0, 50.0, 0.0, 0.0]])
+    valid = torch.tensor([[True, True, True, False], [True, True, True, True]])
+    selected, mu, threshold = select_good_states(goal, values, valid, w_sta=0.01, gamma=0.5, k=1.1)
+    expected_mu = goal + 0.01 * 0.5 * values  # eq. 7
+    torch.testing.assert_close(mu, expected_mu)
+    # eq. 8 over the environments whose transition did not end: row 0 mean of 1.5, 2.5, 3.5
+    torch.testing.assert_close(threshold, torch.tensor([1.1 * 2.5, 1.1 * (0 + 0.25 + 4 + 4) / 4]))
+    assert selected.tolist() == [[False, False, True, False], [False, False, True, True]]
+    # env 3 at step 0 has the highest mu but its episode ended there: never selected
+
+
+def test_sta_buffer_fifo_eviction_sampling_and_round_trip():
+    buf = STABuffer(capacity=4, num_joints=8)
+    rollout = RolloutStates(num_steps=2, num_envs=3, num_joints=8)
+    for name in FIELDS:
+        rollout.data[name][:] = torch.arange(6.0).view(2, 3, 1)  # row id in every field
+    rollout.skill[:] = torch.tensor([[0, 1, 0], [1, 1, 0]])
+    selected = torch.tensor([[True, True, False], [True, False, True]])
+    mu = torch.arange(6.0).view(2, 3)
+    gen = torch.Generator().manual_seed(0)
+    assert buf.sample(2, torch.zeros(2, dtype=torch.long), gen) is None  # empty: the env uses the clips
+    assert buf.add_selected(rollout, selected, mu, max_insert=10, generator=gen) == 4
+    assert buf.data["joint_pos"][:, 0].tolist() == [0.0, 1.0, 3.0, 5.0]
+    buf.add_selected(rollout, torch.tensor([[False, False, True], [False, True, False]]), mu, 10, gen)
+    assert buf.data["joint_pos"][:, 0].tolist() == [2.0, 4.0, 3.0, 5.0]  # the oldest two went first
+    assert len(buf) == 4 and buf.position == 2
+    assert buf.add_selected(rollout, torch.ones(2, 3, dtype=torch.bool), mu, max_insert=2, generator=gen) == 2
+    states = buf.sample(50, torch.zeros(50, dtype=torch.long), gen)
+    assert set(states.joint_pos[:, 0].tolist()) <= set(buf.data["joint_pos"][:, 0].tolist())
+    assert states.base_quat.shape == (50, 4) and buf.draws == 50
+    same = STABuffer(capacity=4, num_joints=8, match_skill=True)
+    same.load_state_dict(buf.state_dict())
+    for k in buf.data:
+        assert torch.equal(same.data[k], buf.data[k])
+    assert torch.equal(same.skill, buf.skill) and same.position == buf.position
+    skills = torch.ones(30, dtype=torch.long)
+    drawn = same.sample(30, skills, gen).joint_pos[:, 0]
+    stored_skill = {float(same.data["joint_pos"][i, 0]): int(same.skill[i]) for i in range(4)}
+    assert all(stored_skill[float(v)] == 1 for v in drawn)
+
+
+def test_optimal_goal_rewards_from_the_reward_definitions():
+    cfg = GoalRewardConfig()
+    opt = optimal_goal_rewards(cfg, dt=0.02)
+    stance = math.exp(-0.03 / 0.025)  # two stance feet of a trot at h = 0, two swing feet at h*
+    assert math.isclose(opt[QUADRUPED].item(), 5.0 * 0.02 + (2 * stance + 2) / 4 + 1.0, rel_tol=1e-6)
+    assert math.isclose(opt[BIPED].item(), 4.0 * (0.02 + 0.1 + 0.3 + 0.6 + 1.0) + 1.0 + 1.0, rel_tol=1e-6)
+
+
+def test_acsm_weights_respect_the_floor_and_favour_the_weaker_skill():
+    optimal = torch.tensor([10.0, 2.0])  # (biped, quadruped)
+    acsm = ACSMSampler(optimal, floor=0.5)
+    assert torch.allclose(acsm.probs, torch.tensor([0.5, 0.5]))
+    skill = torch.tensor([BIPED] * 4 + [QUADRUPED] * 4)
+    for _ in range(3):  # biped at 10% of its optimum, quadruped at 90%
+        acsm.record(torch.tensor([1.0] * 4 + [1.8] * 4), skill)
+    acsm.update()
+    torch.testing.assert_close(acsm.score, torch.tensor([0.1, 0.9]))
+    torch.testing.assert_close(acsm.weights, torch.tensor([0.9, 0.5]))  # 1 - 0.9 = 0.1 -> floor 0.5
+    assert acsm.probs[BIPED] > acsm.probs[QUADRUPED]
+    torch.testing.assert_close(acsm.probs, torch.tensor([0.9 / 1.4, 0.5 / 1.4]))
+    draws = acsm.sample(torch.arange(20000), None, torch.Generator().manual_seed(0))
+    assert abs((draws == BIPED).float().mean() - 0.9 / 1.4) < 0.015
+    # the biped catches up and overtakes: the weights move back to the quadruped
+    acsm.record(torch.tensor([9.5] * 4 + [0.4] * 4), skill)
+    acsm.update()
+    assert acsm.probs[QUADRUPED] > acsm.probs[BIPED]
+    assert (skill_weights(torch.tensor([-1.0, 0.0, 0.7, 1.0, 2.0]), 0.3) == torch.tensor([1.0, 1.0, 0.3, 0.3, 0.3])).all()
+    other = ACSMSampler(optimal)
+    other.load_state_dict(acsm.state_dict())
+    assert torch.equal(other.probs, acsm.probs) and torch.equal(other.mean_goal, acsm.mean_goal)
+
+
+def test_acsm_keeps_a_skill_without_steps_at_its_last_estimate():
+    acsm = ACSMSampler(torch.tensor([1.0, 1.0]), floor=0.2)
+    acsm.record(torch.tensor([0.5, 0.5]), torch.tensor([QUADRUPED, QUADRUPED]))
+    acsm.update()
+    assert acsm.score.tolist() == [0.0, 0.5]  # biped unseen: score 0, weight 1
+    acsm.record(torch.tensor([0.9]), torch.tensor([BIPED]))
+    acsm.update()
+    assert acsm.score.tolist() == pytest.approx([0.9, 0.5])
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("size", SIZES)
+def test_presets_and_config_round_trip(name, size):
+    cfg = preset(name, size)
+    assert from_dict(to_dict(cfg)) == cfg
+    assert cfg.env.num_envs == (4096 if size == "paper" else 1024)
+    assert cfg.sta.enabled == (name in ("smsl", "no-acsm"))
+    assert cfg.acsm.enabled == (name in ("smsl", "no-sta"))
+    if name == "amp":
+        assert cfg.env.resets.p_random == 0.15 and cfg.env.resets.p_state_sampler == 0.0
+    else:
+        assert cfg.env.resets.p_state_sampler == 0.3  # Table 2
+    assert cfg.amp.w_style == 0.02 and cfg.sta.w_sta == 0.01  # Table 2
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("nope")

@@ -1,0 +1,245 @@
+"""The trainer on the real env with generated clips: end-to-end CLI, checkpoints, terminal
+transitions, STA resets, Ctrl-C, learning, and the benchmark's output format."""
+
+import contextlib
+import dataclasses
+import io
+import re
+import statistics
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from conftest import REPO
+from rsl_rl.utils.log_writer import LogWriter
+
+from smsl_train.cli import main as cli_main
+from smsl_train.env.config import CommandConfig
+from smsl_train.env.resets import SOURCE_STATE_SAMPLER
+from smsl_train.trainer.config import preset
+from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
+from smsl_train.trainer.synthetic_clips import write_synthetic_clips
+
+LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
+
+
+@pytest.fixture(scope="module")
+def clip_dir(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("clips")
+    write_synthetic_clips(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def motions(clip_dir):
+    return load_motions(sorted(clip_dir.glob("*.mcap")))
+
+
+def small_cfg(name="smsl", num_envs=16, steps=8, episode=40, **changes):
+    cfg = preset(name, "cpu")
+    env = dataclasses.replace(cfg.env, num_envs=num_envs,
+                              commands=CommandConfig(episode_steps=episode, switch_step=episode // 2))
+    amp = dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096)
+    return dataclasses.replace(cfg, env=env, amp=amp, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=steps),
+                               save_interval=1, **changes)
+
+
+class MemoryWriter(LogWriter):
+    scalars: dict[str, list[float]] = {}
+
+    def __init__(self, log_dir: str):
+        MemoryWriter.scalars = {}
+
+    def add_scalar(self, tag, scalar_value, global_step):
+        MemoryWriter.scalars.setdefault(tag, []).append(float(scalar_value))
+
+
+def quiet_learn(runner, iterations):
+    runner.cfg["logger"] = {"class_name": MemoryWriter}
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner.learn(iterations)
+    return MemoryWriter.scalars
+
+
+def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
+    run = tmp_path / "run"
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = cli_main(["train", "--motions", str(clip_dir), "--num-envs", "16", "--iterations", "2",
+                       "--out", str(run), "--save-interval", "1"])
+    assert rc == 0
+    assert (run / "model_0.pt").is_file() and (run / "model_1.pt").is_file()
+    assert list(run.glob("events.out.tfevents.*"))  # TensorBoard
+    cfg, paths = read_run_config(run)
+    assert cfg.name == "smsl" and cfg.env.num_envs == 16 and len(paths) == 2
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert cli_main(["resume", str(run), "--iterations", "1"]) == 0
+    assert "continuing at iteration 2" in out.getvalue() and (run / "model_2.pt").is_file()
+    assert torch.load(run / "model_2.pt", weights_only=False)["iter"] == 2
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["export", str(run), "--out", str(tmp_path / "exp")]) == 0
+    exp = tmp_path / "exp"
+    assert {p.name for p in exp.iterdir()} == {"policy.pt", "policy.onnx", "policy.json"}
+    # the exported models reproduce the in-Python actor on real observations
+    import onnxruntime as ort
+    from tensordict import TensorDict
+
+    from smsl_train.env import SkillEnv
+    from smsl_train.trainer.export import load_metadata
+
+    env = SkillEnv(dataclasses.replace(cfg.env, num_envs=32, seed=5))
+    actor = load_actor(run / "model_2.pt", cfg, env)
+    obs = env.get_observations()["policy"]
+    with torch.no_grad():
+        expected = actor(TensorDict({"policy": obs}, batch_size=[32])).numpy()
+        scripted = torch.jit.load(str(exp / "policy.pt"))(obs).numpy()
+    onnx = ort.InferenceSession(str(exp / "policy.onnx")).run(None, {"obs": obs.numpy()})[0]
+    np.testing.assert_allclose(scripted, expected, atol=1e-6)
+    np.testing.assert_allclose(onnx, expected, atol=1e-5)
+    meta = load_metadata(exp / "policy.onnx")
+    assert meta == load_metadata(exp / "policy.pt")
+    assert meta["joint_names"][0] == "FL_HFE" and meta["action_scale"] == 0.5 and meta["observation_dim"] == 32
+    assert [f["name"] for f in meta["observation_layout"]][-1] == "command"
+
+    mp4 = tmp_path / "play.mp4"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(["play", str(run), "--out", str(mp4), "--schedule", "quadruped:0.3:0.2,biped:0.0:0.2",
+                         "--width", "96", "--height", "64"]) == 0
+    cap = cv2.VideoCapture(str(mp4))
+    frames = 0
+    while cap.read()[0]:
+        frames += 1
+    assert frames == 21  # 20 policy steps + the first frame
+
+
+def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
+    assert cli_main(["train", "--motions", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("smsl-train: error: ") and "no expert clips" in err and str(tmp_path) in err
+    assert len(err.splitlines()) == 1
+    assert cli_main(["resume", str(tmp_path), "--iterations", "1"]) == 2
+    assert "no config.json" in capsys.readouterr().err
+    assert cli_main(["play", str(tmp_path), "--out", "x.mp4", "--schedule", "fly:1:1"]) == 2
+    assert "unknown skill 'fly'" in capsys.readouterr().err
+
+
+def test_checkpoint_round_trip_restores_discriminator_normalisers_replay_sta_and_acsm(tmp_path, motions):
+    cfg = small_cfg()
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    quiet_learn(runner, 2)
+    path = tmp_path / "ckpt.pt"
+    runner.save(str(path))
+    alg = runner.alg
+    assert len(alg.sta_buffer) > 0 and alg.replay.size > 0
+    assert alg.discriminator.normalizer.count > 0
+
+    other = build_runner(cfg, motions, log_dir=tmp_path / "b")
+    other.load(str(path))
+    new = other.alg
+    for a, b in ((alg.discriminator, new.discriminator), (alg.actor, new.actor), (alg.critic, new.critic)):
+        sa, sb = a.state_dict(), b.state_dict()
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert new.disc_optimizer.state_dict()["state"].keys() == alg.disc_optimizer.state_dict()["state"].keys()
+    assert torch.equal(new.replay.states, alg.replay.states) and new.replay.position == alg.replay.position
+    assert len(new.sta_buffer) == len(alg.sta_buffer) and new.sta_buffer.position == alg.sta_buffer.position
+    for k in alg.sta_buffer.data:
+        assert torch.equal(new.sta_buffer.data[k], alg.sta_buffer.data[k])
+    assert torch.equal(new.acsm.probs, alg.acsm.probs) and torch.equal(new.acsm.mean_goal, alg.acsm.mean_goal)
+    assert other.current_learning_iteration == runner.current_learning_iteration + 1
+    assert other.env.resets.state_sampler is new.sta_buffer and other.env.commands.sampler is new.acsm
+
+
+def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(motions):
+    cfg = small_cfg(num_envs=8, steps=6, episode=3)  # every environment times out at step 3
+    runner = build_runner(cfg, motions)
+    alg, env = runner.alg, runner.env
+    alg.replay.position = alg.replay.size = 0
+    obs = env.get_observations()
+    seen = []
+    with torch.inference_mode():
+        for _ in range(6):
+            before = obs["amp"].clone()
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            seen.append((before, extras["next_obs"]["amp"].clone(), obs["amp"].clone(), dones.clone()))
+            alg.process_env_step(obs, rewards, dones, extras)
+    assert sum(int(d.sum()) for *_, d in seen) == 16  # two time-outs per environment
+    for k, (before, true_next, returned, done) in enumerate(seen):
+        rows = slice(8 * k, 8 * (k + 1))
+        assert torch.equal(alg.replay.states[rows], before)
+        assert torch.equal(alg.replay.next_states[rows], true_next)  # s' before the reset
+        if done.any():
+            assert not torch.allclose(true_next[done], returned[done])  # the reset moved the robot
+    # the STA record keeps the same pre-reset states and marks the ends as invalid
+    valid = alg.rollout_states.valid
+    assert valid.sum() == 48 - 16 and not valid[2].any() and not valid[5].any()
+
+
+def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
+    runner = build_runner(small_cfg(num_envs=32, steps=8, episode=16), motions, log_dir=tmp_path)
+    logged = quiet_learn(runner, 3)
+    alg, env = runner.alg, runner.env
+    assert len(alg.sta_buffer) > 0 and logged["STA/buffer_size"][-1] == len(alg.sta_buffer)
+    assert alg.sta_buffer.draws > 0 and (env.reset_source == SOURCE_STATE_SAMPLER).any()
+    assert 0.1 < statistics.mean(logged["STA/reset_share"][1:]) < 0.5  # p = 0.3 once the buffer has states
+    # a reset from the buffer starts from one of its states (joint positions written as stored)
+    skills = torch.ones(200, dtype=torch.long)
+    states, source = env.resets.draw(skills, torch.Generator().manual_seed(0))
+    from_sta = states.joint_pos[source == SOURCE_STATE_SAMPLER]
+    assert 30 < len(from_sta) < 90
+    stored = alg.sta_buffer.data["joint_pos"][: len(alg.sta_buffer)]
+    assert all((stored == row).all(-1).any() for row in from_sta)
+    for tag in ("AMP/d_expert", "AMP/d_policy", "AMP/gradient_penalty", "/reward/style", "STA/mean_mu",
+                "ACSM/weight_biped", "ACSM/probability_quadruped", "Perf/discriminator_update_time"):
+        assert tag in logged and np.isfinite(logged[tag]).all(), tag
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path, motions):
+    runner = build_runner(small_cfg(), motions, log_dir=tmp_path)
+    step = runner.env.step
+    calls = [0]
+
+    def interrupted_step(actions):
+        calls[0] += 1
+        if calls[0] == 20:  # inside the third iteration's rollout
+            raise KeyboardInterrupt
+        return step(actions)
+
+    runner.env.step = interrupted_step
+    runner.cfg["logger"] = {"class_name": MemoryWriter}
+    with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
+        train(runner, 5)
+    saved = tmp_path / "model_1_interrupted.pt"
+    assert saved.is_file()
+    again = build_runner(small_cfg(), motions, log_dir=tmp_path / "again")
+    again.load(str(saved))
+    assert again.current_learning_iteration == 2
+
+
+def test_short_training_run_learns_to_stay_up(tmp_path, motions):
+    """PPO + AMP + STA + ACSM from a random policy: episodes (falls end them) get longer."""
+    runner = build_runner(small_cfg(num_envs=96, steps=24, episode=200), motions, log_dir=tmp_path)
+    logged = quiet_learn(runner, 20)
+    falls = logged["/termination/contact"]  # fraction of the environments falling per step
+    lengths = logged["Train/mean_episode_length"]
+    # measured (seed 0): falls 0.074 (max of the first 3) -> 0.031, lengths 10.1 -> 27.9 steps
+    assert statistics.mean(falls[-3:]) < 0.6 * max(falls[:3]), falls
+    assert statistics.mean(lengths[-3:]) > 2.0 * lengths[0], lengths
+    assert logged["AMP/d_expert"][-1] > logged["AMP/d_policy"][-1]  # the discriminator tells them apart
+
+
+def test_trainer_benchmark_runs_and_reports_its_reference():
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_trainer.py"), "--envs", "32", "--iterations", "1",
+         "--warmup", "1", "--steps-per-env", "4"],
+        capture_output=True, text=True, timeout=180, cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [line for line in proc.stdout.strip().splitlines() if line.startswith("trainer_")]
+    assert len(lines) == 7 and all(LINE.match(line) for line in lines), lines
+    assert lines[0].startswith("trainer_steps_per_s_smsl_32envs:")
