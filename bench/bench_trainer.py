@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as smsl-train sets it, before torch loads
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
@@ -43,7 +45,10 @@ def main() -> None:
     parser.add_argument("--steps-per-env", type=int, default=None, help="rollout length (default: the preset's)")
     parser.add_argument("--iterations", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--torch-threads", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--rollout-threads", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--update-threads", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--epochs", type=int, default=None, help="PPO learning epochs (default: the preset's)")
+    parser.add_argument("--mini-batches", type=int, default=None, help="PPO mini-batches (default: the preset's)")
     parser.add_argument("--mixed-precision", choices=("preset", "on", "off"), default="preset")
     args = parser.parse_args()
 
@@ -51,10 +56,15 @@ def main() -> None:
     ppo = cfg.ppo
     if args.steps_per_env:
         ppo = dataclasses.replace(ppo, num_steps_per_env=args.steps_per_env)
+    if args.epochs:
+        ppo = dataclasses.replace(ppo, num_learning_epochs=args.epochs)
+    if args.mini_batches:
+        ppo = dataclasses.replace(ppo, num_mini_batches=args.mini_batches)
     if args.mixed_precision != "preset":
         ppo = dataclasses.replace(ppo, use_mixed_precision=args.mixed_precision == "on")
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.envs), ppo=ppo,
-                              torch_threads=args.torch_threads or cfg.torch_threads)
+                              rollout_threads=args.rollout_threads or cfg.rollout_threads,
+                              update_threads=args.update_threads or cfg.update_threads)
     paths = sorted((REPO / "motions").glob("*.mcap"))
     with tempfile.TemporaryDirectory() as tmp:
         source = "motions/"
@@ -74,7 +84,8 @@ def main() -> None:
         raw, raw_cpu = raw_rates(env, action_sequence(env, 20, 0.3))
     name = f"trainer_steps_per_s_{args.preset}_{env.num_envs}envs"
     ref = f"raw physics mujoco.batch {env.num_envs} sims x {env.backend.substeps} substeps"
-    setup = (f"{source}, torch threads {cfg.torch_threads}, bf16 {cfg.ppo.use_mixed_precision}, "
+    setup = (f"{source}, torch threads rollout {cfg.rollout_threads} update {cfg.update_threads}, bf16 {cfg.ppo.use_mixed_precision}, "
+             f"PPO {cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} mini-batches, "
              f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}")
     print(f"{name}: {rate:,.0f} steps/s (reference: {ref}: {raw:,.0f} steps/s, ratio {rate / raw:.2f}; {setup})")
     print(f"trainer_steps_per_cpu_second_{args.preset}_{env.num_envs}envs: {cpu_rate:,.0f} steps/cpu_s "

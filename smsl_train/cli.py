@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before torch loads: idle OpenMP workers sleep instead of spinning on the cores that MuJoCo's
+# stepping threads need (measured in README "The trainer").
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from dataset_tools.errors import InputError
 from robots.errors import RobotDescriptionError

@@ -20,7 +20,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--num-envs", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints")
-    p.add_argument("--torch-threads", type=int, default=None)
+    p.add_argument("--update-threads", type=int, default=None, help="torch threads of the learning update")
     p.set_defaults(func=run)
 
 
@@ -32,8 +32,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.num_envs))
     if args.save_interval is not None:
         cfg = dataclasses.replace(cfg, save_interval=args.save_interval)
-    if args.torch_threads is not None:
-        cfg = dataclasses.replace(cfg, torch_threads=args.torch_threads)
+    if args.update_threads is not None:
+        cfg = dataclasses.replace(cfg, update_threads=args.update_threads)
     paths = find_motions(args.motions)
     motions = load_motions(paths)
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")

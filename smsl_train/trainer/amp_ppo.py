@@ -45,8 +45,9 @@ def _cfg(cls, value):
 
 class AMPPPO(PPO):
     def __init__(self, actor, critic, storage, amp: dict | None = None, sta: dict | None = None,
-                 acsm: dict | None = None, seed: int = 0, **ppo_kwargs):
+                 acsm: dict | None = None, seed: int = 0, update_threads: int | None = None, **ppo_kwargs):
         super().__init__(actor, critic, storage, **ppo_kwargs)
+        self.update_threads = update_threads  # torch threads of update() (None: leave as set)
         self.amp_cfg: AmpConfig = _cfg(AmpConfig, amp)
         self.sta_cfg: StaConfig = _cfg(StaConfig, sta)
         self.acsm_cfg: AcsmConfig = _cfg(AcsmConfig, acsm)
@@ -165,11 +166,17 @@ class AMPPPO(PPO):
     # --- learning ---
     def update(self) -> dict[str, float]:
         policy_states = self.storage.observations["amp"].flatten(0, 1)
-        start = time.perf_counter()
-        losses = super().update()
-        mid = time.perf_counter()
-        losses.update(self.update_discriminator(policy_states))
-        end = time.perf_counter()
+        rollout_threads = torch.get_num_threads()
+        if self.update_threads:
+            torch.set_num_threads(self.update_threads)
+        try:
+            start = time.perf_counter()
+            losses = super().update()
+            mid = time.perf_counter()
+            losses.update(self.update_discriminator(policy_states))
+            end = time.perf_counter()
+        finally:
+            torch.set_num_threads(rollout_threads)
         stats = self.iteration_stats
         stats["Perf/ppo_update_time"] = mid - start
         stats["Perf/discriminator_update_time"] = end - mid

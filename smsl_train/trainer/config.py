@@ -101,7 +101,11 @@ class TrainConfig:
     max_iterations: int = 5000  # Cassi: 5000 iterations x 4096 envs x 24 steps
     save_interval: int = 50  # iterations between checkpoints
     seed: int = 0
-    torch_threads: int = 2  # torch threads outside env.step (the env steps on 1; see README figures)
+    # torch threads of the rollout (policy inference; env.step always runs on 1) and of the
+    # learning update. With OMP_WAIT_POLICY=PASSIVE (the CLI sets it) idle OpenMP workers sleep
+    # instead of spinning on the cores MuJoCo needs; measured in README "The trainer".
+    rollout_threads: int = 1
+    update_threads: int = 2
     device: str = "cpu"
 
 
@@ -125,10 +129,11 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         iterations = 5000
     else:
         # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
-        # steps/s, DOMAIN.md s3); smaller discriminator and bf16 PPO update keep the learning
-        # side under the collection time (figures in README "The trainer").
+        # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
+        # mini-batches keep the learning side near the collection time (figures in README "The
+        # trainer": 5 x 4 costs ~25% more update time).
         env = EnvConfig(num_envs=1024)
-        ppo = PpoConfig(use_mixed_precision=True)
+        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2)
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096)
         sta = StaConfig()
         iterations = 1500

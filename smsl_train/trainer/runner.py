@@ -89,6 +89,7 @@ def rsl_rl_config(cfg: TrainConfig) -> dict:
             "sta": to_dict(cfg.sta),
             "acsm": to_dict(cfg.acsm),
             "seed": cfg.seed,
+            "update_threads": cfg.update_threads,
         },
         "actor": {
             "class_name": "MLPModel",
@@ -151,7 +152,7 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
                  motion_paths: Sequence[str | Path] = ()) -> SMSLRunner:
     """Seed, set torch threads, make the env and the runner; write config.json into log_dir."""
     torch.manual_seed(cfg.seed)
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
     env = SkillEnv(env_cfg, expert=motions)
     if log_dir is not None:
