@@ -22,9 +22,9 @@ import time
 from collections.abc import Sequence
 
 import torch
+from rsl_rl.algorithms import PPO
 from tensordict import TensorDict
 
-from rsl_rl.algorithms import PPO
 from smsl_train.env.config import SKILLS
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion
 from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards

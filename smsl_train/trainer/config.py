@@ -17,8 +17,7 @@ from smsl_train.env.config import EnvConfig, ResetConfig
 class AmpConfig:
     """Discriminator and reward mix (eqs. 1-3)."""
 
-    w_style: float = 0.02  # omega^I (Table 2)
-    w_goal: float = 1.0  # omega^G (Table 2); the env already multiplies r^G by its own w_goal (1.0)
+    w_style: float = 0.02  # omega^I (Table 2); omega^G = 1.0 is the env's GoalRewardConfig.w_goal
     hidden_dims: tuple[int, ...] = (512, 256)  # Cassi (Solo8)
     activation: str = "relu"
     w_gradient_penalty: float = 5.0  # w^GP of eq. 1 (not given in the paper; Cassi uses 5)
