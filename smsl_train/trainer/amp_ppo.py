@@ -156,8 +156,9 @@ class AMPPPO(PPO):
         if self.acsm is not None:
             self.acsm.update()
             for k, name in enumerate(SKILLS):
-                stats[f"ACSM/weight_{name}"] = float(self.acsm.weights[k])
-                stats[f"ACSM/probability_{name}"] = float(self.acsm.probs[k])
+                if self.acsm_cfg.enabled:  # off: the scores are still logged, sampling is uniform
+                    stats[f"ACSM/weight_{name}"] = float(self.acsm.weights[k])
+                    stats[f"ACSM/probability_{name}"] = float(self.acsm.probs[k])
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start
