@@ -5,8 +5,9 @@ gait cycle (which foot is on the ground when), a few key poses over the cycle (e
 a foot position relative to its hip or as joint angles), and the base's height and orientation.
 ``keyframes_to_clip`` interpolates it smoothly and periodically, solves the legs with the analytic
 planar-leg IK (``dataset_tools.retarget.leg_ik``), checks the result with Pinocchio (stance feet on
-the ground, no penetration, no skate, joint limits) and returns a ``Clip`` whose metadata records
-its provenance (file name, sha256, parameters) and the check figures.
+the ground, no penetration, no skate, joint limits, the centre of mass over the support in double
+support) and returns a ``Clip`` whose metadata records its provenance (file name, sha256,
+parameters) and the check figures.
 
 File format (all lengths in m, joint angles in rad, base angles in degrees; example in
 ``motions/sources/``)::
@@ -23,6 +24,7 @@ File format (all lengths in m, joint angles in rad, base angles in degrees; exam
     period_s = 0.6             # one gait cycle, s
     [gait.stance]              # per foot on the ground at some time: [touchdown phase, duty]
     FL = [0.0, 0.5]            # touches down at phase 0.0 and stays down for half the cycle
+                               # (duty 1: the foot never lifts, e.g. a standing pose)
 
     [base]
     height_m = 0.23            # base origin above the ground
@@ -35,6 +37,9 @@ File format (all lengths in m, joint angles in rad, base angles in degrees; exam
                                      # the foot sphere's bottom above the ground
     FR = { hfe = 0.8, kfe = -1.6 }   # or joint angles (legs that never touch the ground)
     base = { height_m = 0.235 }      # optional base keys (height_m, roll_deg, pitch_deg)
+
+    [check]                    # optional: this file's tolerances (KeyframeCheckConfig)
+    balance_margin_m = 0.04    # replaces KeyframeCheckConfig.balance_margin (reason in a comment)
 
 Interpolation, per leg and cycle phase:
 - Stance (a foot leg listed in ``[gait.stance]``): the foot is on the ground (h = 0) and moves
@@ -51,6 +56,14 @@ Interpolation, per leg and cycle phase:
 The world frame is z up with the heading along +x; the base origin sits above the world origin
 (clips carry no base position). Each leg's foot target lies in the leg's plane (its lateral
 position follows from the leg geometry and the base roll).
+
+Static balance (``support_distance``): per frame, the distance of the whole-body centre of mass
+(``pinocchio.centerOfMass`` of the full configuration) projected on the ground from the support
+polygon of the stance feet (the convex hull of their contact points; two feet: the segment
+between them; one foot: the point), 0 inside. In double support (two or more stance feet) it must
+not exceed the balance margin; single-support frames are reported, not checked (a dynamic walk
+on point feet is balanced only by its next step). The per-frame figure and its maxima are in the
+clip's ``quality["balance"]``.
 
 Output values are rounded to 1e-9 (rad; unit quaternion components) so that the same file gives
 the same clip bytes on machines whose math libraries differ in the last bit.
@@ -85,6 +98,14 @@ class KeyframeCheckConfig:
     skate_tolerance: float = 1e-4  # 0.1 mm
     ik_tolerance: float = 1e-9  # lateral and reach residuals of the leg IK
     # Joint limits: the robot's validation limits (robots/<robot>.toml), checked as they are.
+    # Static balance in double support: the ground projection of the whole-body centre of mass
+    # within this distance of the stance feet's support polygon. The Solo8's feet are spheres, so
+    # two feet support on a line with no width and the margin is a tolerance on the figure, not a
+    # foot size: 5 mm is ~1/60 of the 0.3 m leg (a 1 deg lean of the whole robot) and above the
+    # ~3 mm that the support line moves during the biped's 30 ms double support at 0.2 m/s. A
+    # keyframe file's [check] balance_margin_m replaces it (e.g. a dynamic trot, whose diagonal
+    # support line passes under the body only at mid-stance).
+    balance_margin: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -108,6 +129,7 @@ class KeyframeSource:
     legs: dict[str, LegKeys]
     base_default: dict[str, float]  # height_m, roll_deg, pitch_deg
     base_keys: dict[str, tuple[np.ndarray, np.ndarray]]  # quantity -> (phases, values)
+    balance_margin: float | None = None  # m, the file's [check] balance_margin_m (None: the config's)
 
     @property
     def frames_per_cycle(self) -> float:
@@ -128,6 +150,7 @@ class KeyframeMotion:
     base_height: np.ndarray  # (T,) m
     stance: np.ndarray  # (T, L) bool, by the schedule
     feet_world: np.ndarray  # (T, L, 3) m, Pinocchio FK of the output (base above the origin)
+    com_world: np.ndarray  # (T, 3) m, whole-body centre of mass (Pinocchio), same frame
     quality: dict = field(default_factory=dict)
 
 
@@ -166,9 +189,9 @@ def load_keyframes(path: str | Path, leg_names: tuple[str, ...] | None = None) -
         raise InputError("not a text file", path) from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML ({exc})", path) from None
-    unknown = sorted(set(raw) - {"clip", "gait", "base", "pose"})
+    unknown = sorted(set(raw) - {"clip", "gait", "base", "pose", "check"})
     if unknown:
-        raise InputError(f"unknown top-level keys {unknown} (allowed: clip, gait, base, pose)", path)
+        raise InputError(f"unknown top-level keys {unknown} (allowed: clip, gait, base, pose, check)", path)
 
     clip = _table(raw, "clip", path, ("name", "robot", "skill", "licence", "fps", "cycles"))
     for key in ("name", "robot", "skill", "licence"):
@@ -207,14 +230,22 @@ def load_keyframes(path: str | Path, leg_names: tuple[str, ...] | None = None) -
         duty = _number(pair[1], f"[gait.stance] {leg} duty", path)
         if not 0 <= td < 1:
             raise InputError(f"[gait.stance] {leg} touchdown phase {td} is not in [0, 1)", path)
-        if not 0 < duty < 1:
-            raise InputError(f"[gait.stance] {leg} duty {duty} is not in (0, 1)", path)
+        if not 0 < duty <= 1:
+            raise InputError(f"[gait.stance] {leg} duty {duty} is not in (0, 1]", path)
         stance[leg] = (td, duty)
 
     base = _table(raw, "base", path, _BASE_KEYS)
     base_default = {k: _number(base.get(k, 0.0), f"[base] {k}", path) for k in _BASE_KEYS}
     if "height_m" not in base:
         raise InputError("[base] height_m is required", path)
+
+    balance_margin = None
+    if "check" in raw:
+        check = _table(raw, "check", path, ("balance_margin_m",))
+        if "balance_margin_m" in check:
+            balance_margin = _number(check["balance_margin_m"], "[check] balance_margin_m", path)
+            if balance_margin < 0:
+                raise InputError(f"[check] balance_margin_m must not be negative, got {balance_margin}", path)
 
     poses = raw.get("pose")
     if not isinstance(poses, list) or not poses:
@@ -290,6 +321,7 @@ def load_keyframes(path: str | Path, leg_names: tuple[str, ...] | None = None) -
         legs=legs,
         base_default=base_default,
         base_keys=base_arrays,
+        balance_margin=balance_margin,
     )
     for leg, (td, duty) in stance.items():
         _stance_keys(src, leg, td, duty)  # raises on missing or inconsistent stance keys
@@ -392,6 +424,8 @@ def _stance_leg_track(src: KeyframeSource, leg: str, phase: np.ndarray) -> tuple
     yk = np.concatenate([p_lo[None], keys.values[inner][order], p_td[None]])
     v_stance = (p_lo[0] - p_td[0]) / duty  # dx / dphase on the ground
     sw = ~stance
+    if not sw.any():  # duty 1: the foot never lifts
+        return out, stance
     for c, end_slope in ((0, v_stance), (1, 0.0)):
         h = np.diff(xk)
         d = np.diff(yk[:, c]) / h
@@ -482,32 +516,129 @@ def synthesize(src: KeyframeSource, robot=None, config: KeyframeCheckConfig | No
     result = ik.solve(feet_base, q_init=q, legs=tuple(foot_legs))
     q = np.round(result.q, ROUND_DECIMALS)
 
+    feet_world, com_world = _pinocchio_feet_and_com(robot, base_pos, quat, q)
     motion = KeyframeMotion(
         phase=phase,
         q=q,
         base_quat_xyzw=quat,
         base_height=height,
         stance=stance,
-        feet_world=_pinocchio_feet(robot, base_pos, quat, q),
+        feet_world=feet_world,
+        com_world=com_world,
     )
     motion.quality = _check(src, robot, motion, result, cfg)
     return motion
 
 
-def _pinocchio_feet(robot, base_pos: np.ndarray, quat: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(T, L, 3) m: foot frames in the world by Pinocchio FK of the output."""
+def _pinocchio_feet_and_com(
+    robot, base_pos: np.ndarray, quat: np.ndarray, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio FK of the output: foot frames (T, L, 3) m and the whole-body centre of mass
+    (T, 3) m (``pinocchio.centerOfMass`` of the full configuration), both in the world."""
     import pinocchio as pin
 
     model = robot.pinocchio_model()
     data = model.createData()
     ids = [model.getFrameId(f) for f in robot.foot_frames]
-    out = np.empty((len(q), len(ids), 3))
+    feet = np.empty((len(q), len(ids), 3))
+    com = np.empty((len(q), 3))
     unit = quat / np.linalg.norm(quat, axis=1, keepdims=True)
     for t in range(len(q)):
-        pin.framesForwardKinematics(model, data, np.concatenate([base_pos[t], unit[t], q[t]]))
+        com[t] = pin.centerOfMass(model, data, np.concatenate([base_pos[t], unit[t], q[t]]))  # runs the FK
+        pin.updateFramePlacements(model, data)
         for k, fid in enumerate(ids):
-            out[t, k] = data.oMf[fid].translation
-    return out
+            feet[t, k] = data.oMf[fid].translation
+    return feet, com
+
+
+def support_distance(point: np.ndarray, contacts: np.ndarray) -> float:
+    """m: distance of ``point`` (2,) from the support polygon of ``contacts`` (k, 2), the convex
+    hull of the contact points (k = 2: the segment between them, k = 1: the point); 0 inside or
+    on its boundary; inf for k = 0 (no support)."""
+    p = np.asarray(point, dtype=float)
+    pts = np.asarray(contacts, dtype=float).reshape(-1, 2)
+    if len(pts) == 0:
+        return float("inf")
+    hull = _convex_hull(pts)
+    if len(hull) == 1:
+        return float(np.linalg.norm(p - hull[0]))
+    edges = list(zip(hull, np.roll(hull, -1, axis=0), strict=True)) if len(hull) > 2 else [(hull[0], hull[1])]
+    if len(hull) > 2:
+        cross = [(b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) for a, b in edges]
+        if min(cross) >= 0:  # counter-clockwise hull: inside every edge
+            return 0.0
+    return float(min(_segment_distance(p, a, b) for a, b in edges))
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    s = float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def _convex_hull(pts: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    """Counter-clockwise convex hull (h, 2) of points (k, 2) (monotone chain); collinear points
+    give the segment's two ends, coincident points one point."""
+    order = sorted({(float(x), float(y)) for x, y in pts})
+    if len(order) <= 2:
+        return np.array(order)
+
+    def chain(points):
+        out: list[tuple[float, float]] = []
+        for pt in points:
+            while len(out) >= 2:
+                (ax, ay), (bx, by) = out[-2], out[-1]
+                if (bx - ax) * (pt[1] - ay) - (by - ay) * (pt[0] - ax) > eps:
+                    break
+                out.pop()
+            out.append(pt)
+        return out
+
+    lower, upper = chain(order), chain(order[::-1])
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _balance(src: KeyframeSource, robot, motion: KeyframeMotion, margin: float) -> dict:
+    """Per-frame distance of the CoM's ground projection from the stance feet's support polygon;
+    InputError when a double-support frame exceeds ``margin``. Returns the quality figures."""
+    dist = np.array(
+        [
+            support_distance(motion.com_world[t, :2], motion.feet_world[t, motion.stance[t], :2])
+            for t in range(len(motion.q))
+        ]
+    )
+    n_stance = motion.stance.sum(axis=1)
+    double = n_stance >= 2
+    over = double & (dist > margin)
+    if over.any():
+        t = int(np.flatnonzero(over)[0])
+        feet = ", ".join(f for f, s in zip(robot.foot_frames, motion.stance[t], strict=True) if s)
+        raise InputError(
+            f"centre of mass is {dist[t] * 1000:.1f} mm outside the support of the stance feet ({feet}) at "
+            f"phase {motion.phase[t]:.4f}, over the {margin * 1000:g} mm balance margin of double support",
+            src.path,
+        )
+
+    def worst(values: np.ndarray, mask: np.ndarray) -> float | None:
+        return _round(float(values[mask].max()), 6) if mask.any() else None
+
+    single = n_stance == 1
+    # Along the heading (+x) in single support: how far the stance foot is ahead of or behind the
+    # CoM (the part of the distance a walk's stride controls; the rest is the foot's fixed
+    # lateral offset from the body's middle plane).
+    ahead = np.zeros(len(dist))
+    if single.any():
+        rows = np.flatnonzero(single)
+        cols = np.argmax(motion.stance[rows], axis=1)
+        ahead[rows] = np.abs(motion.feet_world[rows, cols, 0] - motion.com_world[rows, 0])
+    return {
+        "check": "pinocchio.centerOfMass projected on the ground vs the support polygon of the stance feet",
+        "margin_m": margin,
+        "max_double_support_m": worst(dist, double),
+        "max_single_support_m": worst(dist, single),
+        "max_single_support_along_heading_m": worst(ahead, single),
+        "com_support_distance_m": [None if not np.isfinite(d) else _round(float(d), 6) for d in dist],
+    }
 
 
 def _check(src: KeyframeSource, robot, motion: KeyframeMotion, ik_result, cfg: KeyframeCheckConfig) -> dict:
@@ -557,6 +688,8 @@ def _check(src: KeyframeSource, robot, motion: KeyframeMotion, ik_result, cfg: K
             f"{robot.foot_frames[k]} skates {drift[k] * 1000:.2f} mm during a stance relative to the other stance feet",
             path,
         )
+    margin = src.balance_margin if src.balance_margin is not None else cfg.balance_margin
+    balance = _balance(src, robot, motion, margin)
     swing_clearance = np.where(st, np.inf, bottom).min(axis=0)
     r = ROUND_DECIMALS
     return {
@@ -571,6 +704,7 @@ def _check(src: KeyframeSource, robot, motion: KeyframeMotion, ik_result, cfg: K
         "min_swing_height_m": {
             f: _round(float(c), 6) for f, c in zip(robot.foot_frames, swing_clearance, strict=True) if np.isfinite(c)
         },
+        "balance": balance,
     }
 
 

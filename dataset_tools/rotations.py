@@ -4,16 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 
+# |sin pitch| beyond 1 - this is gimbal lock: pitch within 1e-3 deg of +-90 deg, where the 1e-9
+# rounding of a clip's quaternion components moves roll and yaw by ~1e-4 rad.
+_GIMBAL_LOCK = 1e-10
+
 
 def roll_pitch_yaw(quat_xyzw: np.ndarray) -> np.ndarray:
     """(T, 3) rad: intrinsic Z-Y-X (yaw, pitch, roll) angles of (T, 4) x y z w quaternions, as
-    roll about x, pitch about y, yaw about z (the ROS convention). Quaternions need not be unit."""
+    roll about x, pitch about y, yaw about z (the ROS convention). Quaternions need not be unit.
+
+    At pitch +-pi/2 (gimbal lock, e.g. a body standing nose up) only yaw - roll (pitch +pi/2) or
+    yaw + roll (pitch -pi/2) is defined; there roll is reported as 0 and the rotation as yaw, rather
+    than the roll and yaw of +-pi that the rounding noise of the other formulas would pick."""
     q = np.asarray(quat_xyzw, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    sin_pitch = np.clip(2 * (w * y - z * x), -1.0, 1.0)
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    pitch = np.arcsin(sin_pitch)
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    lock = np.abs(sin_pitch) > 1 - _GIMBAL_LOCK
+    roll = np.where(lock, 0.0, roll)
+    locked_yaw = 2 * np.arctan2(z, w)
+    yaw = np.where(lock, np.pi - np.mod(np.pi - locked_yaw, 2 * np.pi), yaw)  # wrapped to (-pi, pi]
     return np.stack([roll, pitch, yaw], axis=-1)
 
 

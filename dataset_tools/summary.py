@@ -58,7 +58,9 @@ def format_summary(summary: dict, path: object = None) -> str:
     else:
         lines.append("source      (not stated)")
     quality = s["quality"] or {}
-    lines.append("quality     " + (", ".join(f"{k}={v}" for k, v in quality.items()) if quality else "(none recorded)"))
+    lines.append(
+        "quality     " + (", ".join(f"{k}={_brief(v)}" for k, v in quality.items()) if quality else "(none recorded)")
+    )
     lines.append(
         f"base        roll {s['base_roll_deg'][0]:+.1f}..{s['base_roll_deg'][1]:+.1f} deg, "
         f"pitch {s['base_pitch_deg'][0]:+.1f}..{s['base_pitch_deg'][1]:+.1f} deg"
@@ -67,3 +69,15 @@ def format_summary(summary: dict, path: object = None) -> str:
     for name, r in s["joints"].items():
         lines.append(f"  {name:9s} {r['min']:+7.3f}   {r['max']:+7.3f}")
     return "\n".join(lines)
+
+
+def _brief(value, longest: int = 8):
+    """A quality value for one line: lists longer than ``longest`` (per-frame figures) as their
+    length and range, inside dicts too."""
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_brief(v, longest)}" for k, v in value.items()) + "}"
+    if isinstance(value, list) and len(value) > longest:
+        numbers = [v for v in value if isinstance(v, int | float) and not isinstance(v, bool)]
+        span = f", {min(numbers):g}..{max(numbers):g}" if numbers else ""
+        return f"[{len(value)} values{span}]"
+    return value

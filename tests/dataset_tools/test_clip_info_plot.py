@@ -63,3 +63,17 @@ def test_roll_pitch_round_trip():
     np.testing.assert_allclose(
         roll_pitch_yaw(np.array([[0, np.sin(0.15), 0, np.cos(0.15)]])), [[0, 0.3, 0]], atol=1e-12
     )
+
+
+def test_roll_pitch_yaw_at_gimbal_lock_puts_the_rotation_in_yaw():
+    # Nose straight up (the biped clip's -90 deg) with rounded components: roll 0, not +-180 deg.
+    for roll, pitch, yaw, expected_yaw in (
+        (0.0, -np.pi / 2, 0.0, 0.0),
+        (0.3, -np.pi / 2, 0.2, 0.5),
+        (0.3, np.pi / 2, 0.2, -0.1),
+    ):
+        q = np.round(quat_from_rpy(np.array([[roll, pitch, yaw]])), 9)
+        np.testing.assert_allclose(roll_pitch_yaw(q), [[0.0, pitch, expected_yaw]], atol=1e-8)
+        # the same rotation: both decompositions rebuild the quaternion (up to sign)
+        back = quat_from_rpy(roll_pitch_yaw(q))
+        assert abs(abs(float(np.dot(back[0], q[0] / np.linalg.norm(q[0])))) - 1) < 1e-12

@@ -86,7 +86,7 @@ def _defect(spec, kind):
     elif kind == "jump":
         q[K, j] += 2.0
     elif kind == "limit":
-        q[K, 0] = 1.95  # validation limit for HFE is +-1.9
+        q[K, 0] = spec.validation_limits.upper[0] + 0.05  # just past the validation limit (robots/solo8.toml)
     elif kind == "gap":
         t[K:] += 200_000_000  # 10 frames missing
     elif kind == "quat_norm":

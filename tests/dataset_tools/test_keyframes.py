@@ -10,7 +10,14 @@ from conftest import REPO
 from dataset_tools import load_clip
 from dataset_tools.cli import main
 from dataset_tools.errors import InputError
-from dataset_tools.keyframes import convert_keyframes, frame_phases, keyframes_to_clip, load_keyframes, periodic_pchip
+from dataset_tools.keyframes import (
+    KeyframeCheckConfig,
+    convert_keyframes,
+    frame_phases,
+    keyframes_to_clip,
+    load_keyframes,
+    periodic_pchip,
+)
 
 TROT = REPO / "motions" / "sources" / "trot_forward.toml"
 BIPED = REPO / "motions" / "sources" / "biped_walk.toml"
@@ -117,7 +124,21 @@ def test_convert_writes_the_same_bytes_every_time(tmp_path):
         (TROT, "period_s = 0.6", "period_s = -0.6", "period_s must be positive"),
         (TROT, 'skill = "quadruped"', "skill = 3", "skill must be a non-empty string"),
         (TROT, "[clip]", "[clip\n", "not valid TOML"),
-        (BIPED, "HL = { x = 0.085, h = 0.0 }      # HL touches down", "HL = { x = 0.0, h = 0.0 }", "HL_HFE = 2.18"),
+        (BIPED, "HL = { x = -0.026, h = 0.0 }", "HL = { x = -0.08, h = 0.0 }", "HL_HFE = 2.527"),
+        (
+            BIPED,
+            "pitch_deg = -90.0",
+            "pitch_deg = -80.0",  # the body leans 10 deg towards its belly: the CoM moves off the feet
+            "centre of mass is 32.7 mm outside the support of the stance feet (HL_FOOT, HR_FOOT) at phase 0.0000",
+        ),
+        (
+            TROT,
+            "balance_margin_m = 0.04",
+            "balance_margin_m = 0.01",
+            "centre of mass is 35.9 mm outside the support of the stance feet (FL_FOOT, HR_FOOT)",
+        ),
+        (TROT, "balance_margin_m = 0.04", "balance_margin_m = -0.01", "balance_margin_m must not be negative"),
+        (TROT, "balance_margin_m = 0.04", "margin = 0.04", r"\[check\] has unknown keys \['margin'\]"),
         (
             BIPED,
             "[[pose]]",
@@ -149,3 +170,121 @@ def test_keyframes_cli_writes_clip_and_plot(tmp_path, capsys):
     assert "-o takes one FILE, got 2" in capsys.readouterr().err
     assert main(["keyframes", str(tmp_path / "missing.toml"), "-o", str(out)]) == 2
     assert "missing.toml: cannot read" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- static balance
+
+
+def test_support_distance_of_points_segments_and_polygons():
+    from dataset_tools.keyframes import support_distance
+
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert support_distance(np.array([0.5, 0.5]), square) == 0.0
+    assert support_distance(np.array([1.0, 0.3]), square) == 0.0  # on an edge
+    assert support_distance(np.array([2.0, 0.5]), square) == pytest.approx(1.0)
+    assert support_distance(np.array([2.0, 2.0]), square[::-1]) == pytest.approx(np.sqrt(2))  # corner, any order
+    triangle_with_inner_point = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0], [0.5, 0.5]])
+    assert support_distance(np.array([1.5, 1.5]), triangle_with_inner_point) == pytest.approx(np.sqrt(0.5))
+    segment = np.array([[0.0, -0.15], [0.02, 0.15]])  # two feet: the line between them
+    assert support_distance(np.array([0.01, 0.0]), segment) == pytest.approx(0.0, abs=1e-15)
+    assert support_distance(np.array([0.0, 0.3]), segment) == pytest.approx(np.hypot(0.02, 0.15))  # past an end
+    assert support_distance(np.array([0.06, 0.0]), np.array([[0.0, -0.1], [0.0, 0.1]])) == pytest.approx(0.06)
+    collinear = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert support_distance(np.array([1.5, 0.2]), collinear) == pytest.approx(0.2)
+    assert support_distance(np.array([3.0, 4.0]), np.array([[0.0, 0.0]])) == pytest.approx(5.0)
+    assert support_distance(np.array([0.0, 0.0]), np.zeros((0, 2))) == np.inf
+
+
+def _stand_file(tmp_path, name, *, pitch_deg, height_m, feet, joints=None, check=""):
+    """A standing pose (duty 1: the stance feet never lift), one cycle of 10 frames."""
+    stance = "\n".join(f"{leg} = [0.0, 1.0]" for leg in feet)
+    pose = [f"{leg} = {{ x = {x}, h = 0.0 }}" for leg, x in feet.items()]
+    pose += [f"{leg} = {{ hfe = {a}, kfe = {b} }}" for leg, (a, b) in (joints or {}).items()]
+    path = tmp_path / f"{name}.toml"
+    path.write_text(
+        f'[clip]\nname = "{name}"\nrobot = "solo8"\nskill = "biped"\nlicence = "CC-BY-4.0"\nfps = 50.0\ncycles = 1\n\n'
+        f"[gait]\nperiod_s = 0.2\n[gait.stance]\n{stance}\n\n{check}\n"
+        f"[base]\nheight_m = {height_m}\npitch_deg = {pitch_deg}\n\n[[pose]]\nphase = 0.0\n" + "\n".join(pose) + "\n"
+    )
+    return path
+
+
+def _mujoco_com_xy(clip, robot):
+    """(T, 2) m: the whole robot's centre of mass over the ground by MuJoCo (an independent
+    engine), base above the origin at the clip's playback height."""
+    import mujoco
+
+    from dataset_tools.playback import playback_qpos
+
+    model = robot.mujoco_model(visual=False)
+    data = mujoco.MjData(model)
+    out = []
+    for qpos in playback_qpos(clip, robot, model):
+        data.qpos[:] = qpos
+        data.qpos[:2] = 0.0
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        out.append(data.subtree_com[model.body(robot.base_link).id, :2].copy())
+    return np.array(out)
+
+
+FOLDED = {"FL": (0.8, -1.6), "FR": (0.8, -1.6)}  # front legs held out in front of the vertical body
+
+
+def test_balance_of_standing_poses_with_known_answers(tmp_path, solo8):
+    # Four feet straight under the hips of a level body: the CoM (near the middle) is inside the
+    # rectangle of the feet, distance 0.
+    four = _stand_file(
+        tmp_path, "four", pitch_deg=0.0, height_m=0.23, feet={leg: 0.0 for leg in ("FL", "FR", "HL", "HR")}
+    )
+    balance = keyframes_to_clip(four).meta["quality"]["balance"]
+    assert balance["max_double_support_m"] == 0.0 and balance["max_single_support_m"] is None
+    assert balance["margin_m"] == 0.005  # KeyframeCheckConfig's default
+
+    # Vertical body on the hind feet: the support is the line between them (y = +-0.15 m at the
+    # feet's x), so the distance is |CoM x - feet x|. Feet under the CoM (6 mm towards the belly
+    # from the hips) pass; 4 cm further towards the belly they fail.
+    upright = _stand_file(
+        tmp_path, "upright", pitch_deg=-90.0, height_m=0.45, feet={"HL": 0.006, "HR": 0.006}, joints=FOLDED
+    )
+    clip = keyframes_to_clip(upright)
+    com = _mujoco_com_xy(clip, solo8)
+    feet_x = 0.006  # the hips sit straight above the base origin of a vertical body (hip z offset 0)
+    assert np.abs(com[:, 1]).max() < 1e-9  # a symmetric robot: the CoM is in its middle plane
+    expected = np.abs(com[:, 0] - feet_x)
+    reported = np.array(clip.meta["quality"]["balance"]["com_support_distance_m"])
+    assert reported == pytest.approx(expected, abs=2e-6)  # Pinocchio's figure against MuJoCo's CoM
+    assert expected.max() < 0.001
+
+    leaning = _stand_file(
+        tmp_path, "leaning", pitch_deg=-90.0, height_m=0.45, feet={"HL": 0.046, "HR": 0.046}, joints=FOLDED
+    )
+    loose = keyframes_to_clip(leaning, KeyframeCheckConfig(balance_margin=0.05))
+    expected = np.abs(_mujoco_com_xy(loose, solo8)[:, 0] - 0.046)
+    assert loose.meta["quality"]["balance"]["max_double_support_m"] == pytest.approx(expected.max(), abs=2e-6)
+    assert 0.03 < expected.max() < 0.04  # the legs reaching out pull the CoM 3 mm along
+    with pytest.raises(InputError, match=f"centre of mass is {expected[0] * 1000:.1f} mm outside the support of the"):
+        keyframes_to_clip(leaning)
+    assert loose.meta["quality"]["balance"]["margin_m"] == 0.05
+    # A file's [check] margin replaces the config's.
+    lenient = _stand_file(
+        tmp_path,
+        "lenient",
+        pitch_deg=-90.0,
+        height_m=0.45,
+        feet={"HL": 0.046, "HR": 0.046},
+        joints=FOLDED,
+        check="[check]\nbalance_margin_m = 0.05\n",
+    )
+    assert keyframes_to_clip(lenient).meta["quality"]["balance"]["margin_m"] == 0.05
+
+    # A level body on its hind feet alone: the CoM is ~0.2 m ahead of them.
+    rearing = _stand_file(tmp_path, "rearing", pitch_deg=0.0, height_m=0.25, feet={"HL": 0.0, "HR": 0.0}, joints=FOLDED)
+    with pytest.raises(InputError, match=r"centre of mass is 1\d\d\.\d mm outside"):
+        keyframes_to_clip(rearing)
+    clip = keyframes_to_clip(rearing, KeyframeCheckConfig(balance_margin=1.0))
+    hind_x = -0.19  # the hind hips' x in the base frame (the URDF's joint placement)
+    expected = np.abs(_mujoco_com_xy(clip, solo8)[:, 0] - hind_x)
+    assert clip.meta["quality"]["balance"]["com_support_distance_m"] == pytest.approx(expected, abs=2e-6)
+    assert main(["keyframes", str(rearing), "-o", str(tmp_path / "rearing.mcap")]) == 2
+    assert not (tmp_path / "rearing.mcap").exists()

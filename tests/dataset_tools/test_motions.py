@@ -109,6 +109,41 @@ def test_biped_front_feet_never_touch_and_hind_feet_alternate(clips, solo8):
     assert qpos[:, 2].mean() == pytest.approx(0.45, abs=0.02)  # eq. 17's base height
 
 
+def test_biped_stance_feet_are_under_the_centre_of_mass(clips, solo8):
+    """Static balance in double support, measured in MuJoCo (an engine independent of the keyframe
+    pipeline's Pinocchio check): the whole-body CoM over the line between the two hind feet."""
+    import mujoco
+
+    clip = clips["biped_walk"]
+    model = solo8.mujoco_model(visual=False)
+    data = mujoco.MjData(model)
+    sites = [model.site(f).id for f in solo8.foot_frames]
+    # Stance feet are on the floor to 1 um (the keyframe check); a foot that has just lifted is
+    # 0.6 mm up, so the gait's 1 mm contact threshold would count it as support.
+    contact = foot_heights(solo8, playback_qpos(clip, solo8, model), model) < 1e-5
+    double, single_ahead = [], []
+    for t, qpos in enumerate(playback_qpos(clip, solo8, model)):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com = data.subtree_com[model.body(solo8.base_link).id, :2]
+        hl, hr = data.site_xpos[sites[2], :2], data.site_xpos[sites[3], :2]
+        if contact[t, 2] and contact[t, 3]:
+            line = hr - hl
+            double.append(abs(line[0] * (com[1] - hl[1]) - line[1] * (com[0] - hl[0])) / np.linalg.norm(line))
+        elif contact[t, 2] or contact[t, 3]:
+            foot = hl if contact[t, 2] else hr
+            single_ahead.append(abs(foot[0] - com[0]))
+    assert len(double) >= 2 * 12  # two double-support frames per step
+    assert max(double) < 0.005  # the keyframe check's default balance margin
+    assert max(single_ahead) < 0.035  # single support: the stance foot passes under the CoM
+    balance = clip.meta["quality"]["balance"]
+    assert balance["max_double_support_m"] == pytest.approx(max(double), abs=1e-5)
+    assert len(balance["com_support_distance_m"]) == clip.num_frames
+    for name in ("trot_forward", "trot_backward"):  # dynamic trots, within their files' 4 cm margin
+        assert clips[name].meta["quality"]["balance"]["max_double_support_m"] < 0.04
+
+
 def test_biped_pitch_stays_within_10_degrees_of_vertical(clips):
     quat = clips["biped_walk"].base_quat_xyzw
     x, y, z, w = quat.T
