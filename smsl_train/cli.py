@@ -12,6 +12,7 @@ from robots.errors import RobotDescriptionError
 VERB_MODULES: list[str] = [
     "smsl_train.commands.demo",
     "smsl_train.commands.render_env",
+    "smsl_train.commands.reset_hold",
 ]
 
 PROG = "smsl-train"
