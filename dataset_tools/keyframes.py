@@ -101,10 +101,11 @@ class KeyframeCheckConfig:
     # Static balance in double support: the ground projection of the whole-body centre of mass
     # within this distance of the stance feet's support polygon. The Solo8's feet are spheres, so
     # two feet support on a line with no width and the margin is a tolerance on the figure, not a
-    # foot size: 5 mm is ~1/60 of the 0.3 m leg (a 1 deg lean of the whole robot) and above the
-    # ~3 mm that the support line moves during the biped's 30 ms double support at 0.2 m/s. A
-    # keyframe file's [check] balance_margin_m replaces it (e.g. a dynamic trot, whose diagonal
-    # support line passes under the body only at mid-stance).
+    # foot size: 5 mm is what a 0.7 deg lean moves the CoM of the upright biped (0.43 m above its
+    # feet), and above the 3 mm half of the 6 mm the support line moves relative to the body in
+    # the biped's 30 ms double support at 0.2 m/s. A keyframe file's [check] balance_margin_m
+    # replaces it (e.g. a dynamic trot, whose diagonal support line passes under the CoM once
+    # per stance).
     balance_margin: float = 0.005
 
 
