@@ -22,6 +22,7 @@ VERB_MODULES: list[str] = [
     "smsl_train.commands.resume",
     "smsl_train.commands.play",
     "smsl_train.commands.export",
+    "smsl_train.commands.reset_hold",
 ]
 
 PROG = "smsl-train"
