@@ -1,0 +1,106 @@
+"""Quality metrics of a retargeted motion (stored in the clip's ``quality``, printed, enforced).
+
+All figures come from Pinocchio forward kinematics of the result (base pose + joints), not from
+the targets, so they say what the robot actually does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class QualityThresholds:
+    """What ``convert`` refuses (unless --force). Sources in the comments."""
+
+    max_foot_rmse_m: float = 0.03  # feet within 3 cm RMS of their targets (the robot is ~3x smaller than a dog: planar-leg loss)
+    max_stance_skate_mps: float = 0.02  # issue 6 acceptance: stance foot skate below 2 cm/s
+    max_penetration_m: float = 0.002  # no penetration (2 mm: numerical slack of the IK)
+    max_limit_violations: int = 0  # no frame outside the validation limits before clamping
+    max_joint_speed_radps: float = 20.0  # DOMAIN.md section 6: joint speed warn > 20 rad/s
+    max_knee_flips: int = 0  # the knee stays on its configured branch
+    max_rejected_fraction: float = 0.1  # at most 10 % of frames gap-filled
+
+
+@dataclass
+class QualityReport:
+    metrics: dict
+    failures: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+def compute_metrics(result, robot, kin=None) -> dict:
+    from dataset_tools.retarget.kinematics import RobotKinematics
+
+    kin = kin or RobotKinematics(robot)
+    fps = 1.0 / float(np.median(np.diff(result.t))) if len(result.t) > 1 else 1.0
+    feet = kin.feet(result.base_pos, result.base_quat_xyzw, result.q)
+    err = np.linalg.norm(feet - result.feet_target, axis=-1)
+    height = feet[..., 2] - robot.foot_radius
+    stance = result.stance
+    if len(feet) > 1:
+        # Skate: horizontal speed of a foot between two consecutive stance frames.
+        v = np.linalg.norm(np.diff(feet[..., :2], axis=0), axis=-1) * fps
+        both = stance[1:] & stance[:-1]
+        skate = v[both]
+        qd = np.diff(result.q, axis=0) * fps
+        qdd = np.diff(result.q, n=2, axis=0) * fps**2 if len(feet) > 2 else np.zeros((0, result.q.shape[1]))
+    else:
+        skate, qd, qdd = np.zeros(0), np.zeros((0, result.q.shape[1])), np.zeros((0, result.q.shape[1]))
+    kfe = result.q[:, [robot.joint_names.index(f"{leg}_KFE") for leg in robot.leg_names]]
+    branch = np.array(robot.knee_branch)
+    off_branch = np.sign(kfe) * branch < 0
+    flips = int(np.sum(off_branch[1:] != off_branch[:-1])) + int(off_branch[0].sum())
+    return {
+        "frames": int(len(result.t)),
+        "scale": float(result.scale),
+        "foot_target_rmse_m": float(np.sqrt(np.mean(err**2))),
+        "foot_target_max_m": float(err.max(initial=0.0)),
+        "lateral_residual_rms_m": float(np.sqrt(np.mean(result.lateral_residual**2))),
+        "lateral_residual_max_m": float(np.abs(result.lateral_residual).max(initial=0.0)),
+        "reach_residual_max_m": float(result.reach_residual.max(initial=0.0)),
+        "stance_fraction": stance.mean(axis=0).round(4).tolist(),
+        "stance_skate_mean_mps": float(skate.mean()) if skate.size else 0.0,
+        "stance_skate_max_mps": float(skate.max()) if skate.size else 0.0,
+        "min_foot_height_m": float(height.min()),
+        "max_penetration_m": float(max(0.0, -height.min())),
+        "limit_violation_frames": int(result.limit_flags.any(axis=1).sum()),
+        "peak_joint_speed_radps": float(np.abs(qd).max(initial=0.0)),
+        "peak_joint_accel_radps2": float(np.abs(qdd).max(initial=0.0)),
+        "knee_branch_flips": flips,
+        "rejected_frames": int(result.rejected.sum()),
+    }
+
+
+def check_metrics(metrics: dict, thresholds: QualityThresholds = QualityThresholds()) -> QualityReport:
+    th = thresholds
+    fails = []
+    checks = [
+        ("foot_target_rmse_m", th.max_foot_rmse_m), ("stance_skate_mean_mps", th.max_stance_skate_mps),
+        ("max_penetration_m", th.max_penetration_m), ("limit_violation_frames", th.max_limit_violations),
+        ("peak_joint_speed_radps", th.max_joint_speed_radps), ("knee_branch_flips", th.max_knee_flips),
+    ]
+    for key, limit in checks:
+        if metrics[key] > limit:
+            fails.append(f"{key} {metrics[key]:.4g} > {limit:g}")
+    frac = metrics["rejected_frames"] / max(metrics["frames"], 1)
+    if frac > th.max_rejected_fraction:
+        fails.append(f"rejected frames {frac:.1%} > {th.max_rejected_fraction:.0%}")
+    return QualityReport(metrics, fails)
+
+
+def format_metrics(metrics: dict) -> str:
+    """One line per figure, for the console and the test log."""
+    lines = []
+    for k, v in metrics.items():
+        lines.append(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    return "\n".join(lines)
+
+
+def thresholds_dict(th: QualityThresholds) -> dict:
+    return asdict(th)
