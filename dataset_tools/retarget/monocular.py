@@ -1,0 +1,271 @@
+"""Monocular fit: one calibrated camera and 2D keypoints of a robot -> base pose and joint angles.
+
+Each frame's configuration (free-flyer base + joints) minimises, by damped Gauss-Newton steps
+with Pinocchio kinematics and frame Jacobians,
+
+    sum_points c_j |project(p_j(q)) - uv_j|^2 / sigma_px^2          reprojection
+    + |difference(q_pred, q)|^2_W                                    smoothness (constant velocity)
+    + w_lim sum max(0, q - upper, lower - q)^2                       joint limits (validation)
+    + w_gnd sum_feet min(0, z_k - r)^2                               no ground penetration
+    + w_con sum_feet [z_k - r < contact height] (z_k - r)^2          low feet rest on the ground
+
+The first frame starts from the robot's default pose with the base from ``cv2.solvePnP`` of the
+visible points. Keypoints sit on robot frames at fixed offsets (``PointMap``): by default the
+render rig's markers (``vision.render_rig.solo8_markers``) and <leg>_HIP/_KNEE/_FOOT.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dataset_tools.errors import InputError
+
+
+@dataclass(frozen=True)
+class MonocularConfig:
+    fps: float = 50.0  # clip rate, Hz
+    pixel_sigma: float = 1.0  # px, keypoint noise (a marker tracker: < 1 px; vision README)
+    min_confidence: float = 0.5  # keypoints below are ignored (DOMAIN.md section 6: threshold 0.6-0.8 for DLC)
+    min_points: int = 4  # fewer usable keypoints in a frame: the frame is rejected (prediction kept)
+    smooth_pos_m: float = 0.01  # per-frame base position change allowed around the constant-velocity prediction
+    smooth_rot_rad: float = 0.05
+    smooth_joint_rad: float = 0.1
+    limit_weight: float = 100.0  # 1/rad beyond the validation limits
+    ground_weight: float = 1000.0  # 1/m below the ground
+    contact_height_m: float = 0.01  # feet lower than this are pulled onto the ground...
+    contact_sigma_m: float = 0.02  # ...with this softness
+    iterations: int = 8  # Gauss-Newton steps per frame (40 on the first)
+    damping: float = 1e-3
+
+
+@dataclass(frozen=True)
+class PointMap:
+    names: tuple[str, ...]
+    frames: tuple[str, ...]  # Pinocchio frame of each point
+    offsets: np.ndarray  # (P, 3) m in that frame
+
+
+def default_point_map(robot) -> PointMap:
+    from dataset_tools.vision.render_rig import solo8_markers
+
+    names, frames, offsets = [], [], []
+    for m in solo8_markers():
+        names.append(m.name)
+        frames.append(m.body)
+        offsets.append(m.pos)
+    for leg, foot in zip(robot.leg_names, robot.foot_frames, strict=True):
+        for role, frame in (("HIP", f"{leg}_HFE"), ("KNEE", f"{leg}_KFE"), ("FOOT", foot)):
+            if f"{leg}_{role}" not in names:
+                names.append(f"{leg}_{role}")
+                frames.append(frame)
+                offsets.append((0.0, 0.0, 0.0))
+    return PointMap(tuple(names), tuple(frames), np.array(offsets, dtype=float))
+
+
+def load_point_map(path: str | Path, robot) -> PointMap:
+    """TOML: ``[points] NAME = { frame = "FL_FOOT", offset = [0, 0.026, 0] }`` (Pinocchio frame
+    names of the robot; offset in m in that frame)."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(f"not a readable TOML point map ({exc})", path) from None
+    pts = raw.get("points")
+    if not isinstance(pts, dict) or not pts:
+        raise InputError("point map needs a [points] table: NAME = { frame = ..., offset = [x, y, z] }", path)
+    model = robot.pinocchio_model()
+    names, frames, offsets = [], [], []
+    for name, entry in pts.items():
+        frame = entry.get("frame") if isinstance(entry, dict) else None
+        if not isinstance(frame, str) or not model.existFrame(frame):
+            raise InputError(f"point '{name}': frame {frame!r} is not a frame of {robot.name}", path)
+        off = entry.get("offset", [0.0, 0.0, 0.0])
+        if not (isinstance(off, list) and len(off) == 3):
+            raise InputError(f"point '{name}': offset must be three numbers (m)", path)
+        names.append(name)
+        frames.append(frame)
+        offsets.append([float(v) for v in off])
+    return PointMap(tuple(names), tuple(frames), np.array(offsets))
+
+
+def _skew(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+class _Model:
+    def __init__(self, robot, points: PointMap):
+        import pinocchio as pin
+
+        self.pin = pin
+        self.robot = robot
+        self.model = robot.pinocchio_model()
+        self.data = self.model.createData()
+        self.frame_ids = [self.model.getFrameId(f) for f in points.frames]
+        self.offsets = points.offsets
+        self.foot_ids = [self.model.getFrameId(f) for f in robot.foot_frames]
+
+    def update(self, q, jacobians: bool):
+        pin = self.pin
+        if jacobians:
+            pin.computeJointJacobians(self.model, self.data, q)
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
+    def point(self, j):
+        f = self.data.oMf[self.frame_ids[j]]
+        return f.translation + f.rotation @ self.offsets[j]
+
+    def point_jacobian(self, j):
+        pin = self.pin
+        fid = self.frame_ids[j]
+        jac = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        arm = self.data.oMf[fid].rotation @ self.offsets[j]
+        return jac[:3] - _skew(arm) @ jac[3:]
+
+
+@dataclass
+class MonocularResult:
+    t: np.ndarray
+    q: np.ndarray
+    base_pos: np.ndarray
+    base_quat_xyzw: np.ndarray
+    feet_target: np.ndarray  # (T, L, 3): the fitted feet (the fit has no separate targets)
+    stance: np.ndarray
+    limit_flags: np.ndarray
+    lateral_residual: np.ndarray
+    reach_residual: np.ndarray
+    rejected: np.ndarray
+    reprojection_rms_px: np.ndarray  # (T,)
+    steps: list
+    scale: float = 1.0
+
+
+def _initial_pose(m: _Model, uv: np.ndarray, ok: np.ndarray, cam, robot) -> np.ndarray:
+    """Default joints; base pose from solvePnP of the visible points on the default-pose robot."""
+    import cv2
+
+    q = np.concatenate([[0, 0, 0, 0, 0, 0, 1.0], robot.default_pose])
+    m.update(q, False)
+    obj = np.array([m.point(j) for j in range(len(m.frame_ids))])[ok]
+    flag = cv2.SOLVEPNP_ITERATIVE if ok.sum() >= 6 else cv2.SOLVEPNP_EPNP
+    good, rvec, tvec = cv2.solvePnP(obj, uv[ok], cam.matrix, None, flags=flag)
+    if not good:
+        raise InputError("monocular fit: the first frame's pose cannot be found (solvePnP failed)")
+    r_cb = cv2.Rodrigues(rvec)[0]  # base -> camera
+    r_wc = cam.rotation.T
+    rot = r_wc @ r_cb
+    pos = r_wc @ (tvec.ravel() - cam.tvec)
+    q[:3] = pos
+    q[3:7] = m.pin.Quaternion(rot).coeffs()
+    return q
+
+
+def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: MonocularConfig = MonocularConfig(),
+                  path=None) -> MonocularResult:
+    """kp: Keypoints2D (names of ``points``); cam: vision.cameras.CameraModel."""
+    from dataset_tools.retarget.kinematics import RobotKinematics
+    from dataset_tools.retarget.pipeline import clamp_limits
+
+    cfg = config
+    points = points or default_point_map(robot)
+    known = [n for n in kp.names if n in points.names]
+    if len(known) < cfg.min_points:
+        raise InputError(f"monocular fit: keypoints {list(kp.names)} name fewer than {cfg.min_points} robot points "
+                         f"(known: {', '.join(points.names)})", path)
+    sel = [points.names.index(n) for n in known]
+    pm = PointMap(tuple(known), tuple(points.frames[i] for i in sel), points.offsets[sel])
+    kp = kp.select(known)
+    m = _Model(robot, pm)
+    pin, model = m.pin, m.model
+    t_src = kp.t - kp.t[0]
+    n_out = int(np.floor(t_src[-1] * cfg.fps + 1e-9)) + 1
+    t = np.arange(n_out) / cfg.fps
+    uv_all = cam.undistort_points(kp.xy)
+    conf = np.where(np.isfinite(uv_all).all(axis=2), kp.confidence, 0.0)
+    # Nearest source frame for each clip frame (a keypoint is not interpolated across detections).
+    src_idx = np.clip(np.searchsorted(t_src, t - 0.5 / max(cfg.fps, 1e-9)), 0, len(t_src) - 1)
+    nv, nj = model.nv, robot.num_joints
+    lo, hi = robot.validation_limits.lower, robot.validation_limits.upper
+    r_cw, t_cw = cam.rotation, cam.tvec
+    fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
+    prior_w = np.r_[np.full(3, 1 / cfg.smooth_pos_m), np.full(3, 1 / cfg.smooth_rot_rad), np.full(nj, 1 / cfg.smooth_joint_rad)]
+    out = np.empty((n_out, model.nq))
+    rms = np.full(n_out, np.nan)
+    rejected = np.zeros(n_out, bool)
+    q = q_prev = v_prev = None
+    for k in range(n_out):
+        s = src_idx[k]
+        ok = conf[s] >= cfg.min_confidence
+        uv = uv_all[s]
+        if q is None:
+            if ok.sum() < max(cfg.min_points, 4):
+                raise InputError(f"monocular fit: the first frame has {int(ok.sum())} usable keypoints (need 4)", path)
+            q = _initial_pose(m, uv, ok, cam, robot)
+            pred, its, use_prior = q.copy(), 5 * cfg.iterations, False
+        else:
+            pred = pin.integrate(model, q, v_prev) if v_prev is not None else q.copy()
+            q, its, use_prior = pred.copy(), cfg.iterations, True
+        if ok.sum() < cfg.min_points:
+            rejected[k] = True
+            its = 0
+        for _ in range(its):
+            m.update(q, True)
+            rows, res = [], []
+            for j in np.flatnonzero(ok):
+                p = m.point(j)
+                pc = r_cw @ p + t_cw
+                z = pc[2]
+                if z <= 1e-6:
+                    continue
+                w = np.sqrt(conf[s, j]) / cfg.pixel_sigma
+                dproj = np.array([[fx / z, 0, -fx * pc[0] / z**2], [0, fy / z, -fy * pc[1] / z**2]])
+                rows.append(w * dproj @ r_cw @ m.point_jacobian(j))
+                res.append(w * (np.array([fx * pc[0] / z + cx, fy * pc[1] / z + cy]) - uv[j]))
+            if use_prior:
+                rows.append(np.diag(prior_w))
+                res.append(prior_w * pin.difference(model, pred, q))
+            qj = q[7:]
+            over = np.maximum(qj - hi, 0) - np.maximum(lo - qj, 0)
+            if np.any(over):
+                jl = np.zeros((nj, nv))
+                jl[:, 6:] = np.diag((over != 0) * cfg.limit_weight)
+                rows.append(jl)
+                res.append(cfg.limit_weight * over)
+            for fid in m.foot_ids:
+                h = m.data.oMf[fid].translation[2] - robot.foot_radius
+                if h < cfg.contact_height_m:
+                    jz = pin.getFrameJacobian(model, m.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+                    w = cfg.ground_weight if h < 0 else 1 / cfg.contact_sigma_m
+                    rows.append(w * jz[None])
+                    res.append(np.array([w * h]))
+            J, e = np.vstack(rows), np.concatenate(res)
+            dv = -np.linalg.solve(J.T @ J + cfg.damping * np.eye(nv), J.T @ e)
+            q = pin.integrate(model, q, dv)
+            if dv @ dv < 1e-16:
+                break
+        m.update(q, False)
+        err = [np.hypot(*(np.array([fx * pc[0] / pc[2] + cx, fy * pc[1] / pc[2] + cy]) - uv[j]))
+               for j in np.flatnonzero(ok) for pc in [r_cw @ m.point(j) + t_cw]]
+        rms[k] = float(np.sqrt(np.mean(np.square(err)))) if err else np.nan
+        if q_prev is not None:
+            v_prev = pin.difference(model, q_prev, q)
+        q_prev = q.copy()
+        out[k] = q
+    quat = out[:, 3:7].copy()
+    for k in range(1, n_out):
+        if quat[k] @ quat[k - 1] < 0:
+            quat[k] = -quat[k]
+    q_joints, flags, s_lim = clamp_limits(out[:, 7:], robot)
+    kin = RobotKinematics(robot)
+    feet = kin.feet(out[:, :3], quat, q_joints)
+    stance = feet[..., 2] - robot.foot_radius < cfg.contact_height_m
+    zeros = np.zeros(feet.shape[:2])
+    steps = [{"stage": "monocular_fit", "camera": cam.name, "points": list(known), **asdict(cfg),
+              "reprojection_rms_px_median": float(np.nanmedian(rms)), "rejected_frames": int(rejected.sum())},
+             s_lim, {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
+    return MonocularResult(t, q_joints, out[:, :3], quat, feet, stance, flags, zeros, zeros, rejected, rms, steps)
