@@ -1,4 +1,7 @@
-"""``smsl-dataset convert LOG -o OUT``: robot log (ROS 2 bag, CSV, NPZ) -> validated clips."""
+"""``smsl-dataset convert INPUT -o OUT``: robot log (ROS 2 bag, CSV, NPZ), keyframe TOML, motion
+capture (BVH, CSV of 3D points), keypoints (3D .npz; 2D with --camera) -> validated clips.
+
+The input's kind comes from the source table (``dataset_tools.logs.sources``)."""
 
 from __future__ import annotations
 
@@ -12,8 +15,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     from dataset_tools.logs.processing import ProcessingConfig
 
     d = ProcessingConfig()
-    p = sub.add_parser("convert", help="convert a robot log (ROS 2 bag, CSV, NPZ) into validated clips")
-    p.add_argument("log", metavar="LOG", help="bag folder, .mcap, .db3, .csv or .npz")
+    p = sub.add_parser(
+        "convert",
+        help="convert a robot log, keyframe file, motion capture or keypoints into validated clips",
+    )
+    p.add_argument(
+        "log",
+        metavar="INPUT",
+        help="bag folder, .mcap, .db3, log .csv/.npz; keyframes .toml; .bvh; 3D-point .csv; keypoint .npz/.csv/.h5",
+    )
     p.add_argument(
         "-o",
         "--output",
@@ -22,8 +32,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="clip file (.mcap) for one clip, else OUT_01.mcap ...; a folder when OUT has no .mcap suffix",
     )
     p.add_argument("--robot", default="solo8", help="robot name (default solo8)")
-    p.add_argument("--mapping", metavar="TOML", help="joint mapping file: source names, sign, offset, deg/rad")
-    p.add_argument("--format", help="input format, when the suffix does not tell (rosbag, csv, npz)")
+    p.add_argument(
+        "--mapping",
+        metavar="TOML",
+        help="logs: joint mapping (source names, sign, offset, deg/rad); motion capture and 3D keypoints: "
+        "skeleton map (roles, units, up axis); 2D keypoints: point map (optional)",
+    )
+    p.add_argument(
+        "--format",
+        help="input format, when the suffix does not tell (rosbag, csv, npz, keyframes, bvh, points-csv, "
+        "keypoints3d, keypoints2d)",
+    )
     p.add_argument("--topic", help="sensor_msgs/JointState topic of a bag (needed when it has several)")
     p.add_argument(
         "--orientation",
@@ -78,11 +97,79 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--skill", help="skill label of clips that no --segment labels")
     p.add_argument("--licence", help="licence of the data, stored in the clips")
-    p.add_argument("--force", action="store_true", help="write clips even when validation finds errors")
+    p.add_argument("--force", action="store_true", help="write clips even when validation or quality checks fail")
+    g = p.add_argument_group("retargeting (motion capture, keypoints)")
+    g.add_argument("--camera", metavar="CAL.toml[:NAME]", help="2D keypoints: the calibrated camera (monocular fit)")
+    g.add_argument("--ik", choices=("analytic", "body"), default="analytic",
+                   help="analytic planar-leg IK (default) or Pinocchio whole-body damped least squares")
+    g.add_argument("--lateral", choices=("relative", "plane", "absolute"), default="relative",
+                   help="sideways foot offsets: keep their variation (relative), drop them (plane), keep them (absolute)")
+    g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default="savgol", help="point smoothing")
+    g.add_argument("--no-lock", action="store_true", help="do not lock stance feet to the ground")
+    g.add_argument("--quality", metavar="TOML", help="quality thresholds (retarget.metrics.QualityThresholds fields)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools.logs.sources import find_reader
+
+    reader = find_reader(args.log, args.format)
+    if reader.kind == "keyframes":
+        return _run_keyframes(args)
+    if reader.kind == "motion":
+        return _run_motion(args, reader.name)
+    return _run_log(args)
+
+
+def _run_keyframes(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dataset_tools.keyframes import convert_keyframes
+
+    out = Path(args.output)
+    if out.suffix != ".mcap":
+        out = out / f"{Path(args.log).stem}.mcap"
+        out.parent.mkdir(parents=True, exist_ok=True)
+    clip = convert_keyframes(args.log, out)
+    print(f"{out}: {clip.num_frames} frames, {clip.duration_s:.2f} s, {clip.skill} (keyframes)")
+    return 0
+
+
+def _run_motion(args: argparse.Namespace, fmt: str) -> int:
+    from dataclasses import replace
+
+    from dataset_tools.logs.processing import Segment
+    from dataset_tools.retarget.convert import MotionOptions, convert_motion, load_thresholds
+    from dataset_tools.retarget.metrics import QualityThresholds, format_metrics
+    from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig
+
+    cfg = RetargetConfig(
+        fps=args.rate,
+        lateral=args.lateral,
+        smooth=SmoothConfig(method=args.smooth),
+        contact=replace(ContactConfig(), lock=not args.no_lock),
+        ik=IKConfig(method=args.ik),
+    )
+    opts = MotionOptions(
+        robot=args.robot,
+        mapping=args.mapping,
+        fps_in=args.fps_in,
+        camera=args.camera,
+        segments=tuple(Segment.parse(s) for s in args.segment),
+        skill=args.skill,
+        licence=args.licence,
+        force=args.force,
+        config=cfg,
+        thresholds=load_thresholds(args.quality) if args.quality else QualityThresholds(),
+    )
+    result = convert_motion(args.log, args.output, opts, fmt)
+    for path, quality in zip(result.written, result.quality, strict=True):
+        print(f"{path}: quality{' (thresholds broken: ' + '; '.join(quality.failures) + ')' if quality.failures else ''}")
+        print(format_metrics(quality.metrics))
+    return 0
+
+
+def _run_log(args: argparse.Namespace) -> int:
     from dataset_tools.logs.convert import ConvertOptions, convert_log
     from dataset_tools.logs.processing import ProcessingConfig, Segment
     from dataset_tools.validate import ERROR, WARNING

@@ -1,7 +1,9 @@
 """Which reader opens a log: a small table of source readers, tried in order.
 
 Each entry says what it reads, how to recognise its input (suffix, folder, or a sniff of the
-first bytes) and the reader. Other sources (keypoints, BVH, keyframes) add their entries here.
+first bytes) and the reader. ``kind`` says which converter takes the source: "log" (joint logs:
+``logs.convert.convert_log``), "keyframes" (``keyframes.convert_keyframes``) or "motion" (keypoints
+and motion capture: ``retarget.convert.convert_motion``, ``read`` returns None there).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ class SourceReader:
     description: str
     matches: Callable[[Path], bool]
     read: Callable[..., object]  # read(path, **options) -> JointLog (or the source's own output type)
+    kind: str = "log"  # which converter: "log", "keyframes" or "motion"
 
 
 def _head(path: Path, n: int = 16) -> bytes:
@@ -58,8 +61,77 @@ def _read_npz(path, *, fps=None, **_):
     return read_npz(path, fps=fps)
 
 
+def _toml_tables(path: Path) -> set[str]:
+    import tomllib
+
+    try:
+        return set(tomllib.loads(path.read_text()))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return set()
+
+
+def _is_keyframes(path: Path) -> bool:
+    """A keyframe file (dataset_tools/keyframes.py): TOML with [clip], [gait] and [[pose]]."""
+    return path.is_file() and path.suffix.lower() == ".toml" and {"clip", "gait", "pose"} <= _toml_tables(path)
+
+
+def _csv_header(path: Path) -> list[str]:
+    try:
+        with open(path, errors="replace") as fh:
+            return [h.strip() for h in fh.readline().split(",")]
+    except OSError:
+        return []
+
+
+def _is_points_csv(path: Path) -> bool:
+    """CSV of 3D points: NAME_x, NAME_y, NAME_z column triples."""
+    if not (path.is_file() and path.suffix.lower() == ".csv"):
+        return False
+    head = set(_csv_header(path))
+    return any(h.endswith("_x") and f"{h[:-2]}_y" in head and f"{h[:-2]}_z" in head for h in head)
+
+
+def _npz_kind(path: Path) -> str | None:
+    import json
+
+    import numpy as np
+
+    if not (path.is_file() and _head(path, 4) == b"PK\x03\x04"):
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return json.loads(str(data["meta"])).get("kind") if "meta" in data.files else None
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def _is_keypoints2d(path: Path) -> bool:
+    """2D keypoints: Keypoints2D .npz, DeepLabCut/SLEAP .h5, DeepLabCut CSV or the plain keypoint CSV."""
+    if not path.is_file():
+        return False
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        return _npz_kind(path) == "keypoints2d"
+    if suffix in (".h5", ".hdf5"):
+        return True
+    if suffix == ".csv":
+        head = _csv_header(path)
+        return bool(head) and (head[0].lower() == "scorer" or any(h.endswith("_confidence") for h in head))
+    return False
+
+
 SOURCE_READERS: list[SourceReader] = [
     SourceReader("rosbag", "ROS 2 bag: folder (with or without metadata.yaml), .mcap or .db3", _is_bag, _read_bag),
+    SourceReader("keyframes", "keyframe TOML ([clip], [gait], [[pose]])", _is_keyframes, lambda p, **_: None, "keyframes"),
+    SourceReader("bvh", "BVH motion capture (--mapping: skeleton map with units and up axis)",
+                 lambda p: p.is_file() and (p.suffix.lower() == ".bvh" or _head(p, 9) == b"HIERARCHY"),
+                 lambda p, **_: None, "motion"),
+    SourceReader("points-csv", "CSV of 3D points (NAME_x, NAME_y, NAME_z; --mapping)", _is_points_csv,
+                 lambda p, **_: None, "motion"),
+    SourceReader("keypoints3d", "KeypointSeq .npz (triangulated keypoints; --mapping)",
+                 lambda p: p.suffix.lower() == ".npz" and _npz_kind(p) == "keypoints3d", lambda p, **_: None, "motion"),
+    SourceReader("keypoints2d", "2D keypoints of a robot (.npz, DeepLabCut, SLEAP, keypoint CSV; --camera)",
+                 _is_keypoints2d, lambda p, **_: None, "motion"),
     SourceReader(
         "csv",
         "CSV log with a header of joint names (and a time column or --fps)",

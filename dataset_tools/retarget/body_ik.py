@@ -24,7 +24,7 @@ from dataset_tools.retarget.kinematics import RobotKinematics, matrix_to_quat, q
 @dataclass(frozen=True)
 class BodyIKConfig:
     iterations: int = 4  # Gauss-Newton steps per frame (warm start from the previous frame)
-    damping: float = 1e-4  # lambda of the damped least squares (m^2): keeps steps bounded near singularities
+    damping: float = 1e-6  # lambda of the damped least squares (m^2): keeps steps bounded near singularities
     base_pos_weight: float = 0.2  # 1/m: how strongly the base stays at its estimate (relative to feet 1.0 per m)
     base_rot_weight: float = 0.1  # 1/rad
     posture_weight: float = 0.01  # 1/rad: pull towards the previous frame's joints (smoothness)

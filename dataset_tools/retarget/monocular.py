@@ -169,7 +169,7 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
                   path=None) -> MonocularResult:
     """kp: Keypoints2D (names of ``points``); cam: vision.cameras.CameraModel."""
     from dataset_tools.retarget.kinematics import RobotKinematics
-    from dataset_tools.retarget.pipeline import clamp_limits
+    from dataset_tools.retarget.pipeline import ContactConfig, clamp_limits, detect_contacts
 
     cfg = config
     points = points or default_point_map(robot)
@@ -263,9 +263,10 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
     q_joints, flags, s_lim = clamp_limits(out[:, 7:], robot)
     kin = RobotKinematics(robot)
     feet = kin.feet(out[:, :3], quat, q_joints)
-    stance = feet[..., 2] - robot.foot_radius < cfg.contact_height_m
+    stance, s_contact = detect_contacts(feet, cfg.fps, robot.foot_radius, ContactConfig())
     zeros = np.zeros(feet.shape[:2])
     steps = [{"stage": "monocular_fit", "camera": cam.name, "points": list(known), **asdict(cfg),
               "reprojection_rms_px_median": float(np.nanmedian(rms)), "rejected_frames": int(rejected.sum())},
-             s_lim, {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
+             s_lim, s_contact | {"note": "contacts of the fitted feet (for the metrics)"},
+             {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
     return MonocularResult(t, q_joints, out[:, :3], quat, feet, stance, flags, zeros, zeros, rejected, rms, steps)
