@@ -43,3 +43,8 @@ def test_video_pipeline_benchmark_runs_small():
 
 def test_convert_benchmark_reports_its_figure():
     assert run_bench("bench_convert.py", "--seconds", "20", "--repeat", "1") == ["convert_throughput"]
+
+
+def test_retarget_benchmark_runs_small():
+    names = run_bench("bench_retarget.py", "--frames", "2000", "--body-frames", "100", "--reference-frames", "20")
+    assert names == ["retarget_analytic_ik", "retarget_body_ik"]

@@ -27,7 +27,7 @@ class BodyIKConfig:
     damping: float = 1e-6  # lambda of the damped least squares (m^2): keeps steps bounded near singularities
     base_pos_weight: float = 0.2  # 1/m: how strongly the base stays at its estimate (relative to feet 1.0 per m)
     base_rot_weight: float = 0.1  # 1/rad
-    posture_weight: float = 0.01  # 1/rad: pull towards the previous frame's joints (smoothness)
+    posture_weight: float = 0.003  # 1/rad: pull towards the previous frame's joints (smoothness)
     stance_weight: float = 3.0  # stance feet (locked on the ground) count this much per m
     swing_weight: float = 1.0  # feet in swing
     ground_weight: float = 10.0  # per m below the ground (foot sphere below z = 0): a one-sided penalty

@@ -31,7 +31,7 @@ import numpy as np
 
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import KeypointSeq
-from dataset_tools.retarget.skeleton_map import SkeletonMap, mean_of
+from dataset_tools.retarget.skeleton_map import SkeletonMap
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class ContactConfig:
     off_speed_mps: float = 0.6  # lift-off when faster than this
     min_stance_s: float = 0.06  # shorter stances are dropped (blips)
     lock: bool = True  # hold stance feet at one ground point
-    blend_s: float = 0.06  # ramp from the source path to the locked point before touchdown / after lift-off
+    blend_s: float = 0.1  # ramp from the source path to the locked point before touchdown / after lift-off
 
 
 @dataclass(frozen=True)
@@ -474,9 +474,9 @@ def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig 
     s10 = {"stage": "ik", "method": cfg.ik.method, "analytic": "LegIK (planar legs)",
            "knee_branch": list(robot.knee_branch)}
     if cfg.ik.method == "body":
-        from dataset_tools.retarget.body_ik import BodyIKConfig, solve_body_ik
-
         from dataclasses import replace
+
+        from dataset_tools.retarget.body_ik import BodyIKConfig, solve_body_ik
 
         bcfg = replace(cfg.body_ik or BodyIKConfig(), foot_radius=robot.foot_radius)
         res = solve_body_ik(kin, feet, pos, rot, q, stance, bcfg)

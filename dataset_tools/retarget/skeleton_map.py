@@ -31,8 +31,6 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from dataset_tools.errors import InputError
 
 ROLES = ("hip", "knee", "foot")
@@ -165,8 +163,3 @@ def robot_keypoint_map(robot, with_knees: bool = True) -> SkeletonMap:
     rear = tuple(f"{leg}_HIP" for leg in robot.leg_names if leg.startswith("H"))
     return SkeletonMap(front=front, rear=rear, legs=legs, units="m", up="z", robot=robot.name,
                        scale_mode="fixed", scale_value=1.0, source="<robot keypoints>")
-
-
-def mean_of(seq, names: tuple[str, ...]) -> np.ndarray:
-    """(T, 3) mean trajectory of the named points (NaN where any is missing)."""
-    return np.mean(np.stack([seq.position(n) for n in names], axis=0), axis=0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 import robots
 from dataset_tools import load_clip
@@ -18,8 +19,6 @@ from dataset_tools.retarget.metrics import compute_metrics
 from dataset_tools.retarget.motion_files import read_bvh, to_metres_z_up
 from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig, retarget
 from dataset_tools.retarget.skeleton_map import robot_keypoint_map
-
-from conftest import REPO
 
 SOLO = robots.load("solo8")
 EXACT = RetargetConfig(smooth=SmoothConfig(method="none"), contact=ContactConfig(lock=False))
