@@ -231,7 +231,8 @@ def fit_ground(pts: RolePoints, cfg: GroundConfig) -> tuple[RolePoints, dict]:
     The slopes are ridge-regularised with ``slope_prior_m`` (a walk along a line fixes no lateral
     slope: it stays level). After levelling, each foot's points are lowered by its c_k (minus the
     mean, which moves the whole motion), then any foot sample still below z = 0 is raised onto it
-    (penetration repair, counted)."""
+    (penetration repair, counted). ``foot_point_heights_m`` in the record: each foot point's height
+    above the feet's mean."""
     step = {"stage": "fit_ground"} | asdict(cfg)
     if not cfg.enabled:
         return pts, step
@@ -276,7 +277,7 @@ def fit_ground(pts: RolePoints, cfg: GroundConfig) -> tuple[RolePoints, dict]:
     depth = float(-feet[..., 2].min(initial=0.0))
     feet[..., 2] = np.maximum(feet[..., 2], 0.0)
     step.update(tilt_deg=float(np.degrees(np.arccos(np.clip(normal[2], -1, 1)))),
-                foot_point_heights_m=heights.round(5).tolist(), penetrating_samples=int(below.sum()),
+                foot_point_heights_m=(heights - heights.mean()).round(5).tolist(), penetrating_samples=int(below.sum()),
                 max_penetration_m=depth)
     return out.replace(feet=feet), step
 
