@@ -6,8 +6,9 @@ with Pinocchio kinematics and frame Jacobians,
     sum_points c_j |project(p_j(q)) - uv_j|^2 / sigma_px^2          reprojection
     + |difference(q_pred, q)|^2_W                                    smoothness (constant velocity)
     + w_lim sum max(0, q - upper, lower - q)^2                       joint limits (validation)
+    + w_br sum_knees min(0, branch_k KFE_k)^2                        the knee stays on its branch
     + w_gnd sum_feet min(0, z_k - r)^2                               no ground penetration
-    + w_con sum_feet [z_k - r < contact height] (z_k - r)^2          low feet rest on the ground
+    + w_con sum_feet [z_k - r < contact height] (z_k - r)^2          low feet rest on the ground (optional)
 
 The first frame starts from the robot's default pose with the base from ``cv2.solvePnP`` of the
 visible points. Keypoints sit on robot frames at fixed offsets (``PointMap``): by default the
@@ -31,12 +32,14 @@ class MonocularConfig:
     pixel_sigma: float = 1.0  # px, keypoint noise (a marker tracker: < 1 px; vision README)
     min_confidence: float = 0.5  # keypoints below are ignored (DOMAIN.md section 6: threshold 0.6-0.8 for DLC)
     min_points: int = 4  # fewer usable keypoints in a frame: the frame is rejected (prediction kept)
-    smooth_pos_m: float = 0.01  # per-frame base position change allowed around the constant-velocity prediction
-    smooth_rot_rad: float = 0.05
-    smooth_joint_rad: float = 0.1
+    smooth_pos_m: float = 0.05  # per-frame base position change allowed around the constant-velocity prediction
+    smooth_rot_rad: float = 0.2
+    smooth_joint_rad: float = 0.5  # (weak: the keypoints decide where they see; measured on the rig)
     limit_weight: float = 100.0  # 1/rad beyond the validation limits
+    branch_weight: float = 100.0  # 1/rad of knee bend on the wrong side (robots/solo8.toml legs.knee_branch)
     ground_weight: float = 1000.0  # 1/m below the ground
-    contact_height_m: float = 0.01  # feet lower than this are pulled onto the ground...
+    contact_height_m: float = 0.0  # feet lower than this are pulled onto the ground (0: off; e.g. 0.01 for
+    # a walking robot: the pull biases motions whose feet pass close above the ground)...
     contact_sigma_m: float = 0.02  # ...with this softness
     iterations: int = 8  # Gauss-Newton steps per frame (40 on the first)
     damping: float = 1e-3
@@ -191,6 +194,8 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
     src_idx = np.clip(np.searchsorted(t_src, t - 0.5 / max(cfg.fps, 1e-9)), 0, len(t_src) - 1)
     nv, nj = model.nv, robot.num_joints
     lo, hi = robot.validation_limits.lower, robot.validation_limits.upper
+    kfe_idx = np.array([robot.joint_names.index(f"{leg}_KFE") for leg in robot.leg_names])
+    branch = np.array(robot.knee_branch, dtype=float)
     r_cw, t_cw = cam.rotation, cam.tvec
     fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
     prior_w = np.r_[np.full(3, 1 / cfg.smooth_pos_m), np.full(3, 1 / cfg.smooth_rot_rad), np.full(nj, 1 / cfg.smooth_joint_rad)]
@@ -236,6 +241,12 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
                 jl[:, 6:] = np.diag((over != 0) * cfg.limit_weight)
                 rows.append(jl)
                 res.append(cfg.limit_weight * over)
+            bend = branch * q[7 + kfe_idx]
+            if np.any(bend < 0):
+                jb = np.zeros((len(kfe_idx), nv))
+                jb[np.arange(len(kfe_idx)), 6 + kfe_idx] = cfg.branch_weight * branch * (bend < 0)
+                rows.append(jb)
+                res.append(cfg.branch_weight * np.minimum(bend, 0.0))
             for fid in m.foot_ids:
                 h = m.data.oMf[fid].translation[2] - robot.foot_radius
                 if h < cfg.contact_height_m:

@@ -37,3 +37,41 @@ def test_rendered_tracked_triangulated_retargeted_joints_within_005_rad(robot_ca
     print(f"rendered -> tracked -> triangulated -> retargeted: joint RMSE {rms:.4f} rad")
     assert rms < 0.05
     assert res.lateral_residual.std() < 0.005  # the foot-marker offset puts the feet back in their leg planes
+
+
+def test_monocular_fit_from_one_rendered_camera(solo8):
+    """One rendered camera, above and to the left: coloured balls on the feet (seen from any side)
+    and ArUco markers on top of the base, tracked, then fitted. The far hind foot (HR) is hidden
+    behind the body in this view in every frame, so its leg follows the priors only: the legs the
+    camera sees are checked against 0.1 rad, HR's error is reported."""
+    import cv2
+
+    from dataset_tools.retarget.monocular import MonocularConfig, PointMap, fit_monocular
+    from dataset_tools.vision.render_rig import Marker, MarkerRobotScene, demo_trajectory, look_at
+
+    hues = {"FL_FOOT": 0, "FR_FOOT": 30, "HL_FOOT": 60, "HR_FOOT": 150}  # OpenCV hue; primaries survive shading
+    markers = [Marker(n, 0, n, (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.04,
+                      colour=tuple(float(v) / 255 for v in cv2.cvtColor(np.uint8([[[h, 255, 255]]]), cv2.COLOR_HSV2RGB)[0, 0]))
+               for n, h in hues.items()]
+    tops = (("BASE_LF", 0.12, 0.06), ("BASE_LH", -0.12, 0.06), ("BASE_RF", 0.12, -0.06), ("BASE_RH", -0.12, -0.06))
+    markers += [Marker(n, 4 + i, "base_link", (x, y, 0.04), (0.0, 0.0, 1.0), 0.035, up=(1.0, 0.0, 0.0))
+                for i, (n, x, y) in enumerate(tops)]
+    cam = look_at("mono", [0.6, 0.6, 1.3], (0.0, 0.0, 0.2), focal=600.0)
+    scene = MarkerRobotScene([cam], markers=markers)
+    t, q, base_pos, base_quat = demo_trajectory(solo8, 20, fps=30.0)
+    frames = scene.render(t, q, base_pos, base_quat)
+    scene.close()
+    colours = {n: ((h - 8) % 180, 200, 80) for n, h in hues.items()}
+    marker_map = MarkerMap({4 + i: n for i, (n, _, _) in enumerate(tops)}, "4x4_50",
+                           {n: (colours[n], ((hues[n] + 8) % 180, 255, 255)) for n in hues})
+    kp = track_frames([img[:, :, ::-1] for img in frames.images["mono"]], marker_map, 30.0, "mono")
+    points = PointMap(tuple(m.name for m in markers), tuple(m.body for m in markers), np.array([m.pos for m in markers]))
+    res = fit_monocular(kp, cam, solo8, points=points, config=MonocularConfig(fps=30.0))
+    err = np.sqrt(np.mean((res.q - q) ** 2, axis=0))
+    seen = [j for j, n in enumerate(solo8.joint_names) if not n.startswith("HR")]
+    visible_rms = float(np.sqrt(np.mean(err[seen] ** 2)))
+    print(f"monocular, one rendered camera: joint RMSE {visible_rms:.4f} rad on the seen legs; "
+          f"HR (hidden) {np.sqrt(np.mean(err[6:] ** 2)):.3f} rad; all {np.sqrt(np.mean(err ** 2)):.3f} rad")
+    assert kp.confidence[:, kp.names.index("HR_FOOT")].max() == 0  # the premise: HR is never seen
+    assert visible_rms < 0.1
+    assert np.abs(res.base_pos - base_pos).max() < 0.02
