@@ -48,6 +48,8 @@ def solve_body_ik(kin: RobotKinematics, feet_world: np.ndarray, base_pos_ref: np
                   config: BodyIKConfig = BodyIKConfig()) -> BodyIKResult:
     """feet_world: (T, L, 3) m targets; base_pos_ref (T, 3) m, base_rot_ref (T, 3, 3): the base estimate;
     q_init: (T, n) rad first guess of frame 0 (and posture reference); stance: (T, L) bool."""
+    from tqdm import tqdm
+
     pin = kin.pin
     model, data = kin.model, kin.data
     n_t, n_leg = feet_world.shape[:2]
@@ -64,7 +66,7 @@ def solve_body_ik(kin: RobotKinematics, feet_world: np.ndarray, base_pos_ref: np
     J[rows_post, 6:] = np.eye(nv - 6) * config.posture_weight
     eye = np.eye(nv) * config.damping
     ref = pin.SE3.Identity()
-    for t in range(n_t):
+    for t in tqdm(range(n_t), desc="body IK", unit="frame", disable=n_t < 5000, leave=False):
         w = np.where(stance[t], config.stance_weight, config.swing_weight)
         ref.rotation = base_rot_ref[t]
         ref.translation = base_pos_ref[t]

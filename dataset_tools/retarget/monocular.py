@@ -202,8 +202,10 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
     out = np.empty((n_out, model.nq))
     rms = np.full(n_out, np.nan)
     rejected = np.zeros(n_out, bool)
+    from tqdm import tqdm
+
     q = q_prev = v_prev = None
-    for k in range(n_out):
+    for k in tqdm(range(n_out), desc="monocular fit", unit="frame", disable=n_out < 500, leave=False):
         s = src_idx[k]
         ok = conf[s] >= cfg.min_confidence
         uv = uv_all[s]

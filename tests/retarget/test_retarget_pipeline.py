@@ -220,3 +220,27 @@ def test_convert_dispatches_a_keyframes_toml_by_content(tmp_path):
 
     with pytest.raises(InputError, match="unknown log type"):
         find_reader(tmp_path / "other.toml")
+
+
+def test_segments_make_one_clip_each_with_its_time_range(known, tmp_path):
+    _, _, _, q, seq = known
+    _points_csv(tmp_path / "pts.csv", seq)
+    (tmp_path / "map.toml").write_text(MAP)
+    (tmp_path / "q.toml").write_text("max_stance_skate_mps = 0.05\n")
+    rc = main(["convert", str(tmp_path / "pts.csv"), "--mapping", str(tmp_path / "map.toml"), "-o", str(tmp_path / "clips"),
+               "--smooth", "none", "--no-lock", "--quality", str(tmp_path / "q.toml"),
+               "--segment", "0:2.4=trot", "--segment", "3.6:6=trot"])
+    assert rc == 0
+    a, b = sorted((tmp_path / "clips").glob("*.mcap"))
+    assert a.name == "pts_01_trot.mcap" and b.name == "pts_02_trot.mcap"
+    ca, cb = load_clip(a), load_clip(b)
+    assert ca.meta["source"]["time_range_s"] == [0.0, 2.4] and ca.num_frames == 121
+    np.testing.assert_allclose(cb.q, q[180:301], atol=1e-5)  # 3.6 s = frame 180 at 50 Hz
+
+
+def test_cli_bvh_without_a_unit_is_a_one_line_error(tmp_path, capsys):
+    _write_bvh(tmp_path / "chain.bvh", np.zeros((3, 9)))
+    (tmp_path / "map.toml").write_text(MAP.replace('units = "mm"\n', "").replace('"HL_HIP", "HR_HIP"', '"hip"'))
+    rc = main(["convert", str(tmp_path / "chain.bvh"), "--mapping", str(tmp_path / "map.toml"), "-o", str(tmp_path / "c.mcap")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "chain.bvh" in err and "unit is unknown" in err and len(err.strip().splitlines()) == 1
