@@ -132,7 +132,12 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # mini-batches keep the learning side near the collection time (figures in README "The
         # trainer": 5 x 4 costs ~25% more update time).
         env = EnvConfig(num_envs=1024)
-        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2)
+        # entropy_coef 0.001, not rsl-rl's usual 0.01: with 0.01 the action std grew from 1.0 to
+        # 2.8 over 980 iterations of the smsl preset on the shipped clips (flailing, style reward
+        # 0.65 -> 0.045, goal flat at ~1.75 per step after iteration 100); with 0.001 the std fell
+        # to 0.27 and goal rose to 3.1 per step, episodes 780 steps long, by iteration 350
+        # (measured 2026-12-15, same seed; README "The trainer").
+        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001)
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096)
         sta = StaConfig()
         iterations = 1500
