@@ -22,6 +22,8 @@ VERB_MODULES: list[str] = [
     "smsl_train.commands.resume",
     "smsl_train.commands.play",
     "smsl_train.commands.export",
+    "smsl_train.commands.eval",
+    "smsl_train.commands.experiment",
 ]
 
 PROG = "smsl-train"

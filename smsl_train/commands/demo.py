@@ -1,36 +1,41 @@
-"""``smsl-train demo``: the main job on the embedded default (what `make demo` runs).
-
-At this stage: load the Solo8, simulate it standing under PD and after a drop, print a summary.
-Later stages extend it to the whole chain (clips -> training -> evaluation -> export).
-"""
+"""``smsl-train demo``: the main job on the embedded default (what `make demo` runs): robot
+check, clips rebuilt and validated, a short smsl training run, evaluation, video, export
+(smsl_train/demo.py)."""
 
 from __future__ import annotations
 
 import argparse
-
-import robots
-from robots.checks import simulate_standing
+import dataclasses
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from smsl_train.demo import DEMO_EVAL, DEMO_ITERATIONS
+
     p = sub.add_parser("demo", help="run the demo chain on the embedded default (CPU MuJoCo, local files)")
     p.add_argument("--robot", default="solo8")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per standing check")
+    p.add_argument("--robot-only", action="store_true", help="only the standing checks (step 1)")
+    p.add_argument("--out", default="runs/demo", help="demo folder (replaced by the next demo)")
+    p.add_argument("--motions", default="motions", help="the shipped clips' folder (with sources/*.toml)")
+    p.add_argument("--iterations", type=int, default=DEMO_ITERATIONS, help="training iterations")
+    p.add_argument("--num-envs", type=int, default=None, help="training environments (default: the cpu preset's)")
+    p.add_argument("--agents", type=int, default=DEMO_EVAL.agents, help="evaluation agents per skill pair")
+    p.add_argument("--dtw-agents", type=int, default=DEMO_EVAL.dtw_agents, help="evaluation agents per command")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    spec = robots.load(args.robot)
-    model = spec.mujoco_model()
-    print(f"[1/2] robot {spec.name}: {spec.num_joints} joints {', '.join(spec.joint_names)}")
-    print(f"      MuJoCo model: {model.nbody} bodies, {model.ngeom} geoms, {model.nu} PD actuators "
-          f"(kp {spec.control.kp}, kd {spec.control.kd}, |tau| <= {spec.torque_limit} N m), "
-          f"dt {model.opt.timestep} s, mass {model.body_mass.sum():.3f} kg")
-    print("[2/2] standing checks under PD at the default pose")
-    ok = True
-    for drop in (0.0, 0.10):
-        result = simulate_standing(spec, seconds=args.seconds, drop_height=drop)
-        ok &= result.finite and result.min_height > 0.15
-        print(f"      {result.summary()}")
-    print("demo: " + ("robot stands: OK" if ok else "robot FELL: check the description"))
-    return 0 if ok else 1
+    from smsl_train.demo import DEMO_EVAL, check_robot, run_demo
+
+    if args.robot_only:
+        print("[1/1] standing checks under PD at the default pose")
+        ok = check_robot(args.robot, args.seconds)
+        print("demo: " + ("robot stands: OK" if ok else "robot FELL: check the description"))
+        return 0 if ok else 1
+    if args.iterations < 1:
+        raise ValueError("--iterations must be at least 1")
+    eval_cfg = dataclasses.replace(DEMO_EVAL, agents=args.agents, dtw_agents=args.dtw_agents)
+    result = run_demo(args.out, args.motions, args.iterations, eval_cfg, robot=args.robot, seconds=args.seconds,
+                      num_envs=args.num_envs)
+    print("demo: " + ("OK" if result.ok else "FAILED"))
+    return 0 if result.ok else 1

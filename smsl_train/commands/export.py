@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 TOLERANCE = 1e-5  # max |action difference| between the exported models and the actor in Python
 
@@ -17,20 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
+    from smsl_train.trainer.export import export_run
 
-    from smsl_train.env import SkillEnv
-    from smsl_train.trainer.export import export_policy, policy_metadata
-    from smsl_train.trainer.runner import load_actor, read_run_config, resolve_checkpoint
-
-    cfg, _ = read_run_config(args.run)
-    checkpoint = resolve_checkpoint(args.run, args.checkpoint)
-    env = SkillEnv(dataclasses.replace(cfg.env, num_envs=64))  # random start poses: real observations
-    actor = load_actor(checkpoint, cfg, env)
-    obs = env.get_observations()["policy"]
-    meta = policy_metadata(env.robot, env.cfg, obs.shape[-1], {"checkpoint": checkpoint.name, "preset": cfg.name})
-    out = Path(args.out) if args.out else Path(args.run) / "exported"
-    diffs = export_policy(actor, meta, out, check_obs=obs)
+    out, diffs = export_run(args.run, args.checkpoint, args.out)
     print(f"export: wrote {out}/policy.pt, policy.onnx, policy.json; "
           f"max |action diff| vs torch: TorchScript {diffs['torchscript_max_abs_diff']:.2e}, "
           f"ONNX Runtime {diffs['onnx_max_abs_diff']:.2e}")

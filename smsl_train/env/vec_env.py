@@ -12,6 +12,7 @@ at the switch step -> subset resets -> observations. No per-environment Python l
   "goal"       (N,)        r^G of the step (unweighted), for ACSM; "skill" (N,) long: its skill
   "state"      ResetStates the pre-reset state s' of every row (what STA keeps), with
   "base_pos"   (N, 3) m    its base position and "velocity_command" (N,) m/s the step's c_v
+  "forward_velocity" (N,) m/s  its base velocity along the heading (v_t of eqs. 11 and 16; evaluation)
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
                            term's skill, "/termination/<cause>" fraction of environments per step
 """
@@ -169,6 +170,7 @@ class SkillEnv(VecEnv):
             "state": ResetStates.from_robot_state(state),
             "base_pos": state.base_pos.clone(),
             "velocity_command": velocity_command,
+            "forward_velocity": state.forward_velocity.clone(),
             "log": self._log(terms, skill, ends),
         }
         return obs, self.cfg.rewards.w_goal * terms["goal"], dones, extras

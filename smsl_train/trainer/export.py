@@ -117,6 +117,26 @@ def export_policy(actor, metadata: dict, out_dir: str | Path, check_obs: torch.T
     return diffs
 
 
+def export_run(run_dir: str | Path, checkpoint: str | Path | None = None, out_dir: str | Path | None = None,
+               ) -> tuple[Path, dict]:
+    """Export a run's checkpoint (default: the newest) into ``out_dir`` (default <run>/exported),
+    checked on 64 real observations of the run's env (random start poses). Returns the folder and
+    the largest action differences of TorchScript and ONNX Runtime against the actor."""
+    import dataclasses
+
+    from smsl_train.env import SkillEnv
+    from smsl_train.trainer.runner import load_actor, read_run_config, resolve_checkpoint
+
+    cfg, _ = read_run_config(run_dir)
+    checkpoint = resolve_checkpoint(run_dir, checkpoint)
+    env = SkillEnv(dataclasses.replace(cfg.env, num_envs=64))
+    actor = load_actor(checkpoint, cfg, env)
+    obs = env.get_observations()["policy"]
+    meta = policy_metadata(env.robot, env.cfg, obs.shape[-1], {"checkpoint": checkpoint.name, "preset": cfg.name})
+    out = Path(out_dir) if out_dir is not None else Path(run_dir) / "exported"
+    return out, export_policy(actor, meta, out, check_obs=obs)
+
+
 def load_metadata(path: str | Path) -> dict:
     """Metadata of an exported policy.pt or policy.onnx."""
     path = Path(path)

@@ -113,6 +113,8 @@ class SMSLLogger(Logger):
     def __init__(self, alg, **kwargs):
         super().__init__(**kwargs)
         self.alg = alg
+        # Called after each iteration's log with (iteration, this logger): a progress display (train(progress=...)).
+        self.on_iteration = None
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
         if self.writer is not None:
@@ -127,6 +129,8 @@ class SMSLLogger(Logger):
             print(f"[smsl it {it}] {line}")
         super().log(it=it, start_it=start_it, total_it=total_it, collect_time=collect_time, learn_time=learn_time,
                     **kwargs)
+        if self.on_iteration is not None:
+            self.on_iteration(it, self)
 
 
 class SMSLRunner(OnPolicyRunner):
@@ -193,12 +197,20 @@ def latest_checkpoint(run_dir: str | Path) -> Path:
     return ckpts[-1]
 
 
-def train(runner: SMSLRunner, iterations: int) -> Path | None:
+def train(runner: SMSLRunner, iterations: int, progress: bool = False) -> Path | None:
     """Run ``iterations`` more iterations. Ctrl-C saves ``model_<it>_interrupted.pt`` and re-raises
-    KeyboardInterrupt (the CLI exits cleanly). Returns the last checkpoint written."""
+    KeyboardInterrupt (the CLI exits cleanly). Returns the last checkpoint written.
+
+    ``progress``: a progress bar on stderr (iteration, mean reward and episode length of finished
+    episodes) instead of rsl-rl's per-iteration console block, which then goes to
+    ``<run>/train.log`` (needs a log folder)."""
     log_dir = runner.logger.log_dir
     try:
-        runner.learn(num_learning_iterations=iterations)
+        if progress and log_dir is not None:
+            _learn_with_progress(runner, iterations, Path(log_dir) / "train.log")
+        else:
+            runner.learn(num_learning_iterations=iterations)
+        _flush_writer(runner)
     except KeyboardInterrupt:
         if log_dir is not None:
             path = Path(log_dir) / f"model_{runner.current_learning_iteration}_interrupted.pt"
@@ -208,6 +220,39 @@ def train(runner: SMSLRunner, iterations: int) -> Path | None:
     if log_dir is None:
         return None
     return Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"
+
+
+def _flush_writer(runner: SMSLRunner) -> None:
+    """rsl-rl leaves its TensorBoard SummaryWriter open (flushed every 10 s): flush it, so that a
+    reader (smsl-train eval) right after training sees every iteration."""
+    writer = getattr(runner.logger, "writer", None)
+    if writer is not None and hasattr(writer, "flush"):
+        writer.flush()
+
+
+def _learn_with_progress(runner: SMSLRunner, iterations: int, log_path: Path) -> None:
+    import contextlib
+    import statistics
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=iterations, desc="train", unit="it")
+
+    def update(it, logger):
+        text = {}
+        if logger.rewbuffer:
+            text["reward"] = f"{statistics.mean(logger.rewbuffer):.2f}"
+            text["episode"] = f"{statistics.mean(logger.lenbuffer):.0f}"
+        bar.set_postfix(text, refresh=False)
+        bar.update(1)
+
+    runner.logger.on_iteration = update
+    try:
+        with open(log_path, "a") as log, contextlib.redirect_stdout(log):
+            runner.learn(num_learning_iterations=iterations)
+    finally:
+        runner.logger.on_iteration = None
+        bar.close()
 
 
 def load_actor(checkpoint: str | Path, cfg: TrainConfig, env: SkillEnv):

@@ -1,0 +1,50 @@
+"""``smsl-train experiment ablation``: train smsl, no-sta, no-acsm and amp over seeds, evaluate,
+compare (paper section 5.3). The CPU default is short; --iterations and --seeds scale it up."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+from smsl_train.eval.ablation import AblationConfig
+
+_DEFAULTS = AblationConfig()
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiment", help="the paper's experiments (ablation)")
+    kinds = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
+    a = kinds.add_parser("ablation", help="train and evaluate smsl, no-sta, no-acsm, amp over seeds; compare")
+    a.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
+    a.add_argument("--out", default=None, help="output folder (default runs/ablation-<UTC time>)")
+    a.add_argument("--presets", nargs="+", default=list(_DEFAULTS.presets))
+    a.add_argument("--seeds", nargs="+", type=int, default=list(_DEFAULTS.seeds))
+    a.add_argument("--iterations", type=int, default=_DEFAULTS.iterations,
+                   help=f"training iterations per run (default {_DEFAULTS.iterations}: minutes on 2 cores)")
+    a.add_argument("--num-envs", type=int, default=_DEFAULTS.num_envs)
+    a.add_argument("--size", choices=("cpu", "paper"), default=_DEFAULTS.size)
+    a.add_argument("--agents", type=int, default=_DEFAULTS.eval.agents, help="evaluation agents per skill pair")
+    a.add_argument("--dtw-agents", type=int, default=_DEFAULTS.eval.dtw_agents, help="evaluation agents per command")
+    a.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.eval.terrains))
+    a.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from smsl_train.eval.ablation import run_ablation
+    from smsl_train.trainer.config import PRESETS
+    from smsl_train.trainer.runner import find_motions
+
+    unknown = [p for p in args.presets if p not in PRESETS]
+    if unknown:
+        raise ValueError(f"unknown preset(s) {', '.join(unknown)} (known: {', '.join(PRESETS)})")
+    if args.iterations < 1:
+        raise ValueError("--iterations must be at least 1")
+    cfg = AblationConfig(presets=tuple(args.presets), seeds=tuple(args.seeds), iterations=args.iterations,
+                         num_envs=args.num_envs, size=args.size,
+                         eval=dataclasses.replace(_DEFAULTS.eval, agents=args.agents, dtw_agents=args.dtw_agents,
+                                                  terrains=tuple(args.terrains)))
+    out = args.out or f"runs/ablation-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+    paths = run_ablation(cfg, find_motions(args.motions), out)
+    print(f"experiment ablation: wrote {paths.markdown} and {paths.json}")
+    return 0

@@ -1,0 +1,153 @@
+"""The whole chain on the embedded default (what ``make demo`` runs through ``smsl-train demo``):
+
+1. the robot stands under PD (from its default pose and after a 10 cm drop);
+2. the shipped clips are rebuilt from their keyframe sources, compared byte for byte with the
+   committed ones, and validated;
+3. a short CPU run of the ``smsl`` preset trains on the rebuilt clips;
+4. the policy is evaluated (survival, DTW, correspondence, t-SNE, curves) and rendered to a video;
+5. the policy is exported (TorchScript + ONNX, checked against torch);
+6. where the report, the video and the exported policy are.
+
+Everything goes into one folder (default ``runs/demo``), replaced by the next demo.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from dataset_tools.errors import InputError
+from smsl_train.eval.config import EvalConfig
+
+# Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, README "The
+# trainer"), chosen so that the whole demo stays near 8-10 minutes on a shared 2-core machine.
+DEMO_ITERATIONS = 150
+# The demo's evaluation: the paper's protocol with fewer agents (the paper: 500 per pair).
+DEMO_EVAL = EvalConfig(agents=100, dtw_agents=32, tsne_agents=4)
+MARKER = "demo.json"  # written into the demo folder; a folder without it is never deleted
+
+
+@dataclass
+class DemoResult:
+    ok: bool
+    folder: Path
+    report: Path | None = None
+    video: Path | None = None
+    exported: Path | None = None
+
+
+def _stage(k: int, n: int, text: str) -> None:
+    print(f"[{k}/{n}] {text}", flush=True)
+
+
+def prepare_folder(out: Path) -> None:
+    """Empty ``out`` for a new demo: only a folder an earlier demo made (its marker file) is cleared."""
+    if out.exists():
+        if not out.is_dir():
+            raise InputError("demo output exists and is not a folder", out)
+        if (out / MARKER).is_file():
+            shutil.rmtree(out)
+        elif any(out.iterdir()):
+            raise InputError("demo output folder is not empty and was not made by a demo; choose another --out", out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text(json.dumps({"started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}))
+
+
+def check_robot(robot: str, seconds: float) -> bool:
+    import robots
+    from robots.checks import simulate_standing
+
+    spec = robots.load(robot)
+    model = spec.mujoco_model()
+    print(f"      robot {spec.name}: {spec.num_joints} joints {', '.join(spec.joint_names)}")
+    print(f"      MuJoCo model: {model.nbody} bodies, {model.ngeom} geoms, {model.nu} PD actuators "
+          f"(kp {spec.control.kp}, kd {spec.control.kd}, |tau| <= {spec.torque_limit} N m), "
+          f"dt {model.opt.timestep} s, mass {model.body_mass.sum():.3f} kg")
+    ok = True
+    for drop in (0.0, 0.10):
+        result = simulate_standing(spec, seconds=seconds, drop_height=drop)
+        ok &= result.finite and result.min_height > 0.15
+        print(f"      {result.summary()}")
+    print("      " + ("robot stands: OK" if ok else "robot FELL: check the description"))
+    return ok
+
+
+def rebuild_clips(motions: Path, out_dir: Path) -> tuple[list[Path], bool]:
+    """Rebuild ``motions/sources/*.toml`` into out_dir, compare with ``motions/<name>.mcap`` and
+    validate. Returns the rebuilt clips and whether every one is valid (no error findings)."""
+    from dataset_tools.keyframes import build_clips
+    from dataset_tools.validate import ERROR, validate_file
+
+    sources = sorted((motions / "sources").glob("*.toml"))
+    if not sources:
+        raise InputError("no keyframe sources (sources/*.toml) in the motions folder", motions)
+    written = build_clips(sources, out_dir, progress=True)
+    valid = True
+    for path in written:
+        shipped = motions / path.name
+        if shipped.is_file():
+            same = shipped.read_bytes() == path.read_bytes()
+            match = "identical to the shipped clip" if same else "DIFFERS from the shipped clip (zstd or writer version?)"
+        else:
+            match = "no shipped clip of this name"
+        report = validate_file(path)
+        errors = report.count(ERROR)
+        valid &= report.usable and errors == 0
+        print(f"      {path.name}: {report.frames} frames, {report.duration_s:.1f} s, {match}; validation "
+              f"{report.status}" + (f" ({errors} errors: {', '.join(f.id for f in report.findings)})" if errors else ""))
+    return written, valid
+
+
+def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", iterations: int = DEMO_ITERATIONS,
+             eval_cfg: EvalConfig = DEMO_EVAL, robot: str = "solo8", seconds: float = 5.0,
+             num_envs: int | None = None) -> DemoResult:
+    from smsl_train.eval.evaluate import evaluate_checkpoint
+    from smsl_train.trainer.config import preset
+    from smsl_train.trainer.export import export_run
+    from smsl_train.trainer.runner import build_runner, load_motions, train
+
+    n = 6
+    t0 = time.perf_counter()
+    out, motions = Path(out), Path(motions)
+    _stage(1, n, "standing checks under PD at the default pose")
+    if not check_robot(robot, seconds):
+        return DemoResult(False, out)
+    prepare_folder(out)
+    _stage(2, n, f"rebuild and validate the shipped clips ({motions}/sources -> {out / 'motions'})")
+    clips, valid = rebuild_clips(motions, out / "motions")
+    if not valid:
+        print("demo: a rebuilt clip has validation errors")
+        return DemoResult(False, out)
+    run_dir = out / "run"
+    cfg = preset("smsl", "cpu", seed=0)
+    if num_envs is not None:
+        cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=num_envs))
+    cfg = dataclasses.replace(cfg, save_interval=max(50, iterations))
+    _stage(3, n, f"train the smsl preset: {iterations} iterations x {cfg.env.num_envs} envs x "
+                 f"{cfg.ppo.num_steps_per_env} steps ({time.perf_counter() - t0:.0f} s so far; console log in "
+                 f"{run_dir / 'train.log'})")
+    runner = build_runner(cfg, load_motions(clips), log_dir=run_dir, motion_paths=clips)
+    checkpoint = train(runner, iterations, progress=True)
+    del runner
+    _stage(4, n, f"evaluate {checkpoint.name} and render a video ({time.perf_counter() - t0:.0f} s so far)")
+    paths = evaluate_checkpoint(checkpoint, out / "eval", eval_cfg, video=True)
+    _stage(5, n, f"export the policy ({time.perf_counter() - t0:.0f} s so far)")
+    exported, diffs = export_run(run_dir, checkpoint)
+    worst = max(diffs.values())
+    print(f"      max |action diff| vs torch: TorchScript {diffs['torchscript_max_abs_diff']:.2e}, "
+          f"ONNX Runtime {diffs['onnx_max_abs_diff']:.2e}")
+    ok = worst <= 1e-5
+    _stage(6, n, f"done in {time.perf_counter() - t0:.0f} s")
+    summary = json.loads(paths.json.read_text())
+    for s in summary["survival"]:
+        print(f"      survival on {s['terrain']}: mean {s['mean_rate']:.2f} over the skill pairs")
+    print(f"      report:          {paths.markdown}")
+    print(f"      numbers:         {paths.json}")
+    print(f"      video:           {paths.video}")
+    print(f"      exported policy: {exported / 'policy.onnx'} (and policy.pt, policy.json)")
+    print(f"      training run:    {run_dir} (tensorboard --logdir {run_dir})")
+    return DemoResult(ok, out, paths.markdown, paths.video, exported)

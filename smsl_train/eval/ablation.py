@@ -1,0 +1,230 @@
+"""``smsl-train experiment ablation`` (paper section 5.3, Figure 8a): train each preset (smsl,
+no-sta, no-acsm and the amp baseline) over several seeds, evaluate every run, and compare.
+
+Layout of the output folder:
+  <preset>/seed_<s>/            the run folder (config.json, checkpoints, TensorBoard, train.log)
+  <preset>/seed_<s>/eval/       its evaluation report (report.md, report.json, figures/)
+  ablation.md, ablation.json    the comparison: mean, std (sample, n - 1), min, max and n per metric
+  figures/                      training curves (mean +- std over seeds) and survival per preset
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from smsl_train.eval.config import EvalConfig
+
+# A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).
+ABLATION_EVAL = EvalConfig(agents=32, dtw_agents=16, tsne_agents=0)
+
+
+@dataclass(frozen=True)
+class AblationConfig:
+    presets: tuple[str, ...] = ("smsl", "no-sta", "no-acsm", "amp")
+    seeds: tuple[int, ...] = (0, 1)
+    iterations: int = 10
+    num_envs: int = 256
+    size: str = "cpu"
+    eval: EvalConfig = field(default_factory=lambda: ABLATION_EVAL)
+
+
+CURVE_TAGS = ("Train/mean_reward", "Train/mean_episode_length", "/reward/style", "/reward/goal")
+
+
+def summary_metrics(report: dict) -> dict[str, float]:
+    """The comparable numbers of one run's report.json (None/NaN entries left out)."""
+    m: dict[str, float] = {}
+    for s in report["survival"]:
+        m[f"survival/{s['terrain']}/mean"] = s["mean_rate"]
+        names = s["rows_first_skill"]
+        for a, first in enumerate(names):
+            for b, second in enumerate(names):
+                m[f"survival/{s['terrain']}/{first}->{second}"] = s["rate"][a][b]
+        for skill, v in s["velocity_abs_error_mps"].items():
+            m[f"velocity_error/{s['terrain']}/{skill}"] = v
+    for cond, per_cmd in report["dtw_own_clip"].items():
+        for cmd, v in per_cmd.items():
+            m[f"dtw/{cond}/{cmd.split(' (')[-1].rstrip(')')}"] = v
+    for cond, c in report["correspondence"].items():
+        if c["correct"] is not None:
+            m[f"correspondence/{cond}/matched_fraction"] = float(np.mean(c["correct"]))
+        m[f"correspondence/{cond}/one_to_one"] = float(c["one_to_one"])
+    logs = report["training_logs"]
+    for tag in CURVE_TAGS:
+        if tag in logs and logs[tag]["values"]:
+            m[f"train/final{tag.replace('Train/', '/').replace('/reward/', '/reward_')}"] = logs[tag]["values"][-1]
+    return {k: float(v) for k, v in m.items() if v is not None and np.isfinite(v)}
+
+
+def aggregate(values: Sequence[float]) -> dict[str, float]:
+    v = np.asarray(values, dtype=np.float64)
+    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "min": float(v.min()),
+            "max": float(v.max()), "n": int(len(v))}
+
+
+@dataclass
+class AblationPaths:
+    folder: Path
+    markdown: Path
+    json: Path
+    figures: dict[str, Path]
+    runs: dict[str, list[Path]]
+
+
+def run_ablation(cfg: AblationConfig, motion_paths: Sequence[str | Path], out_dir: str | Path,
+                 progress: bool = True) -> AblationPaths:
+    """Train and evaluate every preset x seed, then write the comparison."""
+    from smsl_train.eval.evaluate import evaluate_checkpoint
+    from smsl_train.trainer.config import preset
+    from smsl_train.trainer.runner import build_runner, load_motions, train
+
+    out = Path(out_dir)
+    motions = load_motions(motion_paths)
+    runs: dict[str, list[Path]] = {}
+    reports: dict[str, list[dict]] = {}
+    total = len(cfg.presets) * len(cfg.seeds)
+    k = 0
+    t_start = time.perf_counter()
+    for name in cfg.presets:
+        for seed in cfg.seeds:
+            k += 1
+            run_dir = out / name / f"seed_{seed}"
+            if run_dir.exists():
+                shutil.rmtree(run_dir)  # a run of an earlier ablation in this folder: start it anew
+            print(f"ablation [{k}/{total}] {name} seed {seed}: train {cfg.iterations} iterations "
+                  f"({cfg.num_envs} envs) -> {run_dir}", flush=True)
+            train_cfg = preset(name, cfg.size, seed=seed)
+            train_cfg = dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, num_envs=cfg.num_envs),
+                                            save_interval=max(cfg.iterations, 1))
+            runner = build_runner(train_cfg, motions, log_dir=run_dir, motion_paths=motion_paths)
+            train(runner, cfg.iterations, progress=progress)
+            print(f"ablation [{k}/{total}] {name} seed {seed}: evaluate", flush=True)
+            paths = evaluate_checkpoint(run_dir, run_dir / "eval", cfg.eval, progress=progress)
+            runs.setdefault(name, []).append(run_dir)
+            reports.setdefault(name, []).append(json.loads(paths.json.read_text()))
+            elapsed = time.perf_counter() - t_start
+            print(f"ablation [{k}/{total}] done, {elapsed:.0f} s elapsed, about {elapsed / k * (total - k):.0f} s left",
+                  flush=True)
+    return write_comparison(cfg, reports, runs, out)
+
+
+def _curves(reports: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Iterations common to every seed's log of ``tag``; mean and std over seeds there."""
+    series = [r["training_logs"].get(tag) for r in reports]
+    if any(s is None or not s["iterations"] for s in series):
+        return None
+    common = sorted(set.intersection(*(set(s["iterations"]) for s in series)))
+    if not common:
+        return None
+    vals = np.array([[dict(zip(s["iterations"], s["values"], strict=True))[i] for i in common] for s in series],
+                    dtype=np.float64)
+    return np.asarray(common), np.nanmean(vals, 0), np.nanstd(vals, 0)
+
+
+def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: dict[str, list[Path]],
+                     out: Path) -> AblationPaths:
+    from smsl_train.eval import figures
+
+    metrics: dict[str, dict[str, dict[str, float]]] = {}  # metric -> preset -> aggregate
+    per_run: dict[str, list[dict[str, float]]] = {}
+    for name, reps in reports.items():
+        per_run[name] = [summary_metrics(r) for r in reps]
+        keys = sorted(set().union(*per_run[name]))
+        for key in keys:
+            vals = [m[key] for m in per_run[name] if key in m]
+            if vals:
+                metrics.setdefault(key, {})[name] = aggregate(vals)
+    fig_dir = out / "figures"
+    figs = {}
+    series, spread = {}, {}
+    for tag in CURVE_TAGS:
+        for name, reps in reports.items():
+            c = _curves(reps, tag)
+            if c is not None:
+                series.setdefault(tag, {})[name] = (c[0], c[1])
+                spread.setdefault(tag, {})[name] = (c[0], c[2])
+    if series:
+        figs["curves"] = figures.curves(series, fig_dir / "ablation_curves.png",
+                                        f"training curves, mean +- std over seeds {list(cfg.seeds)} (Figure 8a)",
+                                        spread=spread)
+    surv_keys = sorted(k for k in metrics if k.startswith("survival/") and k.endswith("/mean"))
+    if surv_keys:
+        figs["survival"] = _survival_bars(metrics, surv_keys, list(reports), fig_dir / "ablation_survival.png")
+    data = {
+        "config": dataclasses.asdict(cfg),
+        "runs": {k: [str(p) for p in v] for k, v in runs.items()},
+        "metrics": metrics,
+        "per_run": per_run,
+        "figures": {k: f"figures/{p.name}" for k, p in figs.items()},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    json_path = out / "ablation.json"
+    _write_atomic(json_path, json.dumps(data, indent=1))
+    md_path = out / "ablation.md"
+    _write_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
+    return AblationPaths(out, md_path, json_path, figs, runs)
+
+
+def _survival_bars(metrics, keys, presets, path: Path) -> Path:
+    from smsl_train.eval.figures import _plt, _save
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(1.5 + 1.6 * len(keys), 3.0))
+    width = 0.8 / max(1, len(presets))
+    x = np.arange(len(keys))
+    for i, name in enumerate(presets):
+        mean = [metrics[k].get(name, {}).get("mean", np.nan) for k in keys]
+        std = [metrics[k].get(name, {}).get("std", 0.0) for k in keys]
+        ax.bar(x + (i - (len(presets) - 1) / 2) * width, mean, width, yerr=std, capsize=3, label=name)
+    ax.set_xticks(x, [k.split("/")[1] for k in keys])
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("mean survival over pairs")
+    ax.legend(fontsize=8)
+    ax.set_title("survival per preset (mean +- std over seeds)", fontsize=10)
+    return _save(fig, path)
+
+
+def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path) -> str:
+    md = ["# SMSL ablation", "",
+          f"Presets {', '.join(presets)}; seeds {list(cfg.seeds)}; {cfg.iterations} iterations of "
+          f"{cfg.num_envs} environments each (`{cfg.size}` size); each run evaluated with {cfg.eval.agents} agents per "
+          f"skill pair and {cfg.eval.dtw_agents} per command (`smsl-train eval`). Cells: mean +- std (sample) over "
+          "seeds [min, max]; n < seeds where a metric had no value in some run (e.g. DTW when no agent lived "
+          "through the window).", ""]
+    header = ["metric"] + presets
+    rows = []
+    for key in sorted(metrics):
+        row = [f"`{key}`"]
+        for name in presets:
+            a = metrics[key].get(name)
+            row.append("n/a" if a is None else
+                       f"{a['mean']:.3g} +- {a['std']:.2g} [{a['min']:.3g}, {a['max']:.3g}]"
+                       + ("" if a["n"] == len(cfg.seeds) else f" (n={a['n']})"))
+        rows.append(row)
+    md += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(r) + " |" for r in rows]
+    md += [""]
+    for key, title in (("curves", "Training curves"), ("survival", "Survival")):
+        if key in figs:
+            md += [f"## {title}", "", f"![{key}](figures/{figs[key].name})", ""]
+    md += ["## Runs", ""]
+    for name, dirs in runs.items():
+        md += [f"- {name}: " + ", ".join(f"[{d.name}]({os.path.relpath(d / 'eval' / 'report.md', out)})"
+                                        for d in dirs)]
+    md += [""]
+    return "\n".join(md)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(text)
+    os.replace(tmp, path)
