@@ -13,6 +13,7 @@ Everything goes into one folder (default ``runs/demo``), replaced by the next de
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
@@ -104,7 +105,7 @@ def rebuild_clips(motions: Path, out_dir: Path) -> tuple[list[Path], bool]:
 
 def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", iterations: int = DEMO_ITERATIONS,
              eval_cfg: EvalConfig = DEMO_EVAL, robot: str = "solo8", seconds: float = 5.0,
-             num_envs: int | None = None) -> DemoResult:
+             num_envs: int | None = None, video_schedule: str | None = None) -> DemoResult:
     from smsl_train.eval.evaluate import evaluate_checkpoint
     from smsl_train.trainer.config import preset
     from smsl_train.trainer.export import export_run
@@ -130,11 +131,13 @@ def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", ite
     _stage(3, n, f"train the smsl preset: {iterations} iterations x {cfg.env.num_envs} envs x "
                  f"{cfg.ppo.num_steps_per_env} steps ({time.perf_counter() - t0:.0f} s so far; console log in "
                  f"{run_dir / 'train.log'})")
-    runner = build_runner(cfg, load_motions(clips), log_dir=run_dir, motion_paths=clips)
+    run_dir.mkdir(parents=True)
+    with open(run_dir / "train.log", "a") as log, contextlib.redirect_stdout(log):  # rsl-rl's model printout
+        runner = build_runner(cfg, load_motions(clips), log_dir=run_dir, motion_paths=clips)
     checkpoint = train(runner, iterations, progress=True)
     del runner
     _stage(4, n, f"evaluate {checkpoint.name} and render a video ({time.perf_counter() - t0:.0f} s so far)")
-    paths = evaluate_checkpoint(checkpoint, out / "eval", eval_cfg, video=True)
+    paths = evaluate_checkpoint(checkpoint, out / "eval", eval_cfg, video=True, video_schedule=video_schedule)
     _stage(5, n, f"export the policy ({time.perf_counter() - t0:.0f} s so far)")
     exported, diffs = export_run(run_dir, checkpoint)
     worst = max(diffs.values())

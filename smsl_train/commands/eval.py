@@ -25,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tsne-agents", type=int, default=_DEFAULTS.tsne_agents, help="recorded agents per pair (0: no t-SNE)")
     p.add_argument("--seed", type=int, default=_DEFAULTS.seed)
     p.add_argument("--video", action="store_true", help="also render play.mp4 of the policy into the report folder")
+    p.add_argument("--video-schedule", default=None,
+                   help="the video's skill:c_v:seconds segments (default: trot forward, biped, trot backward)")
     p.set_defaults(func=run)
 
 
@@ -38,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from smsl_train.eval.evaluate import evaluate_checkpoint
 
     paths = evaluate_checkpoint(args.checkpoint, args.out, config_from_args(args), motion_paths=args.motions,
-                                video=args.video)
+                                video=args.video, video_schedule=args.video_schedule)
     print(f"eval: wrote {paths.markdown} and {paths.json} ({len(paths.figures)} figures in {paths.folder / 'figures'})")
     if paths.video is not None:
         print(f"eval: video {paths.video}")

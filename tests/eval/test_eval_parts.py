@@ -1,0 +1,123 @@
+"""Evaluation parts with known answers: DTW against hand-computed values, the correspondence on
+synthetic trajectories, velocity targets, samplers, aggregation."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from smsl_train.env import BIPED, QUADRUPED
+from smsl_train.eval.ablation import aggregate
+from smsl_train.eval.dtw import correspondence, dtw_distance, resample
+from smsl_train.eval.rollout import PerEnvSkillSampler, velocity_target
+from smsl_train.eval.survival import steady_mask
+
+
+def dtw_by_hand(a: np.ndarray, b: np.ndarray) -> float:
+    """The textbook recursion D(i, j) = d(i, j)^2 + min(D(i-1, j), D(i, j-1), D(i-1, j-1))."""
+    n, m = len(a), len(b)
+    d = np.full((n + 1, m + 1), np.inf)
+    d[0, 0] = 0.0
+    for i, j in itertools.product(range(1, n + 1), range(1, m + 1)):
+        cost = float(np.sum((a[i - 1] - b[j - 1]) ** 2))
+        d[i, j] = cost + min(d[i - 1, j], d[i, j - 1], d[i - 1, j - 1])
+    return float(np.sqrt(d[n, m]))
+
+
+def test_dtw_on_small_sequences_computed_by_hand():
+    # [0, 1, 2] vs [0, 2]: best path (0,0) (1,0) (2,1) costs 0 + 1 + 0 -> sqrt(1)
+    assert dtw_distance(np.array([[0.0], [1.0], [2.0]]), np.array([[0.0], [2.0]])) == pytest.approx(1.0)
+    # a repeated frame is free: [0, 0, 1] vs [0, 1] -> 0
+    assert dtw_distance(np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0])) == pytest.approx(0.0)
+    # every frame of [0, 0, 1] against the single frame [1]: 1 + 1 + 0 -> sqrt(2)
+    assert dtw_distance(np.array([0.0, 0.0, 1.0]), np.array([1.0])) == pytest.approx(np.sqrt(2.0))
+    # 2-D: [(0,0), (3,4)] vs [(0,0), (0,0), (0,0)]: (0,0)->0, (0,1)->0, (1,2)->25 -> 5
+    a = np.array([[0.0, 0.0], [3.0, 4.0]])
+    b = np.zeros((3, 2))
+    assert dtw_distance(a, b) == pytest.approx(5.0)
+    assert dtw_distance(b, a) == pytest.approx(5.0)  # symmetric
+
+
+def test_dtw_matches_the_recursion_on_random_joint_trajectories():
+    rng = np.random.default_rng(0)
+    for n, m in ((4, 5), (7, 3), (6, 6)):
+        a, b = rng.normal(size=(n, 8)), rng.normal(size=(m, 8))
+        assert dtw_distance(a, b) == pytest.approx(dtw_by_hand(a, b), rel=1e-12)
+
+
+def test_dtw_refuses_bad_input():
+    with pytest.raises(ValueError, match="columns"):
+        dtw_distance(np.zeros((3, 8)), np.zeros((3, 7)))
+    with pytest.raises(ValueError, match="NaN"):
+        dtw_distance(np.array([[np.nan]]), np.zeros((2, 1)))
+
+
+def test_resample_to_the_policy_rate():
+    q = np.stack([np.arange(11) / 100.0, np.zeros(11)], axis=1)  # 100 fps, 0.1 s, joint 0 = t
+    out = resample(q, 100.0, 0.02)
+    np.testing.assert_allclose(out[:, 0], np.arange(6) * 0.02, atol=1e-12)
+    assert resample(q, 50.0, 0.02) is not None and resample(q, 50.0, 0.02).shape == q.shape
+
+
+def gait(freq: float, phase: np.ndarray, t: np.ndarray, offset: float) -> np.ndarray:
+    return offset + 0.3 * np.sin(2 * np.pi * freq * t[:, None] + phase[None])
+
+
+def test_correspondence_on_synthetic_trajectories_with_a_known_answer():
+    t = np.arange(200) * 0.02
+    trot_phase = np.array([0, 0, np.pi, np.pi, np.pi, np.pi, 0, 0])
+    clips = [gait(1.7, trot_phase, t, 0.0),           # "trot forward"
+             gait(1.7, -trot_phase, t, 0.4),          # "trot backward": other offset and phase
+             gait(0.8, np.zeros(8), t, -0.5)]         # "biped": slow, in phase, far offset
+    rng = np.random.default_rng(1)
+    # commands given in another order than the clips: command c reproduces clip truth[c], with a
+    # time shift, a slower playback (warping) and noise
+    truth = [2, 0, 1]
+    trajs = []
+    for k in truth:
+        tt = 0.13 + np.arange(180) * 0.018
+        base = clips[k]
+        warped = np.stack([np.interp(tt, t, base[:, j]) for j in range(8)], axis=1)
+        trajs.append([warped + rng.normal(0, 0.02, warped.shape) for _ in range(3)])
+    corr = correspondence(trajs, clips, ["c0", "c1", "c2"], ["fwd", "bwd", "biped"], expected=truth)
+    assert corr.best_clip == truth
+    assert corr.best_command == [1, 2, 0]
+    assert corr.one_to_one and corr.correct == [True, True, True]
+    assert corr.agents == [3, 3, 3] and (corr.std >= 0).all()
+    # two commands that both reproduce clip 0 (Figure 6a's failure): not one-to-one, one wrong
+    corr2 = correspondence([trajs[1], trajs[1], trajs[2]], clips, ["c0", "c1", "c2"], ["fwd", "bwd", "biped"],
+                           expected=[0, 1, 2])
+    assert corr2.best_clip == [0, 0, 1] and not corr2.one_to_one and corr2.correct == [True, False, False]
+    # a command without any trajectory (every agent fell) has no closest clip
+    corr3 = correspondence([[], trajs[1], trajs[2]], clips, ["c0", "c1", "c2"], ["fwd", "bwd", "biped"])
+    assert corr3.best_clip[0] == -1 and not corr3.one_to_one
+    assert corr3.to_json()["mean_dtw"][0] == [None, None, None]
+
+
+def test_velocity_target_follows_eqs_11_and_16():
+    skill = np.array([QUADRUPED, QUADRUPED, BIPED, BIPED])
+    c_v = np.array([0.3, -0.2, 0.3, -0.2])
+    np.testing.assert_allclose(velocity_target(skill, c_v, BIPED), [0.3, -0.2, -0.3, -0.2])
+
+
+def test_steady_mask_leaves_out_the_settle_windows():
+    m = steady_mask(10, 5, 2)
+    assert m.tolist() == [False, False, True, True, True, False, False, True, True, True]
+
+
+def test_per_env_skill_sampler_gives_each_env_its_pair():
+    s = PerEnvSkillSampler([0, 1, 1], [1, 1, 0])
+    gen = torch.Generator()
+    ids = torch.tensor([2, 0])
+    assert s.sample(ids, None, gen).tolist() == [1, 0]
+    assert s.sample(ids, torch.tensor([1, 0]), gen).tolist() == [0, 1]
+
+
+def test_aggregate_mean_and_sample_std():
+    a = aggregate([1.0, 2.0, 4.0])
+    assert a["mean"] == pytest.approx(7 / 3) and a["std"] == pytest.approx(np.std([1, 2, 4], ddof=1))
+    assert (a["min"], a["max"], a["n"]) == (1.0, 4.0, 3)
+    assert aggregate([5.0])["std"] == 0.0

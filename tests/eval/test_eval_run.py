@@ -1,0 +1,234 @@
+"""The evaluation on the real env and the shipped clips: survival of scripted policies with a known
+outcome, velocity tracking of a robot that stands still, the report of a trained checkpoint with
+all its figures, the CLI, the ablation, the demo chain and the benchmark's line format."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from conftest import REPO
+
+from smsl_train.cli import main as cli_main
+from smsl_train.env import BIPED, QUADRUPED, EnvConfig
+from smsl_train.env.config import CommandConfig
+from smsl_train.eval import EvalConfig, NoiseCondition
+from smsl_train.eval.ablation import AblationConfig, run_ablation
+from smsl_train.eval.logs import read_scalars
+from smsl_train.eval.report import FIGURES
+from smsl_train.eval.survival import survival
+from smsl_train.eval.tracking import command_rollouts, commands_for, load_references, window_length
+from smsl_train.trainer.config import preset
+from smsl_train.trainer.runner import build_runner, find_motions, load_motions, train
+
+MOTIONS = REPO / "motions"
+LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
+TINY = EvalConfig(agents=3, steps=60, switch_step=30, dtw_agents=3, dtw_steps=40, settle_steps=5, tsne_agents=1,
+                  tsne_points=150, transition_steps=10, noise=(NoiseCondition("clean"),
+                                                            NoiseCondition("joint_pos_0.3", joint_pos=0.3)))
+
+
+@pytest.fixture(scope="module")
+def clip_paths():
+    return find_motions(MOTIONS)
+
+
+@pytest.fixture(scope="module")
+def motions(clip_paths):
+    return load_motions(clip_paths)
+
+
+def zero_policy(obs):
+    return torch.zeros(obs["policy"].shape[0], 8)
+
+
+FOLD = torch.tensor([0.0, -4.0] * 4)  # knees folded past their range: the robot drops onto its shins
+
+
+def fold_when_biped(obs):
+    """Zero actions under the quadruped command, folded knees under the biped command."""
+    biped = obs["policy"][:, -3 + 1 + BIPED] > 0.5  # command = [c_v, one-hot (biped, quadruped)]
+    return torch.where(biped[:, None], FOLD, torch.zeros(8))
+
+
+def test_survival_of_scripted_policies_with_known_outcomes(motions):
+    cfg = dataclasses.replace(TINY, agents=4, steps=120, switch_step=60, terrains=("flat",))
+    # zero actions from the skills' own start frames: the biped topples (its stance needs active
+    # balance) before the switch, the trotting robot stands
+    r = survival(zero_policy, EnvConfig(), motions, "flat", cfg, progress=False)
+    assert r.rate[BIPED].tolist() == [0.0, 0.0] and r.rate[QUADRUPED].tolist() == [1.0, 1.0]
+    assert r.died_first_half[BIPED].tolist() == [4, 4] and r.died_second_half.sum() == 0
+    # from the standing start zero actions survive every pair (termination does not depend on
+    # the commanded skill's stance)
+    r = survival(zero_policy, EnvConfig(), motions, "flat", dataclasses.replace(cfg, start="stand"), progress=False)
+    assert (r.rate == 1.0).all()
+    # folding under the biped command: quadruped -> biped dies after the switch, quadruped ->
+    # quadruped survives, biped first dies in the first half; all agents of a pair start alike
+    r = survival(fold_when_biped, EnvConfig(), motions, "flat", dataclasses.replace(cfg, start="stand"),
+                 progress=False)
+    assert r.rate.tolist() == [[0.0, 0.0], [0.0, 1.0]]
+    assert r.died_first_half[BIPED].tolist() == [4, 4]
+    assert r.died_second_half[QUADRUPED, BIPED] == 4 and r.died_first_half[QUADRUPED].sum() == 0
+    k = r.pairs.index((QUADRUPED, BIPED))
+    deaths = r.rollout.death_step[k * 4:(k + 1) * 4]
+    assert (deaths >= 60).all() and len(set(deaths.tolist())) == 1  # same start, same fate
+    assert (r.censored == 0).all()
+
+
+def test_velocity_tracking_of_a_robot_that_stands_still(motions, clip_paths):
+    refs = load_references(clip_paths, 0.02)
+    commands = commands_for(refs, (-0.5, 0.5))
+    by_clip = {refs[c.clip].name: c for c in commands}
+    assert by_clip["trot_forward"].velocity == pytest.approx(0.3)
+    assert by_clip["trot_backward"].velocity == pytest.approx(-0.2)
+    assert by_clip["biped_walk"].skill == BIPED
+    quad = [c for c in commands if c.skill == QUADRUPED]
+    cfg = dataclasses.replace(TINY, dtw_steps=80, settle_steps=20)
+    ro = command_rollouts(zero_policy, EnvConfig(), motions, quad, window_length(refs, 80), cfg,
+                          NoiseCondition("clean"), progress=False)
+    # zero actions: the trotting robots stand still, so the error is |target|
+    assert ro.survived == [3, 3]
+    for c, err, v in zip(quad, ro.velocity_abs_error, ro.velocity_mean, strict=True):
+        assert abs(v) < 0.02 and err == pytest.approx(abs(c.velocity), abs=0.02)
+    assert all(t.shape == (80, 8) for trajs in ro.trajectories for t in trajs)
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory, clip_paths, motions):
+    """A 2-iteration smsl run on the shipped clips (16 envs, short episodes)."""
+    run = tmp_path_factory.mktemp("run") / "smsl"
+    cfg = preset("smsl", "cpu")
+    env = dataclasses.replace(cfg.env, num_envs=16, commands=CommandConfig(episode_steps=40, switch_step=20))
+    cfg = dataclasses.replace(cfg, env=env, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=8), save_interval=1,
+                              amp=dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096))
+    runner = build_runner(cfg, motions, log_dir=run, motion_paths=clip_paths)
+    with contextlib.redirect_stdout(io.StringIO()):
+        train(runner, 2)
+    return run
+
+
+def test_training_logs_are_read_back(trained_run):
+    scalars = read_scalars(trained_run)
+    for tag in ("ACSM/weight_biped", "ACSM/probability_quadruped", "/reward/style", "Train/mean_episode_length"):
+        steps, values = scalars[tag]
+        assert steps.tolist() == [0, 1] and np.isfinite(values).all(), tag
+    w = np.concatenate([scalars[f"ACSM/weight_{s}"][1] for s in ("biped", "quadruped")])
+    assert ((w >= 0.5) & (w <= 1.0)).all()  # clip(1 - score, 0.5, 1)
+    p = scalars["ACSM/probability_biped"][1] + scalars["ACSM/probability_quadruped"][1]
+    np.testing.assert_allclose(p, 1.0, atol=1e-6)
+
+
+def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
+    out = tmp_path / "report"
+    args = ["eval", str(trained_run), "--out", str(out), "--agents", "3", "--steps", "60", "--switch-step", "30",
+            "--dtw-agents", "3", "--dtw-steps", "40", "--tsne-agents", "1", "--video-schedule",
+            "quadruped:0.3:0.1,biped:0.2:0.1", "--video"]
+    with contextlib.redirect_stdout(io.StringIO()) as text, contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(args) == 0
+    assert str(out / "report.md") in text.getvalue()
+    md = (out / "report.md").read_text()
+    data = json.loads((out / "report.json").read_text())
+    for name in FIGURES:
+        assert (out / "figures" / f"{name}.png").is_file(), name
+        assert f"figures/{name}.png" in md, name
+        assert data["figures"][name] == f"figures/{name}.png"
+    assert (out / "play.mp4").is_file() and "(play.mp4)" in md
+    assert data["info"]["iteration"] == 1 and data["info"]["preset"] == "smsl"
+    # the numbers: one survival matrix per terrain, rates = survivors / agents
+    assert [s["terrain"] for s in data["survival"]] == ["flat", "rough"]
+    for s in data["survival"]:
+        died = np.array(s["died_first_half"]) + np.array(s["died_second_half"])
+        np.testing.assert_allclose(s["rate"], 1 - died / 3, atol=1e-4)
+        assert f"**{s['terrain']}** (mean survival {s['mean_rate']:.3f})" in md
+    assert set(data["correspondence"]) == {"clean", "joint_pos_0.3", "joint_vel_0.5", "both"}
+    for cond in data["correspondence"].values():
+        assert cond["columns_clips"] == ["biped_walk", "trot_backward", "trot_forward"]
+        assert len(cond["mean_dtw"]) == 3
+    assert data["tsne"]["points"] == len(data["tsne"]["embedding"]) == len(data["tsne"]["label"])
+    assert data["training_logs"]["ACSM/weight_biped"]["iterations"] == [0, 1]
+    # a second evaluation into the same folder replaces the report, leaves no temporary folder
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(args[:-1]) == 0
+    assert not (out / "play.mp4").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_cli_eval_reports_bad_input_in_one_line(tmp_path, capsys):
+    assert cli_main(["eval", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such checkpoint or run folder" in err[0]
+    bad = tmp_path / "run"
+    bad.mkdir()
+    (bad / "model_0.pt").write_bytes(b"not a checkpoint")
+    assert cli_main(["eval", str(bad / "model_0.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.json" in err[0]
+    assert cli_main(["eval", str(bad), "--agents", "0"]) == 2
+    assert "at least one agent" in capsys.readouterr().err
+
+
+def test_ablation_compares_presets_over_seeds(tmp_path, clip_paths):
+    cfg = AblationConfig(presets=("smsl", "amp"), seeds=(0, 1), iterations=1, num_envs=16,
+                         eval=dataclasses.replace(TINY, tsne_agents=0, terrains=("flat",)))
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        paths = run_ablation(cfg, clip_paths, tmp_path / "abl", progress=False)
+    data = json.loads(paths.json.read_text())
+    assert set(data["runs"]) == {"smsl", "amp"} and all(len(v) == 2 for v in data["runs"].values())
+    m = data["metrics"]["survival/flat/mean"]
+    for name in ("smsl", "amp"):
+        runs = [r["survival/flat/mean"] for r in data["per_run"][name]]
+        assert m[name]["n"] == 2 and m[name]["mean"] == pytest.approx(np.mean(runs))
+        assert m[name]["std"] == pytest.approx(np.std(runs, ddof=1))
+    assert "train/final/mean_episode_length" in data["metrics"]
+    md = paths.markdown.read_text()
+    assert "`survival/flat/mean`" in md and "figures/ablation_curves.png" in md
+    assert (paths.folder / "figures" / "ablation_curves.png").is_file()
+    assert (paths.folder / "figures" / "ablation_survival.png").is_file()
+    for name in ("smsl", "amp"):
+        for seed in (0, 1):
+            assert (paths.folder / name / f"seed_{seed}" / "eval" / "report.md").is_file()
+
+
+def test_demo_chain_runs_small(tmp_path):
+    from smsl_train.demo import prepare_folder, run_demo
+
+    out = tmp_path / "demo"
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text), contextlib.redirect_stderr(io.StringIO()):
+        result = run_demo(out, MOTIONS, iterations=1, eval_cfg=dataclasses.replace(TINY, terrains=("flat",)),
+                          seconds=1.0, num_envs=16, video_schedule="quadruped:0.3:0.1,biped:0.2:0.1")
+    log = text.getvalue()
+    assert result.ok, log
+    for k in range(1, 7):
+        assert f"[{k}/6]" in log
+    assert log.count("identical to the shipped clip; validation clean") == 3
+    assert result.report.is_file() and result.video.is_file() and (result.exported / "policy.onnx").is_file()
+    assert str(result.report) in log and str(result.video) in log
+    # the next demo clears a demo folder; a foreign non-empty folder is refused and kept
+    prepare_folder(out)
+    assert sorted(p.name for p in out.iterdir()) == ["demo.json"]
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(["demo", "--robot-only", "--seconds", "1"]) == 0
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("x")
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        assert cli_main(["demo", "--out", str(foreign), "--seconds", "1"]) == 2
+    assert "not made by a demo" in err.getvalue() and (foreign / "keep.txt").is_file()
+
+
+def test_eval_benchmark_runs_small():
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / "bench_eval.py"), "--agents", "8", "--steps", "30",
+                           "--repeats", "1"], capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert [line.split(":")[0] for line in lines] == ["eval_rollout_8x30", "eval_rollout_8x30_per_cpu_second"]
+    assert all(LINE.match(line) for line in lines), lines
