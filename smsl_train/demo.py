@@ -26,7 +26,7 @@ from smsl_train.eval.config import EvalConfig
 
 # Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, README "The
 # trainer"), chosen so that the whole demo stays near 8-10 minutes on a shared 2-core machine.
-DEMO_ITERATIONS = 150
+DEMO_ITERATIONS = 250
 # The demo's evaluation: the paper's protocol with fewer agents (the paper: 500 per pair).
 DEMO_EVAL = EvalConfig(agents=100, dtw_agents=32, tsne_agents=4)
 MARKER = "demo.json"  # written into the demo folder; a folder without it is never deleted
@@ -98,7 +98,8 @@ def rebuild_clips(motions: Path, out_dir: Path) -> tuple[list[Path], bool]:
         report = validate_file(path)
         errors = report.count(ERROR)
         valid &= report.usable and errors == 0
-        print(f"      {path.name}: {report.frames} frames, {report.duration_s:.1f} s, {match}; validation "
+        length = f"{report.frames} frames, {report.duration_s:.1f} s" if report.duration_s is not None else "unreadable"
+        print(f"      {path.name}: {length}, {match}; validation "
               f"{report.status}" + (f" ({errors} errors: {', '.join(f.id for f in report.findings)})" if errors else ""))
     return written, valid
 

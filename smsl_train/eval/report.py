@@ -221,8 +221,8 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
                                                                   if corr.best_clip[c] >= 0 else "n/a"]
                 for c, cmd in enumerate(corr.commands)]
         ok = corr.correct
-        md += [f"**{ro.condition}**: one-to-one {'yes' if corr.one_to_one else 'no'}; commands matching their own "
-               f"clip: {sum(ok)}/{len(ok)}", "",
+        matched = "" if ok is None else f"; commands matching their own clip: {sum(ok)}/{len(ok)}"
+        md += [f"**{ro.condition}**: one-to-one {'yes' if corr.one_to_one else 'no'}{matched}", "",
                _table(["command"] + corr.clips + ["closest clip"], rows), ""]
     if "correspondence" in figs:
         md += ["![correspondence](figures/correspondence.png)", ""]
