@@ -23,6 +23,8 @@ VERB_MODULES: list[str] = [
     "smsl_train.commands.play",
     "smsl_train.commands.export",
     "smsl_train.commands.reset_hold",
+    "smsl_train.commands.eval",
+    "smsl_train.commands.experiment",
 ]
 
 PROG = "smsl-train"
