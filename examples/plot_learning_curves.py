@@ -1,0 +1,54 @@
+"""Plot training curves of one or more run folders side by side (the README's learning figure).
+
+    python examples/plot_learning_curves.py LABEL=RUN_DIR [LABEL=RUN_DIR ...] -o curves.png
+
+Reads each run's TensorBoard events with smsl_train.eval.logs.read_scalars and draws, against
+the iteration: goal reward per step for each skill, the style reward, the mean episode length,
+the policy's action std and the ACSM sampling probability of the biped skill.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from smsl_train.eval.logs import read_scalars
+
+PANELS = [
+    ("/goal/quadruped", "quadruped goal reward / step (max 1.75)"),
+    ("/goal/biped", "biped goal reward / step (max 10.08)"),
+    ("/reward/style", "style reward r^I (eq. 2)"),
+    ("Train/mean_episode_length", "mean episode length (steps)"),
+    ("Policy/mean_std", "action std"),
+    ("ACSM/probability_biped", "ACSM p(biped)"),
+]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    parser.add_argument("-o", "--out", required=True)
+    args = parser.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), constrained_layout=True)
+    for spec in args.runs:
+        label, _, folder = spec.partition("=")
+        scalars = read_scalars(folder)
+        for ax, (tag, title) in zip(axes.flat, PANELS):
+            if tag in scalars:
+                it, v = scalars[tag]
+                ax.plot(it, v, label=label, lw=1)
+            ax.set_title(title, fontsize=9)
+            ax.set_xlabel("iteration", fontsize=8)
+    axes.flat[0].legend(fontsize=8)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=80)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
