@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before mujoco loads: offscreen rendering (preview, render rig) through EGL, which needs no display.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from dataset_tools.errors import InputError
 from robots.errors import RobotDescriptionError

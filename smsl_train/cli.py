@@ -10,6 +10,8 @@ import sys
 # Before torch loads: idle OpenMP workers sleep instead of spinning on the cores that MuJoCo's
 # stepping threads need (measured in README "The trainer").
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from dataset_tools.errors import InputError
 from robots.errors import RobotDescriptionError
