@@ -32,9 +32,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
-RECORD_HEADER = 9  # opcode u8 + length u64
-MESSAGE_HEADER = 22  # channel_id u16, sequence u32, log_time u64, publish_time u64
+from dataset_tools.mcap_scan import MAGIC, MESSAGE_HEADER, RECORD_HEADER
 
 
 @dataclass

@@ -8,11 +8,11 @@ findings is refused (and nothing of the run is written) unless ``force``.
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from dataset_tools.clip import Clip, source_provenance
+from dataset_tools.clip_output import write_validated_clips
 from dataset_tools.errors import InputError
 from dataset_tools.logs.mapping import apply_mapping, identity_mapping, load_mapping
 from dataset_tools.logs.processing import ClipPiece, ProcessingConfig, process
@@ -81,8 +81,7 @@ def _source(path: Path, fmt: str, params: dict, time_range_s, details: dict) -> 
 
 def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | None = None) -> ConvertResult:
     import robots
-    from dataset_tools import validate
-    from dataset_tools.mcap_io import _version, save_clip
+    from dataset_tools.mcap_io import _version
 
     opts = options or ConvertOptions()
     path, out = Path(path), Path(out)
@@ -118,53 +117,31 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
         "mapping": mapping.describe() if opts.mapping is not None else f"identity ({mapping.joints[0].units})",
     }
     targets = output_paths(out, path, pieces)
-    temps: list[Path] = []
-    reports = []
-    try:
-        for piece, target in zip(pieces, targets, strict=True):
-            meta = {
-                "converter": CONVERTER,
-                "converter_version": _version(),
-                "source": _source(path, log.format, params, piece.time_range_s, mapped.details)
-                | {"processing": piece.steps},
-                "quality": {
-                    "source_samples": log.num_samples,
-                    "frames": int(piece.t_ns.size),
-                    "base_orientation": log.base_source or "assumed level (identity): no orientation source",
-                },
-            }
-            if opts.licence:
-                meta["licence"] = opts.licence
-            clip = Clip(
-                spec.name,
-                spec.joint_names,
-                cfg.fps,
-                piece.t_ns,
-                piece.q,
-                piece.base_quat_xyzw,
-                skill=piece.skill or opts.skill,
-                meta=meta,
-            )
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(f".{target.name}.{os.getpid()}.convert.mcap")
-            temps.append(tmp)
-            save_clip(clip, tmp)
-            report = validate.validate_file(tmp)
-            report.path = target
-            reports.append(report)
-        bad = [r for r in reports if not r.usable or r.count(validate.ERROR)]
-        if bad and not opts.force:
-            first = bad[0]
-            ids = sorted({f.id for f in first.findings if f.severity == validate.ERROR})
-            raise InputError(
-                f"{len(bad)} of {len(reports)} clips have error findings (first: {first.path.name}: {', '.join(ids)}); "
-                "nothing written (--force writes them anyway; `smsl-dataset validate` explains the ids)",
-                path,
-            )
-        for tmp, target in zip(temps, targets, strict=True):
-            os.replace(tmp, target)
-        temps = []
-    finally:
-        for tmp in temps:
-            tmp.unlink(missing_ok=True)
+    clips = []
+    for piece in pieces:
+        meta = {
+            "converter": CONVERTER,
+            "converter_version": _version(),
+            "source": _source(path, log.format, params, piece.time_range_s, mapped.details)
+            | {"processing": piece.steps},
+            "quality": {
+                "source_samples": log.num_samples,
+                "frames": int(piece.t_ns.size),
+                "base_orientation": log.base_source or "assumed level (identity): no orientation source",
+            },
+        }
+        if opts.licence:
+            meta["licence"] = opts.licence
+        clip = Clip(
+            spec.name,
+            spec.joint_names,
+            cfg.fps,
+            piece.t_ns,
+            piece.q,
+            piece.base_quat_xyzw,
+            skill=piece.skill or opts.skill,
+            meta=meta,
+        )
+        clips.append(clip)
+    reports = write_validated_clips(clips, targets, path, force=opts.force)
     return ConvertResult(targets, reports, notes, log.num_samples)

@@ -10,7 +10,6 @@ errors in, is refused (nothing written) unless ``force``.
 
 from __future__ import annotations
 
-import os
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -19,6 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from dataset_tools.clip import Clip, source_provenance
+from dataset_tools.clip_output import write_validated_clips
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import KeypointSeq
 from dataset_tools.retarget.metrics import QualityThresholds, check_metrics, compute_metrics
@@ -96,9 +96,8 @@ def _cut(seq, seg, path):
 
 def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | None = None, fmt: str | None = None) -> MotionResult:
     import robots
-    from dataset_tools import validate
     from dataset_tools.logs.convert import output_paths
-    from dataset_tools.mcap_io import _version, save_clip
+    from dataset_tools.mcap_io import _version
     from dataset_tools.retarget.kinematics import RobotKinematics
 
     opts = options or MotionOptions()
@@ -135,44 +134,27 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
         pieces.append(SimpleNamespace(skill=(seg.skill if seg is not None else None) or opts.skill,
                                       result=result, steps=steps, quality=quality, time_range=rng))
     targets = output_paths(out, path, pieces)
-    temps, clips, reports = [], [], []
-    try:
-        for piece, target in zip(pieces, targets, strict=True):
-            r = piece.result
-            meta = {
-                "converter": CONVERTER, "converter_version": _version(),
-                "source": source_provenance(path, fmt, params, piece.time_range) | {"processing": piece.steps},
-                "quality": piece.quality.metrics | {"thresholds": asdict(opts.thresholds),
-                                                    "failures": piece.quality.failures},
-            }
-            if opts.licence:
-                meta["licence"] = opts.licence
-            t_ns = np.round(r.t * 1e9).astype(np.int64)
-            clip = Clip(spec.name, spec.joint_names, opts.config.fps, t_ns, r.q, r.base_quat_xyzw,
-                        skill=piece.skill, meta=meta)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(f".{target.name}.{os.getpid()}.convert.mcap")
-            temps.append(tmp)
-            save_clip(clip, tmp)
-            report = validate.validate_file(tmp)
-            report.path = target
-            clips.append(clip)
-            reports.append(report)
-        if not opts.force:
-            for piece, target, report in zip(pieces, targets, reports, strict=True):
-                if piece.quality.failures:
-                    raise InputError(f"{target.name}: quality thresholds broken: {'; '.join(piece.quality.failures)}; "
-                                     "nothing written (--force writes it anyway)", path)
-                if not report.usable or report.count(validate.ERROR):
-                    ids = sorted({f.id for f in report.findings if f.severity == validate.ERROR})
-                    raise InputError(f"{target.name}: validation errors ({', '.join(ids)}); nothing written "
-                                     "(--force writes it anyway)", path)
-        for tmp, target in zip(temps, targets, strict=True):
-            os.replace(tmp, target)
-        temps = []
-    finally:
-        for tmp in temps:
-            tmp.unlink(missing_ok=True)
+    clips = []
+    for piece in pieces:
+        r = piece.result
+        meta = {
+            "converter": CONVERTER, "converter_version": _version(),
+            "source": source_provenance(path, fmt, params, piece.time_range) | {"processing": piece.steps},
+            "quality": piece.quality.metrics | {"thresholds": asdict(opts.thresholds),
+                                                "failures": piece.quality.failures},
+        }
+        if opts.licence:
+            meta["licence"] = opts.licence
+        t_ns = np.round(r.t * 1e9).astype(np.int64)
+        clip = Clip(spec.name, spec.joint_names, opts.config.fps, t_ns, r.q, r.base_quat_xyzw,
+                    skill=piece.skill, meta=meta)
+        clips.append(clip)
+
+    def quality_failure(i: int) -> str | None:
+        failures = pieces[i].quality.failures
+        return f"quality thresholds broken: {'; '.join(failures)}" if failures else None
+
+    reports = write_validated_clips(clips, targets, path, force=opts.force, refuse=quality_failure)
     return MotionResult(targets, clips, [p.quality for p in pieces], reports)
 
 
