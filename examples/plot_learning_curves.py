@@ -38,7 +38,7 @@ def main() -> None:
     for spec in args.runs:
         label, _, folder = spec.partition("=")
         scalars = read_scalars(folder)
-        for ax, (tag, title) in zip(axes.flat, PANELS):
+        for ax, (tag, title) in zip(axes.flat, PANELS, strict=True):
             if tag in scalars:
                 it, v = scalars[tag]
                 ax.plot(it, v, label=label, lw=1)
