@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.csv_cells import number_cells
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import KeypointSeq
 
@@ -200,17 +201,7 @@ def read_points_csv(path: str | Path, fps: float | None = None) -> KeypointSeq:
     if not names:
         raise InputError("no NAME_x, NAME_y, NAME_z column triples in the header", path)
     width = len(header)
-    data = np.full((len(rows) - 1, width), np.nan)
-    for r, row in enumerate(rows[1:]):
-        if len(row) != width:
-            raise InputError(f"row {r + 2} has {len(row)} cells, the header {width}", path)
-        for c, cell in enumerate(row):
-            cell = cell.strip()
-            if cell and cell.lower() != "nan":
-                try:
-                    data[r, c] = float(cell)
-                except ValueError:
-                    raise InputError(f"row {r + 2}, column '{header[c]}': not a number ({cell!r})", path) from None
+    data = number_cells(rows[1:], width, path, first_row=2, column_label=lambda i: f"'{header[i]}'")
     if tcol is not None:
         t = data[:, tcol]
         if not np.isfinite(t).all():

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.csv_cells import number_cells
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import Keypoints2D
 
@@ -126,17 +127,8 @@ def read_dlc_csv(path: Path | str, fps: float | None, threshold: float = 0.0, in
     body = rows[len(levels):]
     if not body:
         raise InputError("DeepLabCut CSV has a header but no rows", path)
-    values = np.full((len(body), width - n_index), np.nan)
-    for k, row in enumerate(body):
-        if len(row) > width:
-            raise InputError(f"row {k + len(levels) + 1} has {len(row)} cells, the header {width}", path)
-        for i, cell in enumerate(row[n_index:]):
-            cell = cell.strip()
-            if cell and cell.lower() != "nan":
-                try:
-                    values[k, i] = float(cell)
-                except ValueError:
-                    raise InputError(f"row {k + len(levels) + 1}, column {n_index + i + 1}: '{cell}' is not a number", path) from None
+    values = number_cells(body, width, path, first_row=len(levels) + 1, column_label=lambda i: str(i + 1),
+                          skip=n_index, allow_short=True)
     frames = _frame_numbers([row[:n_index] for row in body], path)
     xy, conf = _assemble(values, names, cols)
     scorer = columns[0][0]
@@ -173,15 +165,8 @@ def _unpickle_attr(raw, path: Path, what: str):
 
 def read_dlc_h5(path: Path | str, fps: float | None, threshold: float = 0.0, individual: str | None = None,
                 camera: str | None = None, key: str = "df_with_missing") -> Keypoints2D:
-    import h5py
-
     path = Path(path)
-    if not path.exists():
-        raise InputError("file not found", path)
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        raise InputError(f"not a readable HDF5 file ({exc})", path) from None
+    fh = _open_h5(path)
     with fh:
         if key not in fh:
             raise InputError(f"no '{key}' table (keys: {', '.join(fh.keys())}); not a DeepLabCut H5?", path)
@@ -229,15 +214,8 @@ def _strings(ds) -> list[str]:
 
 def read_sleap_h5(path: Path | str, fps: float | None, threshold: float = 0.0, track: str | None = None,
                   camera: str | None = None) -> Keypoints2D:
-    import h5py
-
     path = Path(path)
-    if not path.exists():
-        raise InputError("file not found", path)
-    try:
-        fh = h5py.File(path, "r")
-    except OSError as exc:
-        raise InputError(f"not a readable HDF5 file ({exc})", path) from None
+    fh = _open_h5(path)
     with fh:
         for need in ("tracks", "node_names"):
             if need not in fh:
@@ -292,17 +270,7 @@ def read_plain_csv(path: Path | str, fps: float | None = None, threshold: float 
     if not body:
         raise InputError("header but no rows", path)
     col = {h: i for i, h in enumerate(header)}
-    values = np.full((len(body), len(header)), np.nan)
-    for k, row in enumerate(body):
-        if len(row) != len(header):
-            raise InputError(f"row {k + 2} has {len(row)} cells, the header {len(header)}", path)
-        for i, cell in enumerate(row):
-            cell = cell.strip()
-            if cell and cell.lower() != "nan":
-                try:
-                    values[k, i] = float(cell)
-                except ValueError:
-                    raise InputError(f"row {k + 2}, column '{header[i]}': '{cell}' is not a number", path) from None
+    values = number_cells(body, len(header), path, first_row=2, column_label=lambda i: f"'{header[i]}'")
     frames = values[:, col["frame"]]
     if not np.isfinite(frames).all():
         raise InputError("empty or non-numeric 'frame' cells", path)
@@ -381,3 +349,15 @@ def read_keypoints(path: Path | str, fps: float | None = None, threshold: float 
     if fmt == "csv":
         return read_plain_csv(path, fps, threshold, camera)
     raise InputError(f"unknown keypoint format '{fmt}' (known: {', '.join(FORMATS)})")
+
+
+def _open_h5(path: Path):
+    """The HDF5 file at ``path``, open for reading, or InputError."""
+    import h5py
+
+    if not path.exists():
+        raise InputError("file not found", path)
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"not a readable HDF5 file ({exc})", path) from None
