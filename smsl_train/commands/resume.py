@@ -10,7 +10,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("resume", help="continue a training run from a checkpoint")
     p.add_argument("run", help="run folder (holds config.json and model_*.pt)")
     p.add_argument("--checkpoint", default=None, help="model_*.pt (default: the newest in the run folder)")
-    p.add_argument("--iterations", type=int, required=True, help="iterations to add")
+    p.add_argument("--iterations", type=int, required=True, help="iterations to add (at most)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
+                   help="stop after the iteration that passes this wall-clock budget (saves a checkpoint)")
     p.set_defaults(func=run)
 
 
@@ -22,6 +24,6 @@ def run(args: argparse.Namespace) -> int:
     runner = build_runner(cfg, load_motions(paths), log_dir=args.run, motion_paths=paths)
     runner.load(str(checkpoint))
     print(f"resume: {checkpoint}, continuing at iteration {runner.current_learning_iteration}")
-    last = train(runner, args.iterations)
+    last = train(runner, args.iterations, time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit)
     print(f"resume: wrote {last}")
     return 0

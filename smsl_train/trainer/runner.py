@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -107,6 +108,10 @@ def rsl_rl_config(cfg: TrainConfig) -> dict:
     }
 
 
+class TimeBudgetReached(Exception):
+    """Raised after the iteration that used up train(time_limit_s=...); train() saves and returns."""
+
+
 class SMSLLogger(Logger):
     """rsl-rl's logger plus the algorithm's per-iteration quantities (AMP, STA, ACSM, timings)."""
 
@@ -115,6 +120,8 @@ class SMSLLogger(Logger):
         self.alg = alg
         # Called after each iteration's log with (iteration, this logger): a progress display (train(progress=...)).
         self.on_iteration = None
+        # time.monotonic() after which the run stops at the end of the iteration (train(time_limit_s=...)).
+        self.deadline: float | None = None
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
         if self.writer is not None:
@@ -131,6 +138,8 @@ class SMSLLogger(Logger):
                     **kwargs)
         if self.on_iteration is not None:
             self.on_iteration(it, self)
+        if self.deadline is not None and time.monotonic() >= self.deadline:
+            raise TimeBudgetReached(it)
 
 
 class SMSLRunner(OnPolicyRunner):
@@ -197,26 +206,38 @@ def latest_checkpoint(run_dir: str | Path) -> Path:
     return ckpts[-1]
 
 
-def train(runner: SMSLRunner, iterations: int, progress: bool = False) -> Path | None:
+def train(runner: SMSLRunner, iterations: int, progress: bool = False,
+          time_limit_s: float | None = None) -> Path | None:
     """Run ``iterations`` more iterations. Ctrl-C saves ``model_<it>_interrupted.pt`` and re-raises
     KeyboardInterrupt (the CLI exits cleanly). Returns the last checkpoint written.
+
+    ``time_limit_s``: a wall-clock budget; the run stops after the first iteration that ends past
+    it and saves ``model_<it>.pt`` like a finished run (a fixed-time comparison of presets).
 
     ``progress``: a progress bar on stderr (iteration, mean reward and episode length of finished
     episodes) instead of rsl-rl's per-iteration console block, which then goes to
     ``<run>/train.log`` (needs a log folder)."""
     log_dir = runner.logger.log_dir
+    runner.logger.deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
     try:
         if progress and log_dir is not None:
             _learn_with_progress(runner, iterations, Path(log_dir) / "train.log")
         else:
             runner.learn(num_learning_iterations=iterations)
         _flush_writer(runner)
+    except TimeBudgetReached:
+        _flush_writer(runner)
+        if log_dir is not None:
+            runner.save(str(Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"))
+            print(f"smsl-train: time limit reached after iteration {runner.current_learning_iteration}")
     except KeyboardInterrupt:
         if log_dir is not None:
             path = Path(log_dir) / f"model_{runner.current_learning_iteration}_interrupted.pt"
             runner.save(str(path))
             print(f"smsl-train: interrupted, saved {path}")
         raise
+    finally:
+        runner.logger.deadline = None
     if log_dir is None:
         return None
     return Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"

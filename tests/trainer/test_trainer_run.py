@@ -221,6 +221,18 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path, motions):
     assert again.current_learning_iteration == 2
 
 
+def test_time_limit_stops_after_the_iteration_that_passes_it_and_saves(tmp_path, motions):
+    runner = build_runner(small_cfg(), motions, log_dir=tmp_path)
+    runner.cfg["logger"] = {"class_name": MemoryWriter}
+    with contextlib.redirect_stdout(io.StringIO()):
+        last = train(runner, 50, time_limit_s=0.0)  # the budget is gone once the first iteration ends
+    assert last == tmp_path / "model_0.pt" and last.is_file()
+    assert runner.logger.deadline is None
+    again = build_runner(small_cfg(), motions, log_dir=tmp_path / "again")
+    again.load(str(last))
+    assert again.current_learning_iteration == 1
+
+
 def test_short_training_run_learns_to_stay_up(tmp_path, motions):
     """PPO + AMP + STA + ACSM from a random policy: episodes (falls end them) get longer."""
     runner = build_runner(small_cfg(num_envs=96, steps=24, episode=200), motions, log_dir=tmp_path)
