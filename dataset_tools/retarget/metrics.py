@@ -22,6 +22,9 @@ class QualityThresholds:
     max_joint_speed_radps: float = 20.0  # DOMAIN.md section 6: joint speed warn > 20 rad/s
     max_knee_flips: int = 0  # the knee stays on its configured branch
     max_rejected_fraction: float = 0.1  # at most 10 % of frames gap-filled
+    # Monocular fit: a leg that the camera does not see follows the priors only (issue 6: a camera
+    # above and to the left never sees the far hind foot, whose joints were then 0.29 rad off).
+    max_unobserved_fraction: float = 0.1  # at most 10 % of a leg's frames unseen and not interpolated
 
 
 @dataclass
@@ -56,7 +59,10 @@ def compute_metrics(result, robot, kin=None) -> dict:
     branch = np.array(robot.knee_branch)
     off_branch = np.sign(kfe) * branch < 0
     flips = int(np.sum(off_branch[1:] != off_branch[:-1])) + int(off_branch[0].sum())
-    return {
+    unobserved = getattr(result, "unobserved", None)
+    seen = {} if unobserved is None else {
+        "unobserved_leg_fraction": dict(zip(robot.leg_names, unobserved.mean(axis=0).round(4).tolist(), strict=True))}
+    return seen | {
         "frames": int(len(result.t)),
         "scale": float(result.scale),
         "foot_target_rmse_m": float(np.sqrt(np.mean(err**2))),
@@ -88,6 +94,10 @@ def check_metrics(metrics: dict, thresholds: QualityThresholds = QualityThreshol
     for key, limit in checks:
         if metrics[key] > limit:
             fails.append(f"{key} {metrics[key]:.4g} > {limit:g}")
+    for leg, share in metrics.get("unobserved_leg_fraction", {}).items():
+        if share > th.max_unobserved_fraction:
+            fails.append(f"leg {leg} unobserved in {share:.0%} of frames > {th.max_unobserved_fraction:.0%} "
+                         "(the camera does not see it: its joints follow the priors only)")
     frac = metrics["rejected_frames"] / max(metrics["frames"], 1)
     if frac > th.max_rejected_fraction:
         fails.append(f"rejected frames {frac:.1%} > {th.max_rejected_fraction:.0%}")

@@ -1,6 +1,6 @@
 """Monocular fit: one calibrated camera and 2D keypoints of a robot -> base pose and joint angles.
 
-Each frame's configuration (free-flyer base + joints) minimises, by damped Gauss-Newton steps
+Each frame's configuration (free-flyer base + joints) minimises, by Levenberg-Marquardt steps
 with Pinocchio kinematics and frame Jacobians,
 
     sum_points c_j |project(p_j(q)) - uv_j|^2 / sigma_px^2          reprojection
@@ -41,8 +41,13 @@ class MonocularConfig:
     contact_height_m: float = 0.0  # feet lower than this are pulled onto the ground (0: off; e.g. 0.01 for
     # a walking robot: the pull biases motions whose feet pass close above the ground)...
     contact_sigma_m: float = 0.02  # ...with this softness
-    iterations: int = 8  # Gauss-Newton steps per frame (40 on the first)
-    damping: float = 1e-3
+    # A leg none of whose lower-leg points (on or below its knee) is seen in a frame is unobserved
+    # there: its joints follow the priors only. Hidden stretches up to this long, with the leg seen
+    # on both sides, are interpolated linearly from the fit around them; the rest stay flagged
+    # (MonocularResult.unobserved, metric unobserved_leg_fraction).
+    max_fill_gap_s: float = 0.5
+    iterations: int = 8  # Levenberg-Marquardt steps per frame (40 on the first)
+    damping: float = 1e-3  # initial LM damping (divided by 3 after a kept step, times 10 after a refused one)
 
 
 @dataclass(frozen=True)
@@ -146,6 +151,46 @@ class MonocularResult:
     reprojection_rms_px: np.ndarray  # (T,)
     steps: list
     scale: float = 1.0
+    unobserved: np.ndarray | None = None  # (T, L) bool: the leg was not seen and not interpolated
+
+
+def leg_point_masks(m: _Model, robot) -> np.ndarray:
+    """(L, P) bool: point j moves with leg l's knee joint (it constrains both of the leg's joints)."""
+    model = m.model
+    masks = np.zeros((len(robot.leg_names), len(m.frame_ids)), bool)
+    for leg_i, leg in enumerate(robot.leg_names):
+        below_knee = set(model.subtrees[model.getJointId(f"{leg}_KFE")])
+        masks[leg_i] = [model.frames[fid].parentJoint in below_knee for fid in m.frame_ids]
+    return masks
+
+
+def fill_hidden_legs(q: np.ndarray, observed: np.ndarray, leg_joints: list[list[int]], max_gap: int):
+    """Fill each leg's joint columns of q (T, J) across runs of unobserved frames that are at most
+    ``max_gap`` frames long and have observed frames on both sides, with a cubic spline through
+    the leg's observed frames (smooth motion: a 0.17 s gap of the rig's motion was 0.2 rad off
+    with linear interpolation, ~0.1 with the spline). Returns the filled q and the (T, L) mask
+    of frames still unobserved."""
+    from scipy.interpolate import CubicSpline
+
+    q = q.copy()
+    left = ~observed
+    frames = np.arange(len(q))
+    for leg_i, cols in enumerate(leg_joints):
+        seen = observed[:, leg_i]
+        fill = np.zeros(len(q), bool)
+        k = 0
+        while k < len(q):
+            end = k
+            while end < len(q) and not seen[end]:
+                end += 1
+            if end > k and k > 0 and end < len(q) and end - k <= max_gap:
+                fill[k:end] = True
+            k = end + 1 if end == k else end
+        if fill.any():
+            spline = CubicSpline(frames[seen], q[seen][:, cols], axis=0, bc_type="natural")
+            q[np.ix_(fill, cols)] = spline(frames[fill])
+            left[fill, leg_i] = False
+    return q, left
 
 
 def _initial_pose(m: _Model, uv: np.ndarray, ok: np.ndarray, cam, robot) -> np.ndarray:
@@ -204,10 +249,13 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
     rejected = np.zeros(n_out, bool)
     from tqdm import tqdm
 
+    leg_masks = leg_point_masks(m, robot)
+    observed = np.zeros((n_out, len(robot.leg_names)), bool)
     q = q_prev = v_prev = None
     for k in tqdm(range(n_out), desc="monocular fit", unit="frame", disable=n_out < 500, leave=False):
         s = src_idx[k]
         ok = conf[s] >= cfg.min_confidence
+        observed[k] = (leg_masks & ok[None]).any(axis=1) if ok.sum() >= cfg.min_points else False
         uv = uv_all[s]
         if q is None:
             if ok.sum() < max(cfg.min_points, 4):
@@ -220,7 +268,8 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
         if ok.sum() < cfg.min_points:
             rejected[k] = True
             its = 0
-        for _ in range(its):
+        def residuals(q, ok=ok, uv=uv, s=s, pred=pred, use_prior=use_prior):
+            """Stacked weighted residuals and their Jacobian (rows, nv) at q; None without any row."""
             m.update(q, True)
             rows, res = [], []
             for j in np.flatnonzero(ok):
@@ -256,11 +305,28 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
                     w = cfg.ground_weight if h < 0 else 1 / cfg.contact_sigma_m
                     rows.append(w * jz[None])
                     res.append(np.array([w * h]))
-            J, e = np.vstack(rows), np.concatenate(res)
-            dv = -np.linalg.solve(J.T @ J + cfg.damping * np.eye(nv), J.T @ e)
-            q = pin.integrate(model, q, dv)
-            if dv @ dv < 1e-16:
-                break
+            return (np.vstack(rows), np.concatenate(res)) if rows else None
+
+        # Levenberg-Marquardt: a step is kept only when it lowers the cost (plain Gauss-Newton
+        # steps diverged on frames where a foot leaves the view: 0.1 px -> 270 px in one frame).
+        lin = residuals(q) if its else None
+        if lin is None and its:
+            rejected[k] = True
+        damping = cfg.damping
+        for _ in range(its if lin is not None else 0):
+            J, e = lin
+            dv = -np.linalg.solve(J.T @ J + damping * np.eye(nv), J.T @ e)
+            q_try = pin.integrate(model, q, dv)
+            lin_try = residuals(q_try)
+            if lin_try is not None and lin_try[1] @ lin_try[1] <= e @ e:
+                q, lin = q_try, lin_try
+                damping = max(damping / 3.0, 1e-9)
+                if dv @ dv < 1e-16:
+                    break
+            else:
+                damping *= 10.0
+                if damping > 1e8:
+                    break
         m.update(q, False)
         err = [np.hypot(*(np.array([fx * pc[0] / pc[2] + cx, fy * pc[1] / pc[2] + cy]) - uv[j]))
                for j in np.flatnonzero(ok) for pc in [r_cw @ m.point(j) + t_cw]]
@@ -273,13 +339,20 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
     for k in range(1, n_out):
         if quat[k] @ quat[k - 1] < 0:
             quat[k] = -quat[k]
+    leg_joints = [[robot.joint_names.index(f"{leg}_{j}") for j in ("HFE", "KFE")] for leg in robot.leg_names]
+    max_gap = int(round(cfg.max_fill_gap_s * cfg.fps))
+    out[:, 7:], unobserved = fill_hidden_legs(out[:, 7:], observed, leg_joints, max_gap)
+    filled = (~observed & ~unobserved).sum(axis=0)
     q_joints, flags, s_lim = clamp_limits(out[:, 7:], robot)
     kin = RobotKinematics(robot)
     feet = kin.feet(out[:, :3], quat, q_joints)
     stance, s_contact = detect_contacts(feet, cfg.fps, robot.foot_radius, ContactConfig())
     zeros = np.zeros(feet.shape[:2])
     steps = [{"stage": "monocular_fit", "camera": cam.name, "points": list(known), **asdict(cfg),
-              "reprojection_rms_px_median": float(np.nanmedian(rms)), "rejected_frames": int(rejected.sum())},
+              "reprojection_rms_px_median": float(np.nanmedian(rms)), "rejected_frames": int(rejected.sum()),
+              "hidden_leg_frames_interpolated": dict(zip(robot.leg_names, filled.tolist(), strict=True)),
+              "unobserved_leg_frames": dict(zip(robot.leg_names, unobserved.sum(axis=0).tolist(), strict=True))},
              s_lim, s_contact | {"note": "contacts of the fitted feet (for the metrics)"},
              {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
-    return MonocularResult(t, q_joints, out[:, :3], quat, feet, stance, flags, zeros, zeros, rejected, rms, steps)
+    return MonocularResult(t, q_joints, out[:, :3], quat, feet, stance, flags, zeros, zeros, rejected, rms, steps,
+                           unobserved=unobserved)

@@ -85,3 +85,23 @@ def test_unknown_keypoint_names_are_refused(capture):
     kp = Keypoints2D(("nose", "tail", "ear", "paw"), t, cam.project(pts[:, :4]), np.ones((len(t), 4)), "side")
     with pytest.raises(InputError, match="fewer than 4 robot points"):
         fit_monocular(kp, cam, SOLO)
+
+
+def test_hidden_leg_gaps_are_filled_by_a_spline_and_the_rest_flagged():
+    from dataset_tools.retarget.monocular import fill_hidden_legs
+
+    frames = np.arange(60)
+    truth = np.stack([np.sin(0.2 * frames), np.cos(0.2 * frames), 0.5 * np.sin(0.1 * frames), np.zeros(60)], axis=1)
+    observed = np.ones((60, 2), bool)
+    observed[20:28, 0] = False  # inside, 8 frames: filled
+    observed[:5, 1] = False  # leading: nothing on one side, stays flagged
+    observed[30:50, 1] = False  # inside but longer than max_gap: stays flagged
+    q = truth.copy()
+    q[~observed[:, 0], :2] = 9.0  # what a drifting fit would leave there
+    q[~observed[:, 1], 2:] = 9.0
+    filled, left = fill_hidden_legs(q, observed, [[0, 1], [2, 3]], max_gap=10)
+    # A quarter period of a unit sine hidden: the spline is 0.031 off (a straight line would be 0.2).
+    assert np.abs(filled[20:28, :2] - truth[20:28, :2]).max() < 0.05
+    assert not left[:, 0].any()
+    assert left[:5, 1].all() and left[30:50, 1].all() and left[:, 1].sum() == 25
+    np.testing.assert_array_equal(filled[:, 2:][left[:, 1]], 9.0)  # flagged frames are left as fitted

@@ -39,14 +39,13 @@ def test_rendered_tracked_triangulated_retargeted_joints_within_005_rad(robot_ca
     assert res.lateral_residual.std() < 0.005  # the foot-marker offset puts the feet back in their leg planes
 
 
-def test_monocular_fit_from_one_rendered_camera(solo8):
-    """One rendered camera, above and to the left: coloured balls on the feet (seen from any side)
-    and ArUco markers on top of the base, tracked, then fitted. The far hind foot (HR) is hidden
-    behind the body in this view in every frame, so its leg follows the priors only: the legs the
-    camera sees are checked against 0.1 rad, HR's error is reported."""
+def _render_and_track_one_camera(solo8, eye):
+    """One rendered camera at ``eye`` looking at the robot: coloured balls on the feet (seen from
+    any side) and ArUco markers on top of the base, tracked. Returns (keypoints, camera, point
+    map, true q, true base position)."""
     import cv2
 
-    from dataset_tools.retarget.monocular import MonocularConfig, PointMap, fit_monocular
+    from dataset_tools.retarget.monocular import PointMap
     from dataset_tools.vision.render_rig import Marker, MarkerRobotScene, demo_trajectory, look_at
 
     hues = {"FL_FOOT": 0, "FR_FOOT": 30, "HL_FOOT": 60, "HR_FOOT": 150}  # OpenCV hue; primaries survive shading
@@ -56,7 +55,7 @@ def test_monocular_fit_from_one_rendered_camera(solo8):
     tops = (("BASE_LF", 0.12, 0.06), ("BASE_LH", -0.12, 0.06), ("BASE_RF", 0.12, -0.06), ("BASE_RH", -0.12, -0.06))
     markers += [Marker(n, 4 + i, "base_link", (x, y, 0.04), (0.0, 0.0, 1.0), 0.035, up=(1.0, 0.0, 0.0))
                 for i, (n, x, y) in enumerate(tops)]
-    cam = look_at("mono", [0.6, 0.6, 1.3], (0.0, 0.0, 0.2), focal=600.0)
+    cam = look_at("mono", eye, (0.0, 0.0, 0.2), focal=600.0)
     scene = MarkerRobotScene([cam], markers=markers)
     t, q, base_pos, base_quat = demo_trajectory(solo8, 20, fps=30.0)
     frames = scene.render(t, q, base_pos, base_quat)
@@ -66,12 +65,46 @@ def test_monocular_fit_from_one_rendered_camera(solo8):
                            {n: (colours[n], ((hues[n] + 8) % 180, 255, 255)) for n in hues})
     kp = track_frames([img[:, :, ::-1] for img in frames.images["mono"]], marker_map, 30.0, "mono")
     points = PointMap(tuple(m.name for m in markers), tuple(m.body for m in markers), np.array([m.pos for m in markers]))
+    return kp, cam, points, q, base_pos
+
+
+def test_monocular_fit_from_one_rendered_camera_below_01_rad(solo8):
+    """A camera in front, to the left and above sees every foot in most frames: the far hind
+    foot (HR) hides behind the near legs for 5 of the 20 frames, which the fit bridges."""
+    from dataset_tools.retarget.metrics import compute_metrics
+    from dataset_tools.retarget.monocular import MonocularConfig, fit_monocular
+
+    kp, cam, points, q, base_pos = _render_and_track_one_camera(solo8, [0.5, 0.8, 0.8])
+    seen = (kp.confidence >= 0.5).mean(axis=0)
+    assert all(seen[kp.names.index(f"{leg}_FOOT")] >= 0.7 for leg in solo8.leg_names), seen  # the premise
+    assert seen[kp.names.index("HR_FOOT")] < 1.0  # ... and one foot is hidden for a while
     res = fit_monocular(kp, cam, solo8, points=points, config=MonocularConfig(fps=30.0))
     err = np.sqrt(np.mean((res.q - q) ** 2, axis=0))
-    seen = [j for j, n in enumerate(solo8.joint_names) if not n.startswith("HR")]
-    visible_rms = float(np.sqrt(np.mean(err[seen] ** 2)))
-    print(f"monocular, one rendered camera: joint RMSE {visible_rms:.4f} rad on the seen legs; "
-          f"HR (hidden) {np.sqrt(np.mean(err[6:] ** 2)):.3f} rad; all {np.sqrt(np.mean(err ** 2)):.3f} rad")
-    assert kp.confidence[:, kp.names.index("HR_FOOT")].max() == 0  # the premise: HR is never seen
-    assert visible_rms < 0.1
+    rms = float(np.sqrt(np.mean(err**2)))
+    print(f"monocular, one rendered camera: joint RMSE {rms:.4f} rad (per joint {np.round(err, 3).tolist()}), "
+          f"base {1000 * np.abs(res.base_pos - base_pos).max():.1f} mm max; "
+          f"interpolated {res.steps[0]['hidden_leg_frames_interpolated']}")
+    assert rms < 0.1 and err.max() < 0.1
     assert np.abs(res.base_pos - base_pos).max() < 0.02
+    assert not res.unobserved.any() and res.steps[0]["hidden_leg_frames_interpolated"]["HR"] > 0
+    assert compute_metrics(res, solo8)["unobserved_leg_fraction"] == {leg: 0.0 for leg in solo8.leg_names}
+
+
+def test_monocular_fit_flags_a_leg_the_camera_never_sees(solo8):
+    """From higher up the body hides the far hind foot in every frame: the other legs still fit,
+    HR is flagged as unobserved and the quality check refuses the clip."""
+    from dataset_tools.retarget.metrics import check_metrics, compute_metrics
+    from dataset_tools.retarget.monocular import MonocularConfig, fit_monocular
+
+    kp, cam, points, q, _ = _render_and_track_one_camera(solo8, [0.6, 0.6, 1.3])
+    assert kp.confidence[:, kp.names.index("HR_FOOT")].max() == 0  # the premise: HR is never seen
+    res = fit_monocular(kp, cam, solo8, points=points, config=MonocularConfig(fps=30.0))
+    err = np.sqrt(np.mean((res.q - q) ** 2, axis=0))
+    hr = [j for j, n in enumerate(solo8.joint_names) if n.startswith("HR")]
+    seen = [j for j in range(len(err)) if j not in hr]
+    print(f"monocular, HR never seen: seen legs {np.sqrt(np.mean(err[seen] ** 2)):.4f} rad, "
+          f"HR {np.sqrt(np.mean(err[hr] ** 2)):.3f} rad")
+    assert np.sqrt(np.mean(err[seen] ** 2)) < 0.1
+    assert res.unobserved[:, solo8.leg_names.index("HR")].all() and not res.unobserved[:, :3].any()
+    report = check_metrics(compute_metrics(res, solo8))
+    assert any(f.startswith("leg HR unobserved in 100% of frames") for f in report.failures), report.failures
