@@ -10,13 +10,13 @@ Tencent-RoboticsX lifelike-agility-and-play) is read where it lies, never copied
 The same conversion from the command line:
 
     smsl-dataset convert ../shared/data/labrador_mocap/dog_quad_walkrun_007_first240.bvh \\
-        --mapping examples/labrador_solo8.toml --ik body --lateral plane \\
-        --skill quadruped --licence MIT -o labrador_solo8.mcap
+        --mapping examples/labrador_solo8.toml --skill quadruped --licence MIT -o labrador_solo8.mcap
 
-Choices, and why: the Solo8's legs are planar and its body is about half a Labrador's size
-(scale from the hip height), so the dog's sideways paw offsets are dropped (``lateral = "plane"``)
-and the Pinocchio whole-body IK moves the base a little to keep every stance paw planted
-(``ik = "body"``); the analytic planar-leg IK alone leaves 2-5 cm/s of stance skate here.
+The pipeline's defaults ("auto") suit this source, and why: the Solo8's legs are planar and its
+body is about half a Labrador's size (scale from the hip height), so the dog's sideways paw
+offsets are dropped (lateral "plane" for legs without a sideways joint) and the Pinocchio
+whole-body IK moves the base a little to keep every stance paw planted (ik "body" whenever stance
+feet are locked); the analytic planar-leg IK alone leaves 5.3 cm/s of stance skate here.
 """
 
 from __future__ import annotations
@@ -35,13 +35,11 @@ DEFAULT_BVH = SHARED / "data" / "labrador_mocap" / "dog_quad_walkrun_007_first24
 def convert(bvh: Path, out: Path):
     """Retarget the BVH to ``out``; returns the ``retarget.convert.MotionResult``."""
     from dataset_tools.retarget.convert import MotionOptions, convert_motion
-    from dataset_tools.retarget.pipeline import IKConfig, RetargetConfig
 
     opts = MotionOptions(
         mapping=HERE / "labrador_solo8.toml",
         skill="quadruped",  # the training env's label for four-legged skills
         licence="MIT",  # the source data's licence (LICENSE.txt beside it)
-        config=RetargetConfig(lateral="plane", ik=IKConfig(method="body")),
     )
     return convert_motion(bvh, out, opts, "bvh")
 

@@ -100,10 +100,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="write clips even when validation or quality checks fail")
     g = p.add_argument_group("retargeting (motion capture, keypoints)")
     g.add_argument("--camera", metavar="CAL.toml[:NAME]", help="2D keypoints: the calibrated camera (monocular fit)")
-    g.add_argument("--ik", choices=("analytic", "body"), default="analytic",
-                   help="analytic planar-leg IK (default) or Pinocchio whole-body damped least squares")
-    g.add_argument("--lateral", choices=("relative", "plane", "absolute"), default="relative",
-                   help="sideways foot offsets: keep their variation (relative), drop them (plane), keep them (absolute)")
+    g.add_argument("--ik", choices=("auto", "analytic", "body"), default="auto",
+                   help="analytic planar-leg IK or Pinocchio whole-body damped least squares; auto (default): "
+                        "body when stance feet are locked, else analytic")
+    g.add_argument("--lateral", choices=("auto", "relative", "plane", "absolute"), default="auto",
+                   help="sideways foot offsets: keep their variation (relative), drop them (plane), keep them "
+                        "(absolute); auto (default): plane for legs without a sideways joint (Solo8), else relative")
     g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default="savgol", help="point smoothing")
     g.add_argument("--no-lock", action="store_true", help="do not lock stance feet to the ground")
     g.add_argument("--quality", metavar="TOML", help="quality thresholds (retarget.metrics.QualityThresholds fields)")

@@ -64,7 +64,10 @@ class ContactConfig:
 
 @dataclass(frozen=True)
 class IKConfig:
-    method: str = "analytic"  # "analytic" (planar legs) or "body" (Pinocchio whole-body damped least squares)
+    # "analytic" (planar legs), "body" (Pinocchio whole-body damped least squares) or "auto": body
+    # when stance feet are locked (a planar leg keeps a locked foot only if the base moves: the
+    # Labrador mocap kept 5.3 cm/s of stance skate with analytic, 0.6 with body), analytic otherwise.
+    method: str = "auto"
     clamp_limits: bool = True  # clamp to the robot's validation limits (violations are flagged either way)
 
 
@@ -75,7 +78,10 @@ class RetargetConfig:
     smooth: SmoothConfig = field(default_factory=SmoothConfig)
     ground: GroundConfig = field(default_factory=GroundConfig)
     heading: bool = True  # rotate the heading to +x
-    lateral: str = "relative"  # foot_targets: "relative" (robot's stance width), "plane" or "absolute"
+    # foot_targets: "relative" (robot's stance width), "plane" or "absolute"; "auto": plane for legs
+    # without a sideways joint (the Solo8's HFE + KFE cannot reach a sideways offset: relative left
+    # the Labrador 3.4 mm of penetration and 2.8 cm/s of skate under body IK), relative otherwise.
+    lateral: str = "auto"
     contact: ContactConfig = field(default_factory=ContactConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     body_ik: object = None  # body_ik.BodyIKConfig for ik.method = "body" (None: its defaults)
@@ -376,7 +382,7 @@ def foot_targets(pts: RolePoints, scale: float, rot: np.ndarray, pos: np.ndarray
     elif lateral == "plane":
         rel_base[..., 1] = lateral_base - hips_base[:, 1]
     elif lateral != "absolute":
-        raise InputError(f"unknown lateral mode '{lateral}' (relative, plane, absolute)")
+        raise InputError(f"unknown lateral mode '{lateral}' (auto, relative, plane, absolute)")
     feet = pos[:, None] + np.einsum("tij,tlj->tli", rot, hips_base[None] + rel_base)
     lift = np.array([0.0, 0.0, foot_radius])
     return feet + lift, pos + lift, step
@@ -451,12 +457,25 @@ def clamp_limits(q: np.ndarray, robot, clamp: bool = True) -> tuple[np.ndarray, 
 
 # ----------------------------------------------------------------------------- all stages
 
+def resolved_choices(cfg: RetargetConfig, robot) -> tuple[str, str]:
+    """(IK method, lateral mode) with "auto" resolved (see IKConfig.method, RetargetConfig.lateral)."""
+    method = cfg.ik.method
+    if method == "auto":
+        method = "body" if cfg.contact.lock else "analytic"
+    lateral = cfg.lateral
+    if lateral == "auto":
+        planar = all(name.rsplit("_", 1)[-1] in ("HFE", "KFE") for name in robot.joint_names)
+        lateral = "plane" if planar else "relative"
+    return method, lateral
+
+
 def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig | None = None, path=None) -> RetargetResult:
     """Run every stage; ``seq`` is in metres, z up (see ``motion_files.to_metres_z_up``)."""
     from dataset_tools.retarget.kinematics import RobotKinematics, matrix_to_quat
     from dataset_tools.retarget.leg_ik import LegIK
 
     cfg = config or RetargetConfig()
+    method, lateral_mode = resolved_choices(cfg, robot)
     leg_ik = LegIK.from_robot(robot)
     kin = RobotKinematics(robot)
     pts, rejected, s1 = role_points(seq, smap, robot, cfg, path)
@@ -466,15 +485,16 @@ def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig 
     scale, s5 = estimate_scale(pts, smap, robot, leg_ik)
     rot, pos, s6 = base_pose(pts, scale, kin.hips_base, robot.leg_names)
     lateral_base = np.array([leg.hip[1] + leg.lateral_offset for leg in leg_ik.legs])
-    feet, pos, s7 = foot_targets(pts, scale, rot, pos, kin.hips_base, robot.foot_radius, lateral_base, cfg.lateral)
+    feet, pos, s7 = foot_targets(pts, scale, rot, pos, kin.hips_base, robot.foot_radius, lateral_base, lateral_mode)
     stance, s8 = detect_contacts(feet, cfg.fps, robot.foot_radius, cfg.contact)
     feet, s9 = lock_stance_feet(feet, stance, cfg.fps, robot.foot_radius, cfg.contact)
     feet_base = np.einsum("tji,tlj->tli", rot, feet - pos[:, None])
     ik = leg_ik.solve(feet_base)
     q, lateral, reach = ik.q, ik.lateral_residual, ik.reach_residual
-    s10 = {"stage": "ik", "method": cfg.ik.method, "analytic": "LegIK (planar legs)",
+    s7 |= {"lateral_requested": cfg.lateral}
+    s10 = {"stage": "ik", "method": method, "method_requested": cfg.ik.method, "analytic": "LegIK (planar legs)",
            "knee_branch": list(robot.knee_branch)}
-    if cfg.ik.method == "body":
+    if method == "body":
         from dataclasses import replace
 
         from dataset_tools.retarget.body_ik import BodyIKConfig, solve_body_ik
@@ -488,8 +508,8 @@ def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig 
         feet_base = np.einsum("tji,tlj->tli", rot, feet - pos[:, None])
         lateral = np.stack([feet_base[:, k, 1] - leg.hip[1] - leg.lateral_offset for k, leg in enumerate(leg_ik.legs)], 1)
         s10 |= {"body_ik": asdict(bcfg), "mean_iterations": float(res.iterations.mean())}
-    elif cfg.ik.method != "analytic":
-        raise InputError(f"unknown IK method '{cfg.ik.method}' (analytic, body)")
+    elif method != "analytic":
+        raise InputError(f"unknown IK method '{cfg.ik.method}' (auto, analytic, body)")
     q, flags, s11 = clamp_limits(q, robot, cfg.ik.clamp_limits)
     quat = matrix_to_quat(rot)
     steps = [s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11,

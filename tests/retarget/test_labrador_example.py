@@ -44,3 +44,23 @@ def test_labrador_example_script_prints_its_figures(tmp_path, capsys):
     assert (tmp_path / "lab.png").stat().st_size > 0
     out = capsys.readouterr().out
     assert "validate: passes" in out and "stance_skate_mean_mps" in out
+
+
+def test_labrador_converts_with_the_cli_defaults(tmp_path, capsys):
+    """`smsl-dataset convert dog.bvh --mapping map.toml` and nothing else: the "auto" IK and
+    lateral choices (whole-body IK, leg-plane targets for the planar Solo8) pass the thresholds."""
+    from dataset_tools import load_clip
+    from dataset_tools.cli import main
+
+    bvh = shared_path(BVH)
+    out = tmp_path / "dog.mcap"
+    assert main(["convert", str(bvh), "--mapping", str(REPO / "examples/labrador_solo8.toml"), "-o", str(out)]) == 0, \
+        capsys.readouterr().err
+    steps = {s["stage"]: s for s in load_clip(out).meta["source"]["processing"]}
+    assert steps["ik"]["method"] == "body" and steps["ik"]["method_requested"] == "auto"
+    assert steps["foot_targets"]["lateral"] == "plane" and steps["foot_targets"]["lateral_requested"] == "auto"
+    # Asking for the analytic IK instead leaves the stance paws skating: refused, nothing written.
+    refused = tmp_path / "analytic.mcap"
+    assert main(["convert", str(bvh), "--mapping", str(REPO / "examples/labrador_solo8.toml"), "--ik", "analytic",
+                 "-o", str(refused)]) == 2
+    assert "stance_skate_mean_mps" in capsys.readouterr().err and not refused.exists()

@@ -29,8 +29,9 @@ def test_rendered_tracked_triangulated_retargeted_joints_within_005_rad(robot_ca
     seq = triangulate(CameraSet(tuple(cameras)), views).keypoints
     smap = parse_skeleton_map(RIG_MAP, solo8.leg_names, "rig_map")
     # 10 frames of a motion in the air: no ground to fit, no contact to lock, too short to smooth.
+    # lateral "relative" keeps the measured sideways foot positions, so the residual below means something.
     cfg = RetargetConfig(fps=30.0, smooth=SmoothConfig(method="none"), ground=GroundConfig(enabled=False),
-                         contact=ContactConfig(lock=False))
+                         contact=ContactConfig(lock=False), lateral="relative")
     res = retarget(seq, smap, solo8, cfg)
     q_true = robot_capture.extra["q"]
     rms = float(np.sqrt(np.mean((res.q - q_true) ** 2)))
