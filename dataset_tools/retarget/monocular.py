@@ -43,7 +43,7 @@ class MonocularConfig:
     contact_sigma_m: float = 0.02  # ...with this softness
     # A leg none of whose lower-leg points (on or below its knee) is seen in a frame is unobserved
     # there: its joints follow the priors only. Hidden stretches up to this long, with the leg seen
-    # on both sides, are interpolated linearly from the fit around them; the rest stay flagged
+    # on both sides, are filled by a cubic spline through the leg's fitted frames; the rest stay flagged
     # (MonocularResult.unobserved, metric unobserved_leg_fraction).
     max_fill_gap_s: float = 0.5
     iterations: int = 8  # Levenberg-Marquardt steps per frame (40 on the first)
@@ -178,14 +178,10 @@ def fill_hidden_legs(q: np.ndarray, observed: np.ndarray, leg_joints: list[list[
     for leg_i, cols in enumerate(leg_joints):
         seen = observed[:, leg_i]
         fill = np.zeros(len(q), bool)
-        k = 0
-        while k < len(q):
-            end = k
-            while end < len(q) and not seen[end]:
-                end += 1
-            if end > k and k > 0 and end < len(q) and end - k <= max_gap:
-                fill[k:end] = True
-            k = end + 1 if end == k else end
+        edges = np.flatnonzero(np.diff(np.r_[0, (~seen).astype(int), 0]))  # starts and ends of hidden runs
+        for start, end in zip(edges[::2], edges[1::2], strict=True):
+            if start > 0 and end < len(q) and end - start <= max_gap:
+                fill[start:end] = True
         if fill.any():
             spline = CubicSpline(frames[seen], q[seen][:, cols], axis=0, bc_type="natural")
             q[np.ix_(fill, cols)] = spline(frames[fill])
