@@ -22,7 +22,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints")
     p.add_argument("--update-threads", type=int, default=None, help="torch threads of the learning update")
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
-                   help="stop after the iteration that passes this wall-clock budget (saves a checkpoint)")
+                   help="stop after the iteration that passes this wall-clock budget, saving a checkpoint "
+                        "(default: the preset's: 60 for the cpu size, none for paper; 0: none)")
     p.set_defaults(func=run)
 
 
@@ -40,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     motions = load_motions(paths)
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
     runner = build_runner(cfg, motions, log_dir=out, motion_paths=paths)
-    last = train(runner, args.iterations or cfg.max_iterations, time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit)
+    minutes = cfg.time_limit_min if args.time_limit is None else (args.time_limit or None)
+    last = train(runner, args.iterations or cfg.max_iterations, time_limit_s=None if minutes is None else 60.0 * minutes)
     print(f"train: wrote {last} (run folder {out})")
     return 0

@@ -98,6 +98,9 @@ class TrainConfig:
     sta: StaConfig = field(default_factory=StaConfig)
     acsm: AcsmConfig = field(default_factory=AcsmConfig)
     max_iterations: int = 5000  # Cassi: 5000 iterations x 4096 envs x 24 steps
+    # Wall-clock budget of `smsl-train train`, minutes (None: none): the run stops after the
+    # iteration that passes it, whichever of the two limits comes first.
+    time_limit_min: float | None = None
     save_interval: int = 50  # iterations between checkpoints
     seed: int = 0
     # torch threads of the rollout (policy inference; env.step always runs on 1) and of the
@@ -125,7 +128,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         ppo = PpoConfig()
         amp = AmpConfig()
         sta = StaConfig(capacity=200_000, max_insert_per_iteration=20_000)
-        iterations = 5000
+        iterations, time_limit = 5000, None
     else:
         # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
         # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
@@ -140,7 +143,9 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001)
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096)
         sta = StaConfig()
-        iterations = 1500
+        # Issue 9's budget: a CPU run of at most 1 hour on 2 cores (~2,200-2,500 iterations at
+        # 1.4-1.6 s each); the iteration count is only a ceiling.
+        iterations, time_limit = 5000, 60.0
     acsm = AcsmConfig()
     if name in ("no-sta", "amp"):
         sta = dataclasses.replace(sta, enabled=False)
@@ -148,7 +153,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         acsm = dataclasses.replace(acsm, enabled=False)
     if name == "amp":
         env = dataclasses.replace(env, resets=ResetConfig(p_state_sampler=0.0, p_random=0.15))
-    cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations)
+    cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations,
+                      time_limit_min=time_limit)
     return dataclasses.replace(cfg, **changes)
 
 

@@ -212,5 +212,6 @@ def test_presets_and_config_round_trip(name, size):
     else:
         assert cfg.env.resets.p_state_sampler == 0.3  # Table 2
     assert cfg.amp.w_style == 0.02 and cfg.sta.w_sta == 0.01  # Table 2
+    assert cfg.time_limit_min == (None if size == "paper" else 60.0)  # issue 9: at most 1 hour on 2 cores
     with pytest.raises(ValueError, match="unknown preset"):
         preset("nope")
