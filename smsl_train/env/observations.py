@@ -67,34 +67,22 @@ def compute_observations(
     height = state.base_height[:, None]
     joint_pos = state.joint_pos - default_pose
     joint_vel = state.joint_vel
-    clean = torch.cat(
-        (
-            quat,
-            height * scales.base_height,
-            joint_pos * scales.joint_pos,
-            joint_vel * scales.joint_vel,
-            last_action,
-            command,
-        ),
-        dim=-1,
-    )
+
+    def policy_group(quat, height, joint_pos, joint_vel):
+        return torch.cat(
+            (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
+             last_action, command),
+            dim=-1,
+        )
+
+    clean = policy_group(quat, height, joint_pos, joint_vel)
     if noise.enabled:
         dev = clean.device
         quat = quat + _uniform(quat.shape, noise.base_quat, generator, dev)
         height = height + _uniform(height.shape, noise.base_height, generator, dev)
         joint_pos = joint_pos + _uniform(joint_pos.shape, noise.joint_pos, generator, dev)
         joint_vel = joint_vel + _uniform(joint_vel.shape, noise.joint_vel, generator, dev)
-        policy = torch.cat(
-            (
-                quat,
-                height * scales.base_height,
-                joint_pos * scales.joint_pos,
-                joint_vel * scales.joint_vel,
-                last_action,
-                command,
-            ),
-            dim=-1,
-        )
+        policy = policy_group(quat, height, joint_pos, joint_vel)
     else:
         policy = clean
     critic = torch.cat(
