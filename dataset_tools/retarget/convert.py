@@ -10,7 +10,6 @@ errors in, is refused (nothing written) unless ``force``.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from types import SimpleNamespace
@@ -23,6 +22,7 @@ from dataset_tools.errors import InputError
 from dataset_tools.keypoints import KeypointSeq
 from dataset_tools.retarget.metrics import QualityThresholds, check_metrics, compute_metrics
 from dataset_tools.retarget.pipeline import RetargetConfig
+from dataset_tools.toml_files import read_toml
 
 CONVERTER = "smsl-dataset convert"
 MOTION_FORMATS = ("bvh", "points-csv", "keypoints3d", "keypoints2d")
@@ -54,10 +54,7 @@ class MotionResult:
 def load_thresholds(path: str | Path) -> QualityThresholds:
     """QualityThresholds from a TOML file with any of its field names as keys."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"not a readable TOML thresholds file ({exc})", path) from None
+    raw = read_toml(path, "thresholds")
     known = {f.name for f in fields(QualityThresholds)}
     bad = sorted(set(raw) - known)
     if bad:

@@ -17,13 +17,13 @@ render rig's markers (``vision.render_rig.solo8_markers``) and <leg>_HIP/_KNEE/_
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from dataset_tools.errors import InputError
+from dataset_tools.toml_files import read_toml
 
 
 @dataclass(frozen=True)
@@ -78,10 +78,7 @@ def load_point_map(path: str | Path, robot) -> PointMap:
     """TOML: ``[points] NAME = { frame = "FL_FOOT", offset = [0, 0.026, 0] }`` (Pinocchio frame
     names of the robot; offset in m in that frame)."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"not a readable TOML point map ({exc})", path) from None
+    raw = read_toml(path, "point map")
     pts = raw.get("points")
     if not isinstance(pts, dict) or not pts:
         raise InputError("point map needs a [points] table: NAME = { frame = ..., offset = [x, y, z] }", path)

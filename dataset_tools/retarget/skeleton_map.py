@@ -27,11 +27,11 @@ Every named point must exist in the source; a missing one is an error that lists
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from dataset_tools.errors import InputError
+from dataset_tools.toml_files import read_toml
 
 ROLES = ("hip", "knee", "foot")
 SCALE_MODES = ("height", "leg_length", "fixed")
@@ -145,12 +145,7 @@ def parse_skeleton_map(raw: dict, leg_names: tuple[str, ...], path) -> SkeletonM
 
 def load_skeleton_map(path: str | Path, leg_names: tuple[str, ...]) -> SkeletonMap:
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("skeleton map not found", path) from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"not a valid TOML skeleton map ({exc})", path) from None
+    raw = read_toml(path, "skeleton map")
     return parse_skeleton_map(raw, leg_names, path)
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from dataset_tools.errors import InputError
+from dataset_tools.toml_files import read_toml
 
 
 def rodrigues(rvec: np.ndarray) -> np.ndarray:
@@ -283,12 +283,7 @@ def _array(table: dict, key: str, shape: tuple[int, ...], path: Path, cam: str) 
 def read_calibration(path: Path | str) -> CameraSet:
     """Read an anipose-style ``calibration.toml`` (ours or anipose's)."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("calibration file not found", path) from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(f"not a readable calibration TOML ({exc})", path) from None
+    raw = read_toml(path, "calibration")
     keys = sorted((k for k in raw if k.startswith("cam_")), key=lambda k: (len(k), k))
     if not keys:
         raise InputError("no [cam_N] tables", path)

@@ -24,7 +24,6 @@ A marker map file (TOML)::
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ import numpy as np
 
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import Keypoints2D
+from dataset_tools.toml_files import read_toml
 from dataset_tools.vision.boards import ARUCO_DICTS, aruco_dictionary
 from dataset_tools.vision.video import FrameSource
 
@@ -65,12 +65,7 @@ class MarkerMap:
     @classmethod
     def load(cls, path: Path | str) -> MarkerMap:
         path = Path(path)
-        try:
-            raw = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError("marker map not found", path) from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(f"not a readable marker map TOML ({exc})", path) from None
+        raw = read_toml(path, "marker map")
         table = raw.get("markers", {})
         colour_table = raw.get("colours", {})
         if not isinstance(table, dict) or not isinstance(colour_table, dict) or not (table or colour_table):
