@@ -7,7 +7,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from smsl_train.trainer.config import PRESETS, SIZES, preset
+from smsl_train.trainer.config import PRESETS, SIZES, preset, with_overrides
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +24,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                    help="stop after the iteration that passes this wall-clock budget, saving a checkpoint "
                         "(default: the preset's: 60 for the cpu size, none for paper; 0: none)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="change one config value by its dotted path, e.g. env.rewards.w_biped_velocity=4 "
+                        "(repeatable; the run's config.json records the result)")
     p.set_defaults(func=run)
 
 
@@ -31,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from smsl_train.trainer.runner import build_runner, find_motions, load_motions, train
 
     cfg = preset(args.preset, args.size, seed=args.seed)
+    cfg = with_overrides(cfg, args.overrides)
     if args.num_envs is not None:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.num_envs))
     if args.save_interval is not None:

@@ -36,7 +36,10 @@ class GoalRewardConfig:
     w_foot_lift: float = 1.0  # omega^fh (Table 2)
     sigma_foot_lift: float = 0.025  # m, sigma^fh (Table 2)
     foot_lift_target: float = 0.03  # m, h*_foot: the paper prints "0.03cm", read as 0.03 m (DOMAIN.md s1)
-    w_velocity: float = 1.0  # omega^v (Table 2)
+    w_velocity: float = 1.0  # omega^v (Table 2), eq. 11 (quadruped)
+    # omega^v of eq. 16 (biped). The paper has one omega^v = 1.0 for both skills (Table 2); a
+    # separate knob because the biped's velocity term is only ~6% of its optimum (see README).
+    w_biped_velocity: float = 1.0
     sigma_velocity: float = 0.25  # m/s, sigma^v (Table 2)
     w_biped_base: float = 1.0  # omega^B_base (Table 2)
     sigma_biped_base: float = 0.1  # m, sigma^base (Table 2)

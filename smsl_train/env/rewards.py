@@ -98,9 +98,9 @@ def foot_lift(foot_height: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
     return cfg.w_foot_lift * per_foot.mean(-1)
 
 
-def velocity_tracking(v: torch.Tensor, target: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
+def velocity_tracking(v: torch.Tensor, target: torch.Tensor, weight: float, cfg: GoalRewardConfig) -> torch.Tensor:
     """Eqs. 11 and 16: w^v exp(-|target - v| / sigma^v), m/s."""
-    return cfg.w_velocity * torch.exp(-(target - v).abs() / cfg.sigma_velocity)
+    return weight * torch.exp(-(target - v).abs() / cfg.sigma_velocity)
 
 
 def pitch_factor(pitch: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
@@ -155,11 +155,13 @@ class GoalRewards:
             "quad_gait": quad * (cfg.w_quad_gait * tq - teq),
             "quad_gait_asymmetry": quad * teq,
             "quad_foot_lift": quad * foot_lift(state.foot_height, cfg),
-            "quad_velocity": quad * velocity_tracking(state.forward_velocity, velocity_command, cfg),
+            "quad_velocity": quad * velocity_tracking(state.forward_velocity, velocity_command, cfg.w_velocity, cfg),
             "biped_gait": biped * cfg.w_biped_gait * (tb - teb + ffh),
             "biped_gait_asymmetry": biped * cfg.w_biped_gait * teb,
             "biped_front_feet_height": biped * cfg.w_biped_gait * ffh,
-            "biped_velocity": biped * velocity_tracking(state.forward_velocity, -velocity_command.abs(), cfg),
+            "biped_velocity": biped * velocity_tracking(
+                state.forward_velocity, -velocity_command.abs(), cfg.w_biped_velocity, cfg
+            ),
             "biped_base_height": biped * base_height(state.base_height, cfg),
         }
         terms["quadruped"] = terms["quad_gait"] + terms["quad_foot_lift"] + terms["quad_velocity"]

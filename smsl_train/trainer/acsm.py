@@ -32,7 +32,7 @@ def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:
     stance_value = math.exp(-cfg.foot_lift_target / cfg.sigma_foot_lift)
     foot_lift = cfg.w_foot_lift * float((quad_pattern * stance_value + (1 - quad_pattern)).mean())
     quad = cfg.w_quad_gait * dt + foot_lift + cfg.w_velocity
-    biped = cfg.w_biped_gait * (dt + sum(cfg.front_feet_values)) + cfg.w_velocity + cfg.w_biped_base
+    biped = cfg.w_biped_gait * (dt + sum(cfg.front_feet_values)) + cfg.w_biped_velocity + cfg.w_biped_base
     out = torch.zeros(len(SKILLS))
     out[QUADRUPED] = quad
     out[BIPED] = biped

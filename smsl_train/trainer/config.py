@@ -8,6 +8,7 @@ section 4 (AMP_for_hardware on the A1, Cassi on the Solo8), each marked at its v
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
 
 from smsl_train.env.config import EnvConfig, ResetConfig
@@ -156,6 +157,32 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations,
                       time_limit_min=time_limit)
     return dataclasses.replace(cfg, **changes)
+
+
+def with_overrides(cfg: TrainConfig, assignments: list[str]) -> TrainConfig:
+    """``cfg`` with dotted-path assignments applied, e.g. ``env.rewards.w_biped_velocity=4`` or
+    ``ppo.actor_hidden_dims=[256,256]``. Values are read as JSON (numbers, true/false, null, lists),
+    anything else as a string. Raises ValueError naming the assignment that does not fit."""
+    data = to_dict(cfg)
+    for item in assignments:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"override '{item}' is not KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node, parts = data, key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ValueError(f"override '{item}': '{part}' is not a config section")
+            node = node[part]
+        if parts[-1] not in node:
+            raise ValueError(f"override '{item}': unknown key '{parts[-1]}'")
+        if isinstance(node[parts[-1]], dict):
+            raise ValueError(f"override '{item}': '{parts[-1]}' is a section, set one of its keys")
+        node[parts[-1]] = value
+    return from_dict(data)
 
 
 def to_dict(cfg) -> dict:

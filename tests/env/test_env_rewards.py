@@ -101,6 +101,10 @@ def test_biped_terms_equal_hand_computation():
     assert float(terms["biped_base_height"]) == pytest.approx(base, rel=1e-6)
     assert float(terms["biped"]) == pytest.approx(4.0 * ffh + velocity + base, rel=1e-6)
     assert float(terms["quadruped"]) == 0.0
+    # the biped's omega^v is its own knob; the quadruped's eq. 11 keeps omega^v
+    heavy = GoalRewards(1, GoalRewardConfig(w_biped_velocity=4.0), DT, torch.device("cpu"))
+    assert float(compute(state, BIPED, 0.3, heavy)["biped_velocity"]) == pytest.approx(4.0 * velocity, rel=1e-6)
+    assert float(compute(state, QUADRUPED, -0.2, heavy)["quad_velocity"]) == pytest.approx(1.0, rel=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,7 @@ import torch
 from smsl_train.env.config import BIPED, QUADRUPED, GoalRewardConfig
 from smsl_train.env.resets import ExpertMotion
 from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards, skill_weights
-from smsl_train.trainer.config import PRESETS, SIZES, from_dict, preset, to_dict
+from smsl_train.trainer.config import PRESETS, SIZES, from_dict, preset, to_dict, with_overrides
 from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_reward
 from smsl_train.trainer.expert_data import ExpertTransitions
 from smsl_train.trainer.replay import TransitionReplay
@@ -163,6 +163,9 @@ def test_optimal_goal_rewards_from_the_reward_definitions():
     stance = math.exp(-0.03 / 0.025)  # two stance feet of a trot at h = 0, two swing feet at h*
     assert math.isclose(opt[QUADRUPED].item(), 5.0 * 0.02 + (2 * stance + 2) / 4 + 1.0, rel_tol=1e-6)
     assert math.isclose(opt[BIPED].item(), 4.0 * (0.02 + 0.1 + 0.3 + 0.6 + 1.0) + 1.0 + 1.0, rel_tol=1e-6)
+    heavy = optimal_goal_rewards(GoalRewardConfig(w_biped_velocity=4.0), dt=0.02)
+    assert math.isclose(heavy[BIPED].item() - opt[BIPED].item(), 3.0, rel_tol=1e-6)
+    assert heavy[QUADRUPED].item() == opt[QUADRUPED].item()
 
 
 def test_acsm_weights_respect_the_floor_and_favour_the_weaker_skill():
@@ -215,3 +218,22 @@ def test_presets_and_config_round_trip(name, size):
     assert cfg.time_limit_min == (None if size == "paper" else 60.0)  # issue 9: at most 1 hour on 2 cores
     with pytest.raises(ValueError, match="unknown preset"):
         preset("nope")
+
+
+def test_config_overrides_by_dotted_path():
+    base = preset("smsl", "cpu")
+    cfg = with_overrides(
+        base, ["env.rewards.w_biped_velocity=4", "ppo.actor_hidden_dims=[256, 256]", "time_limit_min=null", "name=x"]
+    )
+    assert cfg.env.rewards.w_biped_velocity == 4 and cfg.ppo.actor_hidden_dims == (256, 256)
+    assert cfg.time_limit_min is None and cfg.name == "x"
+    assert cfg.env.rewards.w_velocity == base.env.rewards.w_velocity and cfg.amp == base.amp
+    assert with_overrides(base, []) == base
+    for bad, message in [
+        ("env.rewards.w_bogus=1", "unknown key 'w_bogus'"),
+        ("env.rewards=1", "is a section"),
+        ("envx.num_envs=3", "'envx' is not a config section"),
+        ("seed", "not KEY=VALUE"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            with_overrides(base, [bad])

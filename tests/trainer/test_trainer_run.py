@@ -68,12 +68,13 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
     run = tmp_path / "run"
     with contextlib.redirect_stdout(io.StringIO()):
         rc = cli_main(["train", "--motions", str(clip_dir), "--num-envs", "16", "--iterations", "2",
-                       "--out", str(run), "--save-interval", "1"])
+                       "--out", str(run), "--save-interval", "1", "--set", "env.rewards.w_biped_velocity=2.5"])
     assert rc == 0
     assert (run / "model_0.pt").is_file() and (run / "model_1.pt").is_file()
     assert list(run.glob("events.out.tfevents.*"))  # TensorBoard
     cfg, paths = read_run_config(run)
     assert cfg.name == "smsl" and cfg.env.num_envs == 16 and len(paths) == 2
+    assert cfg.env.rewards.w_biped_velocity == 2.5  # --set reaches the run's config.json
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
@@ -126,6 +127,10 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     assert "no config.json" in capsys.readouterr().err
     assert cli_main(["play", str(tmp_path), "--out", "x.mp4", "--schedule", "fly:1:1"]) == 2
     assert "unknown skill 'fly'" in capsys.readouterr().err
+    run = tmp_path / "never"
+    assert cli_main(["train", "--set", "ppo.gamma_typo=0.9", "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown key 'gamma_typo'" in err and len(err.splitlines()) == 1 and not run.exists()
 
 
 def test_checkpoint_round_trip_restores_discriminator_normalisers_replay_sta_and_acsm(tmp_path, motions):
