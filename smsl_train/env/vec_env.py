@@ -13,6 +13,8 @@ at the switch step -> subset resets -> observations. No per-environment Python l
   "state"      ResetStates the pre-reset state s' of every row (what STA keeps), with
   "base_pos"   (N, 3) m    its base position and "velocity_command" (N,) m/s the step's c_v
   "forward_velocity" (N,) m/s  its base velocity along the heading (v_t of eqs. 11 and 16; evaluation)
+  "foot_contact" (N, 4) bool, "foot_height" (N, 4) m, "pitch" (N,) rad: the pre-reset feet and
+                           nose-up pitch the goal rewards saw (the evaluation's gait statistics)
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
                            term's skill, "/termination/<cause>" fraction of environments per step
 """
@@ -171,6 +173,9 @@ class SkillEnv(VecEnv):
             "base_pos": state.base_pos.clone(),
             "velocity_command": velocity_command,
             "forward_velocity": state.forward_velocity.clone(),
+            "foot_contact": state.foot_contact.clone(),
+            "foot_height": state.foot_height.clone(),
+            "pitch": state.pitch.clone(),
             "log": self._log(terms, skill, ends),
         }
         return obs, self.cfg.rewards.w_goal * terms["goal"], dones, extras

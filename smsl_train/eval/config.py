@@ -45,6 +45,11 @@ class EvalConfig:
     # Steps after a start or a command switch that velocity tracking leaves out (the robot settles
     # into the gait): 1 s.
     settle_steps: int = 50
+    # Gait statistics (eval/gait.py): a step counts as upright when the nose-up pitch is at least
+    # upright_min_pitch (1 rad, 57 deg: nearer vertical than level) and both front feet are at
+    # least upright_min_front_feet up (eq. 13's second threshold, 0.08 m).
+    upright_min_pitch: float = 1.0
+    upright_min_front_feet: float = 0.08
     # t-SNE (Figure 8b): joint trajectories of this many agents per skill pair (flat terrain, from
     # the survival run), at most tsne_points points in all (evenly strided); a transition is the
     # first transition_steps after a switch to another skill.

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from smsl_train.eval import figures
+from smsl_train.eval.gait import pattern_name
 from smsl_train.eval.logs import REWARD_TAGS, acsm_curves
 
 FIGURES = ("survival", "velocity_tracking", "dtw_noise", "correspondence", "tsne", "acsm", "training_curves")
@@ -196,6 +197,21 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
            _table(["command", "target (m/s)", "mean v (m/s)", "mean abs error (m/s)", "survived"], rows), ""]
     if "velocity_tracking" in figs:
         md += ["![velocity tracking](figures/velocity_tracking.png)", ""]
+
+    md += ["## Gait", "",
+           "Over the survival runs' steps of the velocity table above: upright = nose-up pitch at least "
+           f"{cfg.upright_min_pitch:g} rad and both front feet at least {cfg.upright_min_front_feet:g} m up; duty = "
+           "share of steps a foot touches the ground; touchdowns per second per foot; the share of steps in each of "
+           "the skill's gait patterns (the feet in contact) and the changes between those patterns per second "
+           "(what the gait reward, eq. 9, pays for). A biped that walks alternates HL and HR support.", ""]
+    rows = [[s.terrain, g.skill, _fmt(g.upright_fraction, ".2f"), " / ".join(_fmt(v, ".2f") for v in g.duty_factor),
+             " / ".join(_fmt(v, ".2f") for v in g.touchdowns_per_s),
+             ", ".join(f"{pattern_name(p)} {_fmt(f, '.2f')}" for p, f in zip(g.patterns, g.pattern_fraction,
+                                                                              strict=True)),
+             _fmt(g.phase_switches_per_s, ".2f")]
+            for s in results.survival for g in s.gait.values()]
+    md += [_table(["terrain", "skill", "upright", "duty FL / FR / HL / HR", "touchdowns/s FL / FR / HL / HR",
+                   "gait patterns", "pattern changes/s"], rows), ""]
 
     own = results.own_clip_dtw()
     md += ["## DTW against the expert clips, clean and with observation noise (Tables 3-4)", "",

@@ -88,6 +88,9 @@ class Rollout:
     skill: np.ndarray  # (N, T) int8: commanded skill of step t
     velocity_command: np.ndarray  # (N, T) float32 m/s: c_v of step t
     forward_velocity: np.ndarray  # (N, T) float32 m/s: base velocity along the heading after step t
+    foot_contact: np.ndarray  # (N, T, 4) bool: feet [FL, FR, HL, HR] touching the ground after step t
+    foot_height: np.ndarray  # (N, T, 4) float32 m: foot sphere bottoms above the ground after step t
+    pitch: np.ndarray  # (N, T) float32 rad: nose-up pitch after step t (0 level, pi/2 upright)
     joint_pos: np.ndarray | None  # (R, T, J) float32 rad of the recorded agents after step t, NaN once out
     recorded: np.ndarray  # (R,) int: indices of the recorded agents
 
@@ -110,6 +113,9 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
     skill = np.zeros((n, steps), dtype=np.int8)
     command = np.zeros((n, steps), dtype=np.float32)
     velocity = np.zeros((n, steps), dtype=np.float32)
+    contact = np.zeros((n, steps, 4), dtype=bool)
+    foot_height = np.zeros((n, steps, 4), dtype=np.float32)
+    pitch = np.zeros((n, steps), dtype=np.float32)
     joint_pos = np.full((len(record), steps, joints), np.nan, dtype=np.float32) if len(record) else None
     active = torch.ones(n, dtype=torch.bool)
     obs = env.get_observations()
@@ -124,6 +130,9 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
                 skill[:, t] = extras["skill"].numpy()
                 command[:, t] = extras["velocity_command"].numpy()
                 velocity[:, t] = extras["forward_velocity"].numpy()
+                contact[:, t] = extras["foot_contact"].numpy()
+                foot_height[:, t] = extras["foot_height"].numpy()
+                pitch[:, t] = extras["pitch"].numpy()
                 if joint_pos is not None:
                     rows = act[record]
                     joint_pos[rows, t] = extras["state"].joint_pos[torch.as_tensor(record[rows])].numpy()
@@ -135,7 +144,7 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
                 active &= ~dones
     finally:
         torch.set_num_threads(previous_threads)
-    return Rollout(death, censor, alive, skill, command, velocity, joint_pos, record)
+    return Rollout(death, censor, alive, skill, command, velocity, contact, foot_height, pitch, joint_pos, record)
 
 
 def velocity_target(skill: np.ndarray, command: np.ndarray, biped: int) -> np.ndarray:

@@ -21,6 +21,7 @@ import torch
 from smsl_train.env import BIPED, SKILLS, ExpertMotion, SkillEnv
 from smsl_train.env.config import CommandConfig, EnvConfig, ObservationNoise
 from smsl_train.eval.config import EvalConfig
+from smsl_train.eval.gait import GaitStats, gait_statistics
 from smsl_train.eval.rollout import (
     FixedStartSampler,
     PerEnvSkillSampler,
@@ -51,6 +52,7 @@ class SurvivalResult:
     half_command: np.ndarray  # (pairs x N, 2) m/s
     half_velocity: np.ndarray  # (pairs x N, 2) m/s, NaN where the agent was not alive long enough
     half_skill: np.ndarray  # (pairs x N, 2) int
+    gait: dict[str, GaitStats]  # per commanded skill, over the same steady living steps
     rollout: Rollout
 
     def to_json(self) -> dict:
@@ -67,6 +69,7 @@ class SurvivalResult:
             "mean_rate": float(self.rate.mean()),
             "velocity_abs_error_mps": self.velocity_abs_error,
             "velocity_samples": self.velocity_samples,
+            "gait": {name: g.to_json() for name, g in self.gait.items()},
         }
 
 
@@ -117,7 +120,11 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
         cens[a, b] = int((ro.censor_step[rows] >= 0).sum())
     err, count = steady_velocity_error(ro, cfg)
     hc, hv, hs = half_means(ro, cfg)
-    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, err, count, hc, hv, hs, ro)
+    rewards = env.cfg.rewards
+    gait = gait_statistics(ro, steady_mask(cfg.steps, cfg.switch_step, cfg.settle_steps),
+                           [rewards.biped_gaits if s == BIPED else rewards.quad_gaits for s in range(num_skills)],
+                           SKILLS, env.dt, cfg.upright_min_pitch, cfg.upright_min_front_feet)
+    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, err, count, hc, hv, hs, gait, ro)
 
 
 def steady_mask(steps: int, switch_step: int, settle: int) -> np.ndarray:

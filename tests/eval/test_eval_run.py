@@ -148,6 +148,12 @@ def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
         died = np.array(s["died_first_half"]) + np.array(s["died_second_half"])
         np.testing.assert_allclose(s["rate"], 1 - died / 3, atol=1e-4)
         assert f"**{s['terrain']}** (mean survival {s['mean_rate']:.3f})" in md
+        for skill, gait in s["gait"].items():  # the gait statistics count the velocity table's steps
+            assert gait["agent_steps"] == s["velocity_samples"][skill]
+            duty = list(gait["duty_factor"].values())
+            assert all(0.0 <= v <= 1.0 for v in duty) if gait["agent_steps"] else all(v is None for v in duty)
+            assert set(gait["pattern_fraction"]) == ({"HL", "HR"} if skill == "biped" else {"FL+HR", "FR+HL"})
+    assert "## Gait" in md
     assert set(data["correspondence"]) == {"clean", "joint_pos_0.3", "joint_vel_0.5", "both"}
     for cond in data["correspondence"].values():
         assert cond["columns_clips"] == ["biped_walk", "trot_backward", "trot_forward"]
