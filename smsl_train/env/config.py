@@ -40,6 +40,11 @@ class GoalRewardConfig:
     # omega^v of eq. 16 (biped). The paper has one omega^v = 1.0 for both skills (Table 2); a
     # separate knob because the biped's velocity term is only ~6% of its optimum (see README).
     w_biped_velocity: float = 1.0
+    # Eq. 16 pays only while eq. 13's top step is reached (both front feet above its last
+    # threshold, 0.25 m), i.e. only an upright robot earns velocity reward. Not in the paper (off):
+    # with it off and a larger w_biped_velocity, a CPU run learned to follow c_v on the biped
+    # command by rocking between upright and tilted (README "Learning so far").
+    biped_velocity_upright_only: bool = False
     sigma_velocity: float = 0.25  # m/s, sigma^v (Table 2)
     w_biped_base: float = 1.0  # omega^B_base (Table 2)
     sigma_biped_base: float = 0.1  # m, sigma^base (Table 2)

@@ -27,6 +27,8 @@ Decisions where the paper is ambiguous (DOMAIN.md section 1):
 - Velocity v_t (eqs. 11, 16): the base velocity along the heading (state.py), the same frame for
   both skills; the biped's target is -|c_v| as printed (it walks towards its back).
 - Base height (eq. 17): base origin above the ground under it.
+- Not in the paper, off by default: ``w_biped_velocity`` (eq. 16's omega^v apart from eq. 11's)
+  and ``biped_velocity_upright_only`` (eq. 16 pays only while eq. 13's top step is reached).
 """
 
 from __future__ import annotations
@@ -151,6 +153,11 @@ class GoalRewards:
         tq, teq = self.quad_gait.update(state.foot_contact, cfg.gait_max_duration)
         tb, teb = self.biped_gait.update(state.foot_contact, cfg.gait_max_duration)
         ffh = front_feet_height(state.foot_height[:, :2], state.pitch, cfg)
+        upright = (
+            (state.foot_height[:, :2].min(-1).values >= cfg.front_feet_thresholds[-1]).float()
+            if cfg.biped_velocity_upright_only
+            else 1.0
+        )
         terms = {
             "quad_gait": quad * (cfg.w_quad_gait * tq - teq),
             "quad_gait_asymmetry": quad * teq,
@@ -159,7 +166,7 @@ class GoalRewards:
             "biped_gait": biped * cfg.w_biped_gait * (tb - teb + ffh),
             "biped_gait_asymmetry": biped * cfg.w_biped_gait * teb,
             "biped_front_feet_height": biped * cfg.w_biped_gait * ffh,
-            "biped_velocity": biped * velocity_tracking(
+            "biped_velocity": biped * upright * velocity_tracking(
                 state.forward_velocity, -velocity_command.abs(), cfg.w_biped_velocity, cfg
             ),
             "biped_base_height": biped * base_height(state.base_height, cfg),

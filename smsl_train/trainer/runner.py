@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -209,7 +211,9 @@ def latest_checkpoint(run_dir: str | Path) -> Path:
 def train(runner: SMSLRunner, iterations: int, progress: bool = False,
           time_limit_s: float | None = None) -> Path | None:
     """Run ``iterations`` more iterations. Ctrl-C saves ``model_<it>_interrupted.pt`` and re-raises
-    KeyboardInterrupt (the CLI exits cleanly). Returns the last checkpoint written.
+    KeyboardInterrupt (the CLI exits cleanly). SIGTERM (``kill``, a batch system's pre-emption; a
+    job started in the background ignores Ctrl-C's SIGINT) does the same while this runs in the
+    main thread. Returns the last checkpoint written.
 
     ``time_limit_s``: a wall-clock budget; the run stops after the first iteration that ends past
     it and saves ``model_<it>.pt`` like a finished run (a fixed-time comparison of presets).
@@ -219,6 +223,7 @@ def train(runner: SMSLRunner, iterations: int, progress: bool = False,
     ``<run>/train.log`` (needs a log folder)."""
     log_dir = runner.logger.log_dir
     runner.logger.deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
+    restore_sigterm = _raise_interrupt_on_sigterm()
     try:
         if progress and log_dir is not None:
             _learn_with_progress(runner, iterations, Path(log_dir) / "train.log")
@@ -238,9 +243,24 @@ def train(runner: SMSLRunner, iterations: int, progress: bool = False,
         raise
     finally:
         runner.logger.deadline = None
+        restore_sigterm()
     if log_dir is None:
         return None
     return Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"
+
+
+def _raise_interrupt_on_sigterm():
+    """Make SIGTERM raise KeyboardInterrupt; returns a function that puts the previous handler
+    back (nothing to do outside the main thread, where Python cannot set handlers)."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _interrupt)
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _flush_writer(runner: SMSLRunner) -> None:

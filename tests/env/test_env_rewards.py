@@ -105,6 +105,15 @@ def test_biped_terms_equal_hand_computation():
     heavy = GoalRewards(1, GoalRewardConfig(w_biped_velocity=4.0), DT, torch.device("cpu"))
     assert float(compute(state, BIPED, 0.3, heavy)["biped_velocity"]) == pytest.approx(4.0 * velocity, rel=1e-6)
     assert float(compute(state, QUADRUPED, -0.2, heavy)["quad_velocity"]) == pytest.approx(1.0, rel=1e-6)
+    # upright_only: eq. 16 pays while both front feet pass eq. 13's top threshold (0.25 m), else 0
+    gated = GoalRewardConfig(biped_velocity_upright_only=True)
+    assert float(compute(state, BIPED, 0.3, GoalRewards(1, gated, DT, torch.device("cpu")))["biped_velocity"]) == (
+        pytest.approx(velocity, rel=1e-6)
+    )
+    low = constructed_state(foot_height=torch.tensor([[0.30, 0.24, 0.0, 0.0]]), pitch=torch.tensor([math.pi / 2]),
+                            forward_velocity=torch.tensor([-0.2]), base_height=torch.tensor([0.40]))
+    assert float(compute(low, BIPED, 0.3, GoalRewards(1, gated, DT, torch.device("cpu")))["biped_velocity"]) == 0.0
+    assert float(compute(low, BIPED, 0.3)["biped_velocity"]) == pytest.approx(velocity, rel=1e-6)  # the paper's
 
 
 @pytest.mark.parametrize(

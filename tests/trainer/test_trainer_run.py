@@ -2,6 +2,8 @@
 transitions, STA resets, Ctrl-C, learning, and the benchmark's output format."""
 
 import contextlib
+import os
+import signal
 import dataclasses
 import io
 import re
@@ -224,6 +226,26 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path, motions):
     again = build_runner(small_cfg(), motions, log_dir=tmp_path / "again")
     again.load(str(saved))
     assert again.current_learning_iteration == 2
+
+
+def test_sigterm_saves_a_checkpoint_like_ctrl_c(tmp_path, motions):
+    runner = build_runner(small_cfg(), motions, log_dir=tmp_path)
+    step = runner.env.step
+    calls = [0]
+
+    def terminated_step(actions):
+        calls[0] += 1
+        if calls[0] == 20:  # a real SIGTERM to this process, inside the third iteration's rollout
+            os.kill(os.getpid(), signal.SIGTERM)
+        return step(actions)
+
+    runner.env.step = terminated_step
+    runner.cfg["logger"] = {"class_name": MemoryWriter}
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
+        train(runner, 5)
+    assert (tmp_path / "model_1_interrupted.pt").is_file()
+    assert signal.getsignal(signal.SIGTERM) == before  # the handler is put back
 
 
 def test_time_limit_stops_after_the_iteration_that_passes_it_and_saves(tmp_path, motions):
