@@ -88,6 +88,13 @@ class TerminationConfig:
         ("base", "upper_legs", "lower_legs"),
     )
     orientation: tuple[OrientationLimits, ...] = (OrientationLimits(), OrientationLimits())
+    # Not in the paper (off): under the biped command, a front foot touching the ground ends the
+    # episode once the robot has stood in this half (both front feet above stood_front_feet).
+    # Without it every CPU policy "stands" by rearing up, tipping forward onto its front feet
+    # and pushing back up about once a second (README "Learning so far"); the rise from four
+    # feet stays free.
+    biped_front_feet_end_after_standing: bool = False
+    stood_front_feet: float = 0.25  # m, eq. 13's top threshold
 
 
 @dataclass(frozen=True)

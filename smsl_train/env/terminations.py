@@ -5,7 +5,9 @@ Terminal, per the commanded skill (config.TerminationConfig):
   config for why the shins are watched: the kneeling exploit of DOMAIN.md section 3);
 - orientation out of the skill's limits: |roll| > max_roll or nose-up pitch outside
   [min_pitch, max_pitch], with the angles defined in state.py;
-- a simulation that MuJoCo reports as failed, or any non-finite state.
+- a simulation that MuJoCo reports as failed, or any non-finite state;
+- optional (``biped_front_feet_end_after_standing``): a front foot on the ground under the biped
+  command after the robot stood in this half (both front feet above ``stood_front_feet``).
 Time-outs (not the agent's doing): the episode's step limit, and on the rough terrain, a base
 that reaches the edge of the finite height-field patch.
 """
@@ -25,6 +27,7 @@ EDGE_MARGIN = 0.5  # m, distance from the terrain patch's edge at which an episo
 @dataclass
 class Terminations:
     contact: torch.Tensor  # (N,) bool
+    front_feet_down: torch.Tensor  # (N,) bool: biped that had stood puts a front foot down (optional rule)
     orientation: torch.Tensor  # (N,) bool
     invalid: torch.Tensor  # (N,) bool: simulation failed or non-finite state
     time_limit: torch.Tensor  # (N,) bool
@@ -32,7 +35,7 @@ class Terminations:
 
     @property
     def terminated(self) -> torch.Tensor:
-        return self.contact | self.orientation | self.invalid
+        return self.contact | self.front_feet_down | self.orientation | self.invalid
 
     @property
     def time_out(self) -> torch.Tensor:
@@ -46,7 +49,13 @@ class Terminations:
 
 class TerminationRule:
     def __init__(
-        self, cfg: TerminationConfig, link_contact_groups: dict[str, list[int]], num_skills: int, device: torch.device
+        self,
+        cfg: TerminationConfig,
+        link_contact_groups: dict[str, list[int]],
+        num_skills: int,
+        device: torch.device,
+        num_envs: int,
+        biped: int,
     ):
         num_links = sum(len(v) for v in link_contact_groups.values())
         if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
@@ -61,6 +70,13 @@ class TerminationRule:
         self.max_roll = torch.tensor([o.max_roll for o in cfg.orientation], device=device)
         self.min_pitch = torch.tensor([o.min_pitch for o in cfg.orientation], device=device)
         self.max_pitch = torch.tensor([o.max_pitch for o in cfg.orientation], device=device)
+        self.cfg = cfg
+        self.biped = biped
+        self.stood = torch.zeros(num_envs, dtype=torch.bool, device=device)  # stood in this half
+
+    def reset(self, ids: torch.Tensor) -> None:
+        """Episode start or skill switch: the robot has not stood yet."""
+        self.stood[ids] = False
 
     def evaluate(
         self,
@@ -72,6 +88,11 @@ class TerminationRule:
         terrain_half_size: float | None,
     ) -> Terminations:
         contact = (state.link_contacts & self.link_mask[skill]).any(-1)
+        front_down = torch.zeros_like(contact)
+        if self.cfg.biped_front_feet_end_after_standing:
+            biped = skill == self.biped
+            front_down = biped & self.stood & state.foot_contact[:, :2].any(-1)
+            self.stood |= biped & (state.foot_height[:, :2].min(-1).values >= self.cfg.stood_front_feet)
         orientation = (
             (state.roll.abs() > self.max_roll[skill])
             | (state.pitch < self.min_pitch[skill])
@@ -84,6 +105,7 @@ class TerminationRule:
             edge = (state.base_pos[:, :2].abs() > terrain_half_size - EDGE_MARGIN).any(-1)
         return Terminations(
             contact=contact,
+            front_feet_down=front_down,
             orientation=orientation,
             invalid=failed | ~finite,
             time_limit=episode_length >= max_episode_length,

@@ -83,7 +83,7 @@ class SkillEnv(VecEnv):
         self.resets = ResetManager(cfg.resets, self.robot, expert, state_sampler)
         self.goal_rewards = GoalRewards(self.num_envs, cfg.rewards, self.dt, self.device)
         self.terminations = TerminationRule(
-            cfg.terminations, self.backend.link_contact_groups, len(SKILLS), self.device
+            cfg.terminations, self.backend.link_contact_groups, len(SKILLS), self.device, self.num_envs, BIPED
         )
         self.default_pose = torch.as_tensor(self.robot.default_pose, dtype=torch.float32, device=self.device)
         self.action_scale = self.robot.control.action_scale
@@ -154,6 +154,7 @@ class SkillEnv(VecEnv):
         if len(switch_ids):
             self.commands.resample(switch_ids, self.generator, at_switch=True)
             self.goal_rewards.reset(switch_ids)
+            self.terminations.reset(switch_ids)
         reset_ids = torch.nonzero(dones).flatten()
         if len(reset_ids):
             self._reset(reset_ids)
@@ -203,6 +204,7 @@ class SkillEnv(VecEnv):
         self.episode_length_buf[ids] = 0
         self.last_action[ids] = 0.0
         self.goal_rewards.reset(ids)
+        self.terminations.reset(ids)
 
     def _uniform(self, n: int, bounds: tuple[float, float]) -> torch.Tensor:
         lo, hi = bounds
@@ -242,7 +244,7 @@ class SkillEnv(VecEnv):
                 log[f"/goal/{name}"] = (terms[name] * quad).sum() / n_quad
             else:
                 log[f"/goal/{name}"] = (terms[name] * biped).sum() / n_biped
-        for cause in ("contact", "orientation", "invalid", "time_limit", "terrain_edge"):
+        for cause in ("contact", "front_feet_down", "orientation", "invalid", "time_limit", "terrain_edge"):
             log[f"/termination/{cause}"] = getattr(ends, cause).float().mean()
         log["/command/biped_fraction"] = biped.mean()
         return log

@@ -206,3 +206,31 @@ def test_state_quantities_match_mujoco_on_a_constructed_state(solo8):
     assert float(terms["quad_velocity"][0]) == pytest.approx(math.exp(-abs(0.25 - v) / 0.25), rel=1e-5)
     assert float(terms["biped_velocity"][1]) == pytest.approx(math.exp(-abs(-0.25 - v) / 0.25), rel=1e-5)
     assert float(terms["biped_base_height"][1]) == pytest.approx(math.exp(-0.15 / 0.1), rel=1e-5)
+
+
+def test_front_feet_down_ends_a_biped_half_only_after_standing():
+    from smsl_train.env.config import TerminationConfig
+    from smsl_train.env.terminations import TerminationRule
+
+    groups = {"base": [0], "upper_legs": [1, 2, 3, 4], "lower_legs": [5, 6, 7, 8]}
+    rule = TerminationRule(TerminationConfig(biped_front_feet_end_after_standing=True), groups, 2,
+                           torch.device("cpu"), num_envs=2, biped=BIPED)
+    skill = torch.tensor([BIPED, QUADRUPED])
+    failed = torch.zeros(2, dtype=torch.bool)
+    length = torch.zeros(2, dtype=torch.long)
+
+    def step(front_height, front_contact):
+        state = constructed_state(
+            2, foot_height=torch.tensor([[front_height, front_height, 0.0, 0.0]] * 2),
+            foot_contact=torch.tensor([[front_contact, front_contact, True, True]] * 2))
+        return rule.evaluate(state, skill, failed, length, 1000, None).terminated.tolist()
+
+    assert step(0.0, True) == [False, False]  # on four feet before rising: free
+    assert step(0.20, False) == [False, False]  # rising, not yet above 0.25 m
+    assert step(0.30, False) == [False, False]  # stood
+    assert step(0.0, True) == [True, False]  # tipped onto the front feet: the biped ends, the quadruped never
+    rule.reset(torch.tensor([0]))  # a new half starts free again
+    assert step(0.0, True) == [False, False]
+    off = TerminationRule(TerminationConfig(), groups, 2, torch.device("cpu"), num_envs=2, biped=BIPED)
+    rule = off
+    assert step(0.30, False) == [False, False] and step(0.0, True) == [False, False]  # the paper's rule
