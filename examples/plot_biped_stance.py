@@ -1,0 +1,85 @@
+"""Plot what checkpoints do under the biped command: pitch and front-foot height against time.
+
+    python examples/plot_biped_stance.py LABEL=CHECKPOINT [LABEL=CHECKPOINT ...] -o stance.png
+
+For each checkpoint, agents start from the first biped clip's frame 0 (the eval's survival start)
+and hold the biped command for --seconds with c_v uniform in the range. The figure draws the
+nose-up pitch and the lower front foot's height of the first --agents agents. It also prints
+the upright share, front-foot touchdowns per second and the mean velocity against its target
+over the steady steps. A held stance is a flat pitch line near pi/2. A robot that tips onto its
+front feet and rears up again shows as a saw-tooth. Each checkpoint is evaluated with its own
+training config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from smsl_train.env import BIPED, SKILLS, SkillEnv
+from smsl_train.eval.config import EvalConfig
+from smsl_train.eval.rollout import FixedStartSampler, PerEnvSkillSampler, expert_start, run_rollout, velocity_target
+from smsl_train.eval.survival import eval_env_config
+from smsl_train.trainer.runner import load_actor, load_motions, read_run_config
+
+
+def biped_rollout(checkpoint: Path, agents: int, steps: int, seed: int):
+    cfg, paths = read_run_config(checkpoint.parent)
+    motions = load_motions(paths)
+    env_cfg = eval_env_config(cfg.env, agents, "flat", steps + 1, steps, seed=seed, same_start=True)
+    env = SkillEnv(env_cfg, expert=motions, skill_sampler=PerEnvSkillSampler([BIPED] * agents))
+    env.set_state_sampler(FixedStartSampler([expert_start(env, s) for s in range(len(SKILLS))]))
+    actor = load_actor(checkpoint, cfg, env)
+    env.reset()
+    return run_rollout(env, actor, steps), env.dt
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+", help="LABEL=CHECKPOINT (a model_<it>.pt in its run folder)")
+    parser.add_argument("-o", "--out", required=True)
+    parser.add_argument("--agents", type=int, default=32)
+    parser.add_argument("--seconds", type=float, default=8.0)
+    parser.add_argument("--plot-agents", type=int, default=2)
+    args = parser.parse_args()
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    settle = EvalConfig().settle_steps
+    fig, axes = plt.subplots(2, len(args.checkpoints), figsize=(4.2 * len(args.checkpoints), 5), squeeze=False,
+                             sharey="row")
+    for col, spec in enumerate(args.checkpoints):
+        label, _, path = spec.partition("=")
+        ro, dt = biped_rollout(Path(path), args.agents, round(args.seconds / 0.02), seed=0)
+        front = ro.foot_height[:, :, :2].min(-1)
+        steady = ro.alive & (np.arange(ro.alive.shape[1]) >= settle)[None]
+        upright = (ro.pitch >= 1.0) & (front >= 0.08)
+        down = ro.foot_contact[:, 1:, :2].any(-1) & ~ro.foot_contact[:, :-1, :2].any(-1) & steady[:, 1:]
+        target = velocity_target(ro.skill, ro.velocity_command, BIPED)
+        print(f"{label}: upright {upright[steady].mean():.2f} of steady steps, front-foot touchdowns "
+              f"{down.sum() / (steady.sum() * dt):.2f}/s, mean v {ro.forward_velocity[steady].mean():+.3f} m/s for "
+              f"target {target[steady].mean():+.3f}, |v - target| {np.abs(ro.forward_velocity - target)[steady].mean():.3f}"
+              f", fell {int(ro.died.sum())}/{len(ro.died)}")
+        t = np.arange(ro.alive.shape[1]) * dt
+        for a in range(min(args.plot_agents, args.agents)):
+            live = ro.alive[a]
+            axes[0, col].plot(t[live], ro.pitch[a, live], lw=1)
+            axes[1, col].plot(t[live], front[a, live], lw=1)
+        axes[0, col].axhline(np.pi / 2, color="k", ls=":", lw=0.8)
+        axes[0, col].set_title(label)
+        axes[1, col].set_xlabel("time (s)")
+    axes[0, 0].set_ylabel("nose-up pitch (rad)")
+    axes[1, 0].set_ylabel("lower front foot height (m)")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
