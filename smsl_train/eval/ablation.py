@@ -51,6 +51,9 @@ def summary_metrics(report: dict) -> dict[str, float]:
                 m[f"survival/{s['terrain']}/{first}->{second}"] = s["rate"][a][b]
         for skill, v in s["velocity_abs_error_mps"].items():
             m[f"velocity_error/{s['terrain']}/{skill}"] = v
+        for skill, g in s.get("gait", {}).items():
+            m[f"gait/{s['terrain']}/{skill}/upright_fraction"] = g["upright_fraction"]
+            m[f"gait/{s['terrain']}/{skill}/phase_switches_per_s"] = g["phase_switches_per_s"]
     for cond, per_cmd in report["dtw_own_clip"].items():
         for cmd, v in per_cmd.items():
             m[f"dtw/{cond}/{cmd.split(' (')[-1].rstrip(')')}"] = v

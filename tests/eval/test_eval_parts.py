@@ -121,3 +121,18 @@ def test_aggregate_mean_and_sample_std():
     assert a["mean"] == pytest.approx(7 / 3) and a["std"] == pytest.approx(np.std([1, 2, 4], ddof=1))
     assert (a["min"], a["max"], a["n"]) == (1.0, 4.0, 3)
     assert aggregate([5.0])["std"] == 0.0
+
+
+def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
+    from smsl_train.eval.ablation import summary_metrics
+
+    gait = {"biped": {"upright_fraction": 0.63, "phase_switches_per_s": 1.8},
+            "quadruped": {"upright_fraction": None, "phase_switches_per_s": 0.2}}
+    report = {"survival": [{"terrain": "flat", "mean_rate": 0.9, "rows_first_skill": ["biped", "quadruped"],
+                            "rate": [[1.0, 0.8], [0.9, 0.9]], "velocity_abs_error_mps": {"biped": 0.5},
+                            "gait": gait}],
+              "dtw_own_clip": {}, "correspondence": {}, "training_logs": {}}
+    m = summary_metrics(report)
+    assert m["gait/flat/biped/upright_fraction"] == 0.63 and m["gait/flat/biped/phase_switches_per_s"] == 1.8
+    assert "gait/flat/quadruped/upright_fraction" not in m and m["gait/flat/quadruped/phase_switches_per_s"] == 0.2
+    assert m["survival/flat/biped->quadruped"] == 0.8
