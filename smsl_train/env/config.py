@@ -131,10 +131,13 @@ class ObservationNoise:
     base_height: float = 0.0  # m
     joint_pos: float = 0.0  # rad (paper's robustness test: 0.3)
     joint_vel: float = 0.0  # rad/s (paper's robustness test: 0.5)
+    base_ang_vel: float = 0.0  # rad/s, only when the policy sees it (EnvConfig.policy_base_ang_vel)
 
     @property
     def enabled(self) -> bool:
-        return any(v > 0 for v in (self.base_quat, self.base_height, self.joint_pos, self.joint_vel))
+        return any(
+            v > 0 for v in (self.base_quat, self.base_height, self.joint_pos, self.joint_vel, self.base_ang_vel)
+        )
 
 
 @dataclass(frozen=True)
@@ -177,6 +180,10 @@ class EnvConfig:
     noise: ObservationNoise = field(default_factory=ObservationNoise)
     randomization: DomainRandomization = field(default_factory=DomainRandomization)
     robot: str = "solo8"
+    # The policy also sees the base angular velocity (the IMU's gyro). Not the paper's O (section
+    # 3 leaves v and omega to the critic); off by default. Balancing upright without a pitch rate
+    # must infer it from joint velocities.
+    policy_base_ang_vel: bool = False
 
 
 def preset(name: str, **changes) -> EnvConfig:

@@ -7,6 +7,8 @@ policy (the paper's O, section 3: the state S without base velocities and foot p
   joint_vel      8  rad/s                                        x scales.joint_vel (0.05)
   last_action    8  the previous step's (clipped) action
   command        3  [c_v m/s, one-hot skill (biped, quadruped)]
+  base_ang_vel   3  rad/s, base frame, only with EnvConfig.policy_base_ang_vel (35 then; not the
+                    paper's O, which leaves the IMU's gyro out)  x scales.base_ang_vel (0.25)
 critic (asymmetric actor-critic: all of S and the feet), 46 = policy without noise, then:
   base_lin_vel   3  m/s, base frame                              x scales.base_lin_vel
   base_ang_vel   3  rad/s, base frame                            x scales.base_ang_vel (0.25)
@@ -35,8 +37,16 @@ POLICY_LAYOUT = (
     ("last_action", 8),
     ("command", 3),
 )
+# Optional policy input (EnvConfig.policy_base_ang_vel, not the paper's O), appended after
+# "command" so that the paper's columns keep their places.
+POLICY_ANG_VEL_LAYOUT = (("base_ang_vel", 3),)
 CRITIC_EXTRA_LAYOUT = (("base_lin_vel", 3), ("base_ang_vel", 3), ("foot_contact", 4), ("foot_height", 4))
 AMP_LAYOUT = (("joint_pos", 8),)
+
+
+def policy_layout(base_ang_vel: bool = False) -> tuple[tuple[str, int], ...]:
+    """The policy group's columns: the paper's O, plus the IMU's angular velocity when asked."""
+    return POLICY_LAYOUT + POLICY_ANG_VEL_LAYOUT if base_ang_vel else POLICY_LAYOUT
 
 
 def layout_slices(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
@@ -60,29 +70,33 @@ def compute_observations(
     scales: ObservationScales,
     noise: ObservationNoise,
     generator: torch.Generator,
+    policy_base_ang_vel: bool = False,
 ) -> TensorDict:
-    """All groups for the environments in ``state`` (N rows)."""
+    """All groups for the environments in ``state`` (N rows). ``policy_base_ang_vel`` appends the
+    base angular velocity (base frame, x scales.base_ang_vel) to the policy group."""
     n = state.joint_pos.shape[0]
     quat = wxyz_to_xyzw(state.base_quat)
     height = state.base_height[:, None]
     joint_pos = state.joint_pos - default_pose
     joint_vel = state.joint_vel
+    ang_vel = state.base_ang_vel
 
-    def policy_group(quat, height, joint_pos, joint_vel):
-        return torch.cat(
-            (quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
-             last_action, command),
-            dim=-1,
-        )
+    def policy_group(quat, height, joint_pos, joint_vel, ang_vel):
+        parts = [quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
+                 last_action, command]
+        if policy_base_ang_vel:
+            parts.append(ang_vel * scales.base_ang_vel)
+        return torch.cat(parts, dim=-1)
 
-    clean = policy_group(quat, height, joint_pos, joint_vel)
+    clean = policy_group(quat, height, joint_pos, joint_vel, ang_vel)
     if noise.enabled:
         dev = clean.device
         quat = quat + _uniform(quat.shape, noise.base_quat, generator, dev)
         height = height + _uniform(height.shape, noise.base_height, generator, dev)
         joint_pos = joint_pos + _uniform(joint_pos.shape, noise.joint_pos, generator, dev)
         joint_vel = joint_vel + _uniform(joint_vel.shape, noise.joint_vel, generator, dev)
-        policy = policy_group(quat, height, joint_pos, joint_vel)
+        ang_vel = ang_vel + _uniform(ang_vel.shape, noise.base_ang_vel, generator, dev)
+        policy = policy_group(quat, height, joint_pos, joint_vel, ang_vel)
     else:
         policy = clean
     critic = torch.cat(

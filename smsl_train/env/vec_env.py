@@ -193,6 +193,7 @@ class SkillEnv(VecEnv):
             self.cfg.obs_scales,
             self.cfg.noise,
             self.generator,
+            self.cfg.policy_base_ang_vel,
         )
 
     def _reset(self, ids: torch.Tensor) -> None:

@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDict
 
 from smsl_train.env.config import SKILLS, EnvConfig
-from smsl_train.env.observations import POLICY_LAYOUT, layout_slices
+from smsl_train.env.observations import layout_slices, policy_layout
 
 METADATA_KEY = "smsl.metadata"
 
@@ -34,9 +34,10 @@ def observation_layout(env_cfg: EnvConfig) -> list[dict]:
         "joint_vel": ("joint velocity, robot joint order", sc.joint_vel, "rad/s"),
         "last_action": ("previous action (clipped)", 1.0, ""),
         "command": (f"[c_v (m/s), one-hot skill {list(SKILLS)}]", 1.0, ""),
+        "base_ang_vel": ("base angular velocity, base frame (IMU gyro)", sc.base_ang_vel, "rad/s"),
     }
     out = []
-    for name, sl in layout_slices(POLICY_LAYOUT).items():
+    for name, sl in layout_slices(policy_layout(env_cfg.policy_base_ang_vel)).items():
         text, scale, unit = info[name]
         out.append({"name": name, "start": sl.start, "stop": sl.stop, "scale": scale, "unit": unit,
                     "description": text})
