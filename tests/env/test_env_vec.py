@@ -1,5 +1,6 @@
 """The VecEnv end to end: determinism, expert resets, terminal transitions, observations, commands."""
 
+import dataclasses
 import math
 
 import mujoco
@@ -10,7 +11,7 @@ from env_helpers import biped_motion, trot_motion
 
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig, ExpertMotion, ExpertResetSource, FixedSkillSampler, SkillEnv
 from smsl_train.env.config import CommandConfig, DomainRandomization, ObservationNoise, ResetConfig
-from smsl_train.env.observations import CRITIC_EXTRA_LAYOUT, POLICY_LAYOUT, layout_slices
+from smsl_train.env.observations import CRITIC_EXTRA_LAYOUT, POLICY_LAYOUT, layout_slices, policy_layout
 from smsl_train.env.resets import SOURCE_EXPERT, ResetStates
 
 
@@ -168,6 +169,17 @@ def test_observation_layout_and_scales(solo8):
     actions = torch.full((8, 8), 0.3)
     obs, *_ = env.step(actions)
     np.testing.assert_allclose(obs["policy"][:, p["last_action"]].numpy(), 0.3, atol=1e-7)
+
+    # the optional gyro input: the same 32 columns, then the base angular velocity
+    gyro = SkillEnv(dataclasses.replace(short(num_envs=8), policy_base_ang_vel=True),
+                    expert=[trot_motion(solo8.default_pose)])
+    g = gyro.get_observations()
+    assert g["policy"].shape == (8, 35) and g["critic"].shape == (8, 49)
+    wide = layout_slices(policy_layout(True))
+    assert list(wide)[:-1] == list(p) and wide["base_ang_vel"] == slice(32, 35)
+    np.testing.assert_allclose(g["policy"][:, wide["base_ang_vel"]].numpy(), 0.25 * gyro.backend.qvel.numpy()[:, 3:6],
+                               atol=1e-5)
+    np.testing.assert_allclose(g["policy"][:, :32].numpy(), pol, atol=1e-6)  # same seed, same start
 
 
 def test_shin_contact_terminates_both_skills_but_feet_do_not():

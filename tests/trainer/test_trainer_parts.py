@@ -237,3 +237,15 @@ def test_config_overrides_by_dotted_path():
     ]:
         with pytest.raises(ValueError, match=message):
             with_overrides(base, [bad])
+
+
+def test_export_layout_follows_the_policy_inputs():
+    from smsl_train.env.config import EnvConfig
+    from smsl_train.trainer.export import observation_layout
+
+    paper = observation_layout(EnvConfig())
+    gyro = observation_layout(EnvConfig(policy_base_ang_vel=True))
+    assert paper[-1]["name"] == "command" and paper[-1]["stop"] == 32
+    assert gyro[:-1] == paper
+    assert gyro[-1]["name"] == "base_ang_vel" and (gyro[-1]["start"], gyro[-1]["stop"]) == (32, 35)
+    assert gyro[-1]["scale"] == 0.25 and gyro[-1]["unit"] == "rad/s"
