@@ -1,5 +1,7 @@
 """``smsl-train resume``: continue a run from its checkpoint (discriminator, normalisers, replay,
-STA buffer and ACSM state restored; the environments start new episodes)."""
+STA buffer and ACSM state restored; the environments start new episodes). With ``--set`` and
+``--out`` it starts a new stage (a curriculum step, a fine-tune) from the checkpoint with changed
+config values, in its own run folder, so that each folder's config.json describes its checkpoints."""
 
 from __future__ import annotations
 
@@ -13,16 +15,30 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, required=True, help="iterations to add (at most)")
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                    help="stop after the iteration that passes this wall-clock budget (saves a checkpoint)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="change one config value by its dotted path for the new stage (needs --out)")
+    p.add_argument("--out", default=None, help="run folder of the new stage (default: continue in RUN)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools.errors import InputError
+    from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer.runner import build_runner, load_motions, read_run_config, resolve_checkpoint, train
 
     cfg, paths = read_run_config(args.run)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
-    runner = build_runner(cfg, load_motions(paths), log_dir=args.run, motion_paths=paths)
-    runner.load(str(checkpoint))
+    if args.overrides and args.out is None:
+        raise ValueError("--set changes the config: give --out for the new stage's run folder "
+                         "(the run's own config.json describes its checkpoints)")
+    cfg = with_overrides(cfg, args.overrides)
+    runner = build_runner(cfg, load_motions(paths), log_dir=args.out or args.run, motion_paths=paths,
+                          parent_checkpoint=checkpoint if args.out else None)
+    try:
+        runner.load(str(checkpoint))
+    except RuntimeError as exc:  # torch's state-dict mismatch: the changed config changed a network's shape
+        first = str(exc).strip().splitlines()[0]
+        raise InputError(f"checkpoint does not fit this config ({first})", checkpoint) from None
     print(f"resume: {checkpoint}, continuing at iteration {runner.current_learning_iteration}")
     last = train(runner, args.iterations, time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit)
     print(f"resume: wrote {last}")

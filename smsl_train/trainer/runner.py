@@ -164,8 +164,9 @@ class SMSLRunner(OnPolicyRunner):
 
 
 def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str | Path | None = None,
-                 motion_paths: Sequence[str | Path] = ()) -> SMSLRunner:
-    """Seed, set torch threads, make the env and the runner; write config.json into log_dir."""
+                 motion_paths: Sequence[str | Path] = (), parent_checkpoint: str | Path | None = None) -> SMSLRunner:
+    """Seed, set torch threads, make the env and the runner; write config.json into log_dir
+    (with the checkpoint a new stage starts from, when given)."""
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
@@ -173,7 +174,7 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
     if log_dir is not None:
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
-        write_run_config(log_dir, cfg, motion_paths)
+        write_run_config(log_dir, cfg, motion_paths, parent_checkpoint)
     return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
                       device=cfg.device)
 
@@ -184,11 +185,14 @@ def _replace(obj, **changes):
     return dataclasses.replace(obj, **changes)
 
 
-def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path]) -> Path:
+def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path],
+                     parent_checkpoint: str | Path | None = None) -> Path:
     path = log_dir / "config.json"
     tmp = path.with_name(".config.json.partial")
-    tmp.write_text(json.dumps({"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]},
-                              indent=1))
+    data = {"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]}
+    if parent_checkpoint is not None:
+        data["parent_checkpoint"] = str(Path(parent_checkpoint).resolve())
+    tmp.write_text(json.dumps(data, indent=1))
     os.replace(tmp, path)
     return path
 

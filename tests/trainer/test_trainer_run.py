@@ -6,6 +6,7 @@ import os
 import signal
 import dataclasses
 import io
+import json
 import re
 import statistics
 import subprocess
@@ -81,6 +82,19 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         assert cli_main(["resume", str(run), "--iterations", "1"]) == 0
+    # a new stage with a changed config goes to its own folder; the run's config.json is kept
+    stage = tmp_path / "stage"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli_main(["resume", str(run), "--checkpoint", str(run / "model_1.pt"), "--iterations", "1", "--set",
+                         "env.terminations.biped_front_feet_end_after_standing=true", "--out", str(stage)]) == 0
+    staged, _ = read_run_config(stage)
+    assert staged.env.terminations.biped_front_feet_end_after_standing and (stage / "model_2.pt").is_file()
+    assert json.loads((stage / "config.json").read_text())["parent_checkpoint"] == str((run / "model_1.pt").resolve())
+    assert not read_run_config(run)[0].env.terminations.biped_front_feet_end_after_standing
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert cli_main(["resume", str(run), "--iterations", "1", "--set", "seed=1"]) == 2  # --set needs --out
+    assert "give --out" in err.getvalue() and len(err.getvalue().strip().splitlines()) == 1
     assert "continuing at iteration 2" in out.getvalue() and (run / "model_2.pt").is_file()
     assert torch.load(run / "model_2.pt", weights_only=False)["iter"] == 2
 
@@ -129,6 +143,8 @@ def test_cli_reports_bad_input_in_one_line(tmp_path, capsys):
     assert "no config.json" in capsys.readouterr().err
     assert cli_main(["play", str(tmp_path), "--out", "x.mp4", "--schedule", "fly:1:1"]) == 2
     assert "unknown skill 'fly'" in capsys.readouterr().err
+    assert cli_main(["resume", str(tmp_path), "--iterations", "1", "--set", "seed=1"]) == 2  # no config.json
+    capsys.readouterr()
     run = tmp_path / "never"
     assert cli_main(["train", "--set", "ppo.gamma_typo=0.9", "--out", str(run)]) == 2
     err = capsys.readouterr().err.strip()
