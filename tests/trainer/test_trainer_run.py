@@ -222,46 +222,35 @@ def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
         assert tag in logged and np.isfinite(logged[tag]).all(), tag
 
 
-def test_ctrl_c_saves_a_checkpoint_that_resumes(tmp_path, motions):
+def _raise_keyboard_interrupt():
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize("stop", ["ctrl_c", "sigterm"])
+def test_ctrl_c_or_sigterm_saves_a_checkpoint_that_resumes(tmp_path, motions, stop):
     runner = build_runner(small_cfg(), motions, log_dir=tmp_path)
     step = runner.env.step
     calls = [0]
+    # Ctrl-C raises KeyboardInterrupt; SIGTERM is a real signal to this process
+    interrupt = _raise_keyboard_interrupt if stop == "ctrl_c" else (lambda: os.kill(os.getpid(), signal.SIGTERM))
 
     def interrupted_step(actions):
         calls[0] += 1
         if calls[0] == 20:  # inside the third iteration's rollout
-            raise KeyboardInterrupt
+            interrupt()
         return step(actions)
 
     runner.env.step = interrupted_step
     runner.cfg["logger"] = {"class_name": MemoryWriter}
+    before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
         train(runner, 5)
+    assert signal.getsignal(signal.SIGTERM) == before  # the handler is put back
     saved = tmp_path / "model_1_interrupted.pt"
     assert saved.is_file()
     again = build_runner(small_cfg(), motions, log_dir=tmp_path / "again")
     again.load(str(saved))
     assert again.current_learning_iteration == 2
-
-
-def test_sigterm_saves_a_checkpoint_like_ctrl_c(tmp_path, motions):
-    runner = build_runner(small_cfg(), motions, log_dir=tmp_path)
-    step = runner.env.step
-    calls = [0]
-
-    def terminated_step(actions):
-        calls[0] += 1
-        if calls[0] == 20:  # a real SIGTERM to this process, inside the third iteration's rollout
-            os.kill(os.getpid(), signal.SIGTERM)
-        return step(actions)
-
-    runner.env.step = terminated_step
-    runner.cfg["logger"] = {"class_name": MemoryWriter}
-    before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
-        train(runner, 5)
-    assert (tmp_path / "model_1_interrupted.pt").is_file()
-    assert signal.getsignal(signal.SIGTERM) == before  # the handler is put back
 
 
 def test_time_limit_stops_after_the_iteration_that_passes_it_and_saves(tmp_path, motions):
