@@ -6,7 +6,7 @@ For each checkpoint, agents start from the first biped clip's frame 0 (the eval'
 and hold the biped command for --seconds with c_v uniform in the range. The figure draws the
 nose-up pitch and the lower front foot's height of the first --agents agents. It also prints
 the upright share, front-foot touchdowns per second and the mean velocity against its target
-over the steady steps. A held stance is a flat pitch line near pi/2. A robot that tips onto its
+over the steady steps, and how many agents fell and when. A held stance is a flat pitch line near pi/2. A robot that tips onto its
 front feet and rears up again shows as a saw-tooth. Each checkpoint is evaluated with its own
 training config.
 """
@@ -65,7 +65,8 @@ def main() -> None:
         print(f"{label}: upright {upright[steady].mean():.2f} of steady steps, front-foot touchdowns "
               f"{down.sum() / (steady.sum() * dt):.2f}/s, mean v {ro.forward_velocity[steady].mean():+.3f} m/s for "
               f"target {target[steady].mean():+.3f}, |v - target| {np.abs(ro.forward_velocity - target)[steady].mean():.3f}"
-              f", fell {int(ro.died.sum())}/{len(ro.died)}")
+              f", fell {int(ro.died.sum())}/{len(ro.died)}"
+              + (f" after {np.median(ro.death_step[ro.died]) * dt:.1f} s (median)" if ro.died.any() else ""))
         t = np.arange(ro.alive.shape[1]) * dt
         for a in range(min(args.plot_agents, args.agents)):
             live = ro.alive[a]
