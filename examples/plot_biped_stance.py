@@ -6,29 +6,33 @@ For each checkpoint, agents start from the first biped clip's frame 0 (the eval'
 and hold the biped command for --seconds with c_v uniform in the range. The figure draws the
 nose-up pitch and the lower front foot's height of the first --agents agents. It also prints
 the upright share, front-foot touchdowns per second and the mean velocity against its target
-over the steady steps, and how many agents fell and when. A held stance is a flat pitch line near pi/2. A robot that tips onto its
-front feet and rears up again shows as a saw-tooth. Each checkpoint is evaluated with its own
-training config.
+over the steady steps (the evaluation's upright rule and settle window, EvalConfig), and how
+many agents fell and when. A held stance is a flat pitch line near pi/2. A robot that tips onto
+its front feet and rears up again shows as a saw-tooth. Each checkpoint is evaluated with its
+own training config.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
+import robots
+
 from smsl_train.env import BIPED, SKILLS, SkillEnv
 from smsl_train.eval.config import EvalConfig
+from smsl_train.eval.gait import upright_steps
 from smsl_train.eval.rollout import FixedStartSampler, PerEnvSkillSampler, expert_start, run_rollout, velocity_target
 from smsl_train.eval.survival import eval_env_config
 from smsl_train.trainer.runner import load_actor, load_motions, read_run_config
 
 
-def biped_rollout(checkpoint: Path, agents: int, steps: int, seed: int):
+def biped_rollout(checkpoint: Path, agents: int, seconds: float, seed: int):
     cfg, paths = read_run_config(checkpoint.parent)
     motions = load_motions(paths)
+    steps = round(seconds / robots.load(cfg.env.robot).control.policy_dt)
     env_cfg = eval_env_config(cfg.env, agents, "flat", steps + 1, steps, seed=seed, same_start=True)
     env = SkillEnv(env_cfg, expert=motions, skill_sampler=PerEnvSkillSampler([BIPED] * agents))
     env.set_state_sampler(FixedStartSampler([expert_start(env, s) for s in range(len(SKILLS))]))
@@ -51,15 +55,15 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    settle = EvalConfig().settle_steps
+    eval_cfg = EvalConfig()
     fig, axes = plt.subplots(2, len(args.checkpoints), figsize=(4.2 * len(args.checkpoints), 5), squeeze=False,
                              sharey="row")
     for col, spec in enumerate(args.checkpoints):
         label, _, path = spec.partition("=")
-        ro, dt = biped_rollout(Path(path), args.agents, round(args.seconds / 0.02), seed=0)
+        ro, dt = biped_rollout(Path(path), args.agents, args.seconds, seed=0)
         front = ro.foot_height[:, :, :2].min(-1)
-        steady = ro.alive & (np.arange(ro.alive.shape[1]) >= settle)[None]
-        upright = (ro.pitch >= 1.0) & (front >= 0.08)
+        steady = ro.alive & (np.arange(ro.alive.shape[1]) >= eval_cfg.settle_steps)[None]
+        upright = upright_steps(ro, eval_cfg.upright_min_pitch, eval_cfg.upright_min_front_feet)
         down = ro.foot_contact[:, 1:, :2].any(-1) & ~ro.foot_contact[:, :-1, :2].any(-1) & steady[:, 1:]
         target = velocity_target(ro.skill, ro.velocity_command, BIPED)
         print(f"{label}: upright {upright[steady].mean():.2f} of steady steps, front-foot touchdowns "

@@ -87,6 +87,8 @@ class TerminationRule:
         max_episode_length: int,
         terrain_half_size: float | None,
     ) -> Terminations:
+        """This step's endings. With the optional front-feet rule it also marks, per environment,
+        that the biped has stood in this half (cleared by ``reset``)."""
         contact = (state.link_contacts & self.link_mask[skill]).any(-1)
         front_down = torch.zeros_like(contact)
         if self.cfg.biped_front_feet_end_after_standing:

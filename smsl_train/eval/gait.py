@@ -60,7 +60,7 @@ def gait_statistics(ro: Rollout, steady: np.ndarray, patterns: Sequence[Sequence
     """Per skill name: the statistics above. ``steady`` (T,) bool marks the steps to count;
     ``patterns[s]`` are skill s's gait patterns; dt is the policy period (s)."""
     contact = ro.foot_contact  # (N, T, 4)
-    upright = (ro.pitch >= min_pitch) & (ro.foot_height[:, :, :2].min(-1) >= min_front_feet)
+    upright = upright_steps(ro, min_pitch, min_front_feet)
     out = {}
     for s, name in enumerate(skills):
         mask = ro.alive & steady[None] & (ro.skill == s)  # (N, T)
@@ -83,6 +83,11 @@ def gait_statistics(ro: Rollout, steady: np.ndarray, patterns: Sequence[Sequence
             phase_switches_per_s=_phase_switches(which, mask) / seconds,
         )
     return out
+
+
+def upright_steps(ro: Rollout, min_pitch: float, min_front_feet: float) -> np.ndarray:
+    """(N, T) bool: nose-up pitch >= min_pitch and both front feet >= min_front_feet up."""
+    return (ro.pitch >= min_pitch) & (ro.foot_height[:, :, :2].min(-1) >= min_front_feet)
 
 
 def _share(flag: np.ndarray, mask: np.ndarray) -> float:
