@@ -6,6 +6,13 @@ Eq. 6: score_x = rbar_x / r*_x, r*_x the goal reward per step of an optimal stat
 Weights: w_x = clip(1 - score_x, floor, 1); sampling probability p_x = w_x / sum(w) (the
 paper's "minimum sampling probability of 50%" read as the floor of w, DOMAIN.md s1). Until a
 skill has been seen its score is 0 (weight 1).
+
+Not in the paper, off by default (``AcsmConfig.step_share``): the weights set each skill's share
+of the simulated steps instead of its share of the draws. A skill whose halves end early (a
+biped that falls after 1-2 s against a quadruped that walks the whole 500 steps) gets few steps
+from half of the draws; with ``step_share`` p_x is proportional to w_x / L_x, L_x the mean
+number of steps a half of skill x lasts (steps over draws, Little's law, smoothed across
+rollouts), so the expected step share p_x L_x / sum(p L) equals w_x / sum(w).
 """
 
 from __future__ import annotations
@@ -47,7 +54,8 @@ def skill_weights(score: torch.Tensor, floor: float) -> torch.Tensor:
 class ACSMSampler:
     """The env's SkillSampler: skills drawn with p = w / sum(w), w updated once per rollout."""
 
-    def __init__(self, optimal: torch.Tensor, floor: float = 0.5, smoothing: float = 1.0):
+    def __init__(self, optimal: torch.Tensor, floor: float = 0.5, smoothing: float = 1.0,
+                 step_share: bool = False, length_smoothing: float = 0.1):
         if not 0.0 <= floor <= 1.0:
             raise ValueError(f"ACSM weight floor must be in [0, 1], is {floor}")
         if (optimal <= 0).any():
@@ -55,6 +63,8 @@ class ACSMSampler:
         self.optimal = optimal.float()
         self.floor = floor
         self.smoothing = smoothing
+        self.step_share = step_share
+        self.length_smoothing = length_smoothing  # EMA factor of L_x across rollouts
         k = len(optimal)
         self.goal_sum = torch.zeros(k)  # this rollout's r^G sums and step counts per skill
         self.count = torch.zeros(k)
@@ -63,6 +73,8 @@ class ACSMSampler:
         self.score = torch.zeros(k)
         self.weights = torch.ones(k)
         self.probs = torch.full((k,), 1.0 / k)
+        self.draws = torch.zeros(k)  # this rollout's draws per skill
+        self.steps_per_draw = torch.zeros(k)  # L_x (smoothed); 0 until measured
 
     def record(self, goal: torch.Tensor, skill: torch.Tensor) -> None:
         """One step: goal (N,) r^G, skill (N,) long."""
@@ -80,15 +92,32 @@ class ACSMSampler:
         self.seen |= have
         self.score = torch.where(self.seen, self.mean_goal / self.optimal, torch.zeros_like(self.optimal))
         self.weights = skill_weights(self.score, self.floor)
-        self.probs = self.weights / self.weights.sum()
+        self._update_lengths()
+        share = self.weights
+        if self.step_share and (self.steps_per_draw > 0).all():
+            share = self.weights / self.steps_per_draw
+        self.probs = share / share.sum()
         self.goal_sum.zero_()
         self.count.zero_()
+        self.draws.zero_()
+
+    def _update_lengths(self) -> None:
+        """L_x = steps / draws of this rollout, blended into the running estimate."""
+        have = self.draws > 0
+        length = self.count / self.draws.clamp_min(1)
+        a = self.length_smoothing
+        measured = self.steps_per_draw > 0
+        blend = torch.where(measured, (1 - a) * self.steps_per_draw + a * length, length)
+        self.steps_per_draw = torch.where(have, blend, self.steps_per_draw)
 
     def sample(self, env_ids: torch.Tensor, previous: torch.Tensor | None, generator: torch.Generator) -> torch.Tensor:
-        return torch.multinomial(self.probs, len(env_ids), replacement=True, generator=generator).to(env_ids.device)
+        skills = torch.multinomial(self.probs, len(env_ids), replacement=True, generator=generator)
+        self.draws += torch.bincount(skills, minlength=len(self.optimal)).float()
+        return skills.to(env_ids.device)
 
     def state_dict(self) -> dict:
-        return {k: getattr(self, k).clone() for k in ("mean_goal", "seen", "score", "weights", "probs")}
+        keys = ("mean_goal", "seen", "score", "weights", "probs", "steps_per_draw")
+        return {k: getattr(self, k).clone() for k in keys}
 
     def load_state_dict(self, data: dict) -> None:
         for k, v in data.items():

@@ -82,7 +82,8 @@ class AMPPPO(PPO):
         self.expert = ExpertTransitions(motions, env.dt, self.amp_cfg.clip_weights)
         num_steps = self.storage.num_transitions_per_env
         self.acsm = ACSMSampler(
-            optimal_goal_rewards(env.cfg.rewards, env.dt), self.acsm_cfg.weight_floor, self.acsm_cfg.smoothing
+            optimal_goal_rewards(env.cfg.rewards, env.dt), self.acsm_cfg.weight_floor, self.acsm_cfg.smoothing,
+            step_share=self.acsm_cfg.step_share,
         )
         if self.acsm_cfg.enabled:
             env.set_skill_sampler(self.acsm)
@@ -159,6 +160,7 @@ class AMPPPO(PPO):
                 if self.acsm_cfg.enabled:  # off: the scores are still logged, sampling is uniform
                     stats[f"ACSM/weight_{name}"] = float(self.acsm.weights[k])
                     stats[f"ACSM/probability_{name}"] = float(self.acsm.probs[k])
+                    stats[f"ACSM/steps_per_draw_{name}"] = float(self.acsm.steps_per_draw[k])
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start

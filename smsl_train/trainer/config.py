@@ -67,6 +67,9 @@ class AcsmConfig:
     # Exponential smoothing of the per-skill mean goal reward across iterations (1 = this
     # iteration's mean only, the paper's eq. 5).
     smoothing: float = 1.0
+    # Not in the paper: the weights set each skill's share of simulated steps, not of draws
+    # (p_x ~ w_x / L_x, L_x the mean steps per half of skill x; see trainer/acsm.py).
+    step_share: bool = False
 
 
 @dataclass(frozen=True)

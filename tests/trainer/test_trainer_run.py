@@ -2,12 +2,12 @@
 transitions, STA resets, Ctrl-C, learning, and the benchmark's output format."""
 
 import contextlib
-import os
-import signal
 import dataclasses
 import io
 import json
+import os
 import re
+import signal
 import statistics
 import subprocess
 import sys
