@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 import robots
-
 from smsl_train.env import BIPED, SKILLS, SkillEnv
+from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval.config import EvalConfig
 from smsl_train.eval.gait import upright_steps
 from smsl_train.eval.rollout import FixedStartSampler, PerEnvSkillSampler, expert_start, run_rollout, velocity_target
@@ -70,7 +70,10 @@ def main() -> None:
               f"{down.sum() / (steady.sum() * dt):.2f}/s, mean v {ro.forward_velocity[steady].mean():+.3f} m/s for "
               f"target {target[steady].mean():+.3f}, |v - target| {np.abs(ro.forward_velocity - target)[steady].mean():.3f}"
               f", fell {int(ro.died.sum())}/{len(ro.died)}"
-              + (f" after {np.median(ro.death_step[ro.died]) * dt:.1f} s (median)" if ro.died.any() else ""))
+              + (f" after {np.median(ro.death_step[ro.died]) * dt:.1f} s (median), ended by "
+                 + ", ".join(f"{c} {n}" for c, n in zip(TERMINAL_CAUSES, np.bincount(
+                     ro.death_cause[ro.died], minlength=len(TERMINAL_CAUSES)), strict=True) if n)
+                 if ro.died.any() else ""))
         t = np.arange(ro.alive.shape[1]) * dt
         for a in range(min(args.plot_agents, args.agents)):
             live = ro.alive[a]

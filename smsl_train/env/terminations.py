@@ -22,6 +22,7 @@ from smsl_train.env.config import TerminationConfig
 from smsl_train.env.state import RobotState
 
 EDGE_MARGIN = 0.5  # m, distance from the terrain patch's edge at which an episode times out
+TERMINAL_CAUSES = ("contact", "front_feet_down", "orientation", "invalid")  # Terminations' terminal fields
 
 
 @dataclass
@@ -36,6 +37,12 @@ class Terminations:
     @property
     def terminated(self) -> torch.Tensor:
         return self.contact | self.front_feet_down | self.orientation | self.invalid
+
+    def cause(self) -> torch.Tensor:
+        """(N,) long: index into TERMINAL_CAUSES of the first terminal rule that holds, -1 none."""
+        flags = torch.stack([getattr(self, c) for c in TERMINAL_CAUSES], dim=1)
+        first = flags.int().argmax(dim=1)
+        return torch.where(flags.any(dim=1), first, torch.full_like(first, -1))
 
     @property
     def time_out(self) -> torch.Tensor:

@@ -167,6 +167,7 @@ class SkillEnv(VecEnv):
         self.obs = obs
         extras = {
             "time_outs": ends.time_out,
+            "termination_cause": ends.cause(),
             "next_obs": next_obs,
             "goal": terms["goal"],
             "skill": skill,

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval import figures
 from smsl_train.eval.gait import pattern_name
 from smsl_train.eval.logs import REWARD_TAGS, acsm_curves
@@ -174,10 +175,14 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
         rows = []
         for a, first in enumerate(s.skills):
             for b, second in enumerate(s.skills):
+                life = s.median_life_s[a, b]
+                why = ", ".join(f"{c} {n}" for c, n in zip(TERMINAL_CAUSES, s.death_causes[a, b], strict=True) if n)
                 rows.append([first, second, f"{s.rate[a, b]:.3f}", str(s.died_first_half[a, b]),
-                             str(s.died_second_half[a, b]), str(s.censored[a, b])])
+                             str(s.died_second_half[a, b]), "-" if np.isnan(life) else f"{life:.2f}",
+                             why or "-", str(s.censored[a, b])])
         md += [f"**{s.terrain}** (mean survival {s.rate.mean():.3f})", "",
-               _table(["first", "then", "survival", "died before switch", "died after switch", "censored"], rows), ""]
+               _table(["first", "then", "survival", "died before switch", "died after switch",
+                       "median time to death (s)", "ended by", "censored"], rows), ""]
     if "survival" in figs:
         md += ["![survival](figures/survival.png)", ""]
 

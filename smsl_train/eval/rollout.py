@@ -83,6 +83,7 @@ class Rollout:
     """What happened to N agents over T steps (step t = the t-th env.step, 0-based)."""
 
     death_step: np.ndarray  # (N,) int: step whose state ended the agent's episode by a termination, -1 never
+    death_cause: np.ndarray  # (N,) int: index into env.terminations.TERMINAL_CAUSES of that end, -1 never
     censor_step: np.ndarray  # (N,) int: step of a time-out before the last step (terrain edge), -1 never
     alive: np.ndarray  # (N, T) bool: the agent's first episode is still running at step t (state reached)
     skill: np.ndarray  # (N, T) int8: commanded skill of step t
@@ -108,6 +109,7 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
     n, joints = env.num_envs, env.num_actions
     record = np.asarray(record, dtype=np.int64)
     death = np.full(n, -1, dtype=np.int64)
+    cause = np.full(n, -1, dtype=np.int64)
     censor = np.full(n, -1, dtype=np.int64)
     alive = np.zeros((n, steps), dtype=bool)
     skill = np.zeros((n, steps), dtype=np.int8)
@@ -139,12 +141,13 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
                 terminated = dones & ~extras["time_outs"] & active
                 timed_out = extras["time_outs"] & active
                 death[terminated.numpy()] = t
+                cause[terminated.numpy()] = extras["termination_cause"][terminated].numpy()
                 if t < steps - 1:
                     censor[timed_out.numpy()] = t
                 active &= ~dones
     finally:
         torch.set_num_threads(previous_threads)
-    return Rollout(death, censor, alive, skill, command, velocity, contact, foot_height, pitch, joint_pos, record)
+    return Rollout(death, cause, censor, alive, skill, command, velocity, contact, foot_height, pitch, joint_pos, record)
 
 
 def velocity_target(skill: np.ndarray, command: np.ndarray, biped: int) -> np.ndarray:

@@ -20,6 +20,7 @@ import torch
 
 from smsl_train.env import BIPED, SKILLS, ExpertMotion, SkillEnv
 from smsl_train.env.config import CommandConfig, EnvConfig, ObservationNoise
+from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval.config import EvalConfig
 from smsl_train.eval.gait import GaitStats, gait_statistics
 from smsl_train.eval.rollout import (
@@ -44,6 +45,8 @@ class SurvivalResult:
     died_first_half: np.ndarray  # (S, S) int: deaths before the switch
     died_second_half: np.ndarray  # (S, S) int: deaths at or after the switch
     censored: np.ndarray  # (S, S) int: time-outs before the end (terrain edge)
+    death_causes: np.ndarray  # (S, S, C) int: deaths per terminal rule (TERMINAL_CAUSES order)
+    median_life_s: np.ndarray  # (S, S) float: median time from the start to death of those who died, NaN none
     # Steady-state velocity tracking of the survival runs, per commanded skill: steps of living
     # agents outside the settle window after the start and the switch.
     velocity_abs_error: dict[str, float]
@@ -66,6 +69,8 @@ class SurvivalResult:
             "died_first_half": self.died_first_half.tolist(),
             "died_second_half": self.died_second_half.tolist(),
             "censored": self.censored.tolist(),
+            "death_causes": {c: self.death_causes[:, :, i].tolist() for i, c in enumerate(TERMINAL_CAUSES)},
+            "median_life_s": [[None if np.isnan(v) else round(float(v), 3) for v in row] for row in self.median_life_s],
             "mean_rate": float(self.rate.mean()),
             "velocity_abs_error_mps": self.velocity_abs_error,
             "velocity_samples": self.velocity_samples,
@@ -111,6 +116,8 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
     died1 = np.zeros((num_skills, num_skills), dtype=np.int64)
     died2 = np.zeros_like(died1)
     cens = np.zeros_like(died1)
+    causes = np.zeros((num_skills, num_skills, len(TERMINAL_CAUSES)), dtype=np.int64)
+    life = np.full((num_skills, num_skills), np.nan)
     for k, (a, b) in enumerate(pairs):
         rows = slice(k * n, (k + 1) * n)
         d = ro.death_step[rows]
@@ -118,13 +125,16 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
         died1[a, b] = int(((d >= 0) & (d < cfg.switch_step)).sum())
         died2[a, b] = int((d >= cfg.switch_step).sum())
         cens[a, b] = int((ro.censor_step[rows] >= 0).sum())
+        causes[a, b] = np.bincount(ro.death_cause[rows][d >= 0], minlength=len(TERMINAL_CAUSES))
+        if (d >= 0).any():
+            life[a, b] = float(np.median(d[d >= 0] + 1)) * env.dt
     err, count = steady_velocity_error(ro, cfg)
     hc, hv, hs = half_means(ro, cfg)
     rewards = env.cfg.rewards
     gait = gait_statistics(ro, steady_mask(cfg.steps, cfg.switch_step, cfg.settle_steps),
                            [rewards.biped_gaits if s == BIPED else rewards.quad_gaits for s in range(num_skills)],
                            SKILLS, env.dt, cfg.upright_min_pitch, cfg.upright_min_front_feet)
-    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, err, count, hc, hv, hs, gait, ro)
+    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, causes, life, err, count, hc, hv, hs, gait, ro)
 
 
 def steady_mask(steps: int, switch_step: int, settle: int) -> np.ndarray:

@@ -16,7 +16,7 @@ def rollout(contacts, alive, skill, pitch, front_height):
     heights = np.zeros((n, t, 4), dtype=np.float32)
     heights[:, :, :2] = front_height
     zeros = np.zeros((n, t), dtype=np.float32)
-    return Rollout(np.full(n, -1), np.full(n, -1), alive, skill, zeros, zeros, contacts, heights,
+    return Rollout(np.full(n, -1), np.full(n, -1), np.full(n, -1), alive, skill, zeros, zeros, contacts, heights,
                    np.full((n, t), pitch, dtype=np.float32), None, np.zeros(0, dtype=np.int64))
 
 

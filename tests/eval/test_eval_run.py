@@ -20,6 +20,7 @@ from conftest import REPO
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig
 from smsl_train.env.config import CommandConfig
+from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval import EvalConfig, NoiseCondition
 from smsl_train.eval.ablation import AblationConfig, run_ablation
 from smsl_train.eval.logs import read_scalars
@@ -81,6 +82,11 @@ def test_survival_of_scripted_policies_with_known_outcomes(motions):
     deaths = r.rollout.death_step[k * 4:(k + 1) * 4]
     assert (deaths >= 60).all() and len(set(deaths.tolist())) == 1  # same start, same fate
     assert (r.censored == 0).all()
+    # every death has one terminal rule; folded knees put the shins on the ground (contact)
+    np.testing.assert_array_equal(r.death_causes.sum(-1), r.died_first_half + r.died_second_half)
+    assert r.death_causes[QUADRUPED, BIPED, TERMINAL_CAUSES.index("contact")] == 4
+    assert r.median_life_s[QUADRUPED, BIPED] == pytest.approx((deaths[0] + 1) * 0.02)
+    assert np.isnan(r.median_life_s[QUADRUPED, QUADRUPED])
 
 
 def test_velocity_tracking_of_a_robot_that_stands_still(motions, clip_paths):
@@ -147,6 +153,7 @@ def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
     for s in data["survival"]:
         died = np.array(s["died_first_half"]) + np.array(s["died_second_half"])
         np.testing.assert_allclose(s["rate"], 1 - died / 3, atol=1e-4)
+        np.testing.assert_array_equal(sum(np.array(v) for v in s["death_causes"].values()), died)
         assert f"**{s['terrain']}** (mean survival {s['mean_rate']:.3f})" in md
         for skill, gait in s["gait"].items():  # the gait statistics count the velocity table's steps
             assert gait["agent_steps"] == s["velocity_samples"][skill]
