@@ -148,6 +148,9 @@ class AMPPPO(PPO):
                 "STA/added": float(added),
                 "STA/buffer_size": float(len(self.sta_buffer)),
             })
+            stored = self.sta_buffer.skill[: len(self.sta_buffer)]
+            for k, name in enumerate(SKILLS):  # which skill's states the resets start from
+                stats[f"STA/share_{name}"] = float((stored == k).float().mean()) if len(stored) else 0.0
         sums = self._rollout_sums
         steps = self.storage.num_transitions_per_env
         stats["STA/reset_share"] = float(sums[2] / sums[3].clamp_min(1))

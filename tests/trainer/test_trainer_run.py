@@ -20,6 +20,7 @@ from conftest import REPO
 from rsl_rl.utils.log_writer import LogWriter
 
 from smsl_train.cli import main as cli_main
+from smsl_train.env import BIPED
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
 from smsl_train.trainer.config import preset
@@ -210,6 +211,9 @@ def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
     assert len(alg.sta_buffer) > 0 and logged["STA/buffer_size"][-1] == len(alg.sta_buffer)
     assert alg.sta_buffer.draws > 0 and (env.reset_source == SOURCE_STATE_SAMPLER).any()
     assert 0.1 < statistics.mean(logged["STA/reset_share"][1:]) < 0.5  # p = 0.3 once the buffer has states
+    stored = alg.sta_buffer.skill[: len(alg.sta_buffer)]
+    assert logged["STA/share_biped"][-1] == pytest.approx(float((stored == BIPED).float().mean()))
+    assert logged["STA/share_biped"][-1] + logged["STA/share_quadruped"][-1] == pytest.approx(1.0)
     # a reset from the buffer starts from one of its states (joint positions written as stored)
     skills = torch.ones(200, dtype=torch.long)
     states, source = env.resets.draw(skills, torch.Generator().manual_seed(0))
