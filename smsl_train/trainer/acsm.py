@@ -11,8 +11,11 @@ Not in the paper, off by default (``AcsmConfig.step_share``): the weights set ea
 of the simulated steps instead of its share of the draws. A skill whose halves end early (a
 biped that falls after 1-2 s against a quadruped that walks the whole 500 steps) gets few steps
 from half of the draws; with ``step_share`` p_x is proportional to w_x / L_x, L_x the mean
-number of steps a half of skill x lasts (steps over draws, Little's law, smoothed across
-rollouts), so the expected step share p_x L_x / sum(p L) equals w_x / sum(w).
+number of steps a half of skill x lasts, so the expected step share p_x L_x / sum(p L) equals
+w_x / sum(w). L_x is the mean length of the halves that ended in the rollout (the sampler sees
+every half start, and a new draw for an environment ends its previous half), smoothed across
+rollouts. Halves whose start it did not see (those running when it was attached, e.g. after a
+resume) are left out, so a restored L_x is not disturbed.
 """
 
 from __future__ import annotations
@@ -73,14 +76,23 @@ class ACSMSampler:
         self.score = torch.zeros(k)
         self.weights = torch.ones(k)
         self.probs = torch.full((k,), 1.0 / k)
-        self.draws = torch.zeros(k)  # this rollout's draws per skill
-        self.steps_per_draw = torch.zeros(k)  # L_x (smoothed); 0 until measured
+        self.half_length = torch.zeros(k)  # L_x, steps (smoothed); 0 until measured
+        self._ended_sum = torch.zeros(k)  # this rollout's ended halves: summed lengths, count
+        self._ended_count = torch.zeros(k)
+        self._age = torch.zeros(0, dtype=torch.long)  # per env: steps recorded in its current half
+        self._current = torch.zeros(0, dtype=torch.long)  # per env: skill of its current half
+        self._seen_start = torch.zeros(0, dtype=torch.bool)  # per env: that half's start was sampled here
 
     def record(self, goal: torch.Tensor, skill: torch.Tensor) -> None:
         """One step: goal (N,) r^G, skill (N,) long."""
         k = len(self.optimal)
         self.goal_sum += torch.bincount(skill.cpu(), weights=goal.float().cpu(), minlength=k)
         self.count += torch.bincount(skill.cpu(), minlength=k).float()
+        if len(self._age) != len(skill):  # first step: one slot per environment
+            self._age = torch.zeros(len(skill), dtype=torch.long)
+            self._current = torch.zeros(len(skill), dtype=torch.long)
+            self._seen_start = torch.zeros(len(skill), dtype=torch.bool)
+        self._age += 1
 
     def update(self) -> None:
         """End of a rollout: eqs. 5-6, the weights and probabilities for the next one."""
@@ -94,31 +106,48 @@ class ACSMSampler:
         self.weights = skill_weights(self.score, self.floor)
         self._update_lengths()
         share = self.weights
-        if self.step_share and (self.steps_per_draw > 0).all():
-            share = self.weights / self.steps_per_draw
+        if self.step_share and (self.half_length > 0).all():
+            share = self.weights / self.half_length
         self.probs = share / share.sum()
         self.goal_sum.zero_()
         self.count.zero_()
-        self.draws.zero_()
 
     def _update_lengths(self) -> None:
-        """L_x = steps / draws of this rollout, blended into the running estimate."""
-        have = self.draws > 0
-        length = self.count / self.draws.clamp_min(1)
+        """L_x = mean length of this rollout's ended halves, blended into the running estimate."""
+        have = self._ended_count > 0
+        length = self._ended_sum / self._ended_count.clamp_min(1)
         a = self.length_smoothing
-        measured = self.steps_per_draw > 0
-        blend = torch.where(measured, (1 - a) * self.steps_per_draw + a * length, length)
-        self.steps_per_draw = torch.where(have, blend, self.steps_per_draw)
+        measured = self.half_length > 0
+        blend = torch.where(measured, (1 - a) * self.half_length + a * length, length)
+        self.half_length = torch.where(have, blend, self.half_length)
+        self._ended_sum.zero_()
+        self._ended_count.zero_()
 
     def sample(self, env_ids: torch.Tensor, previous: torch.Tensor | None, generator: torch.Generator) -> torch.Tensor:
         skills = torch.multinomial(self.probs, len(env_ids), replacement=True, generator=generator)
-        self.draws += torch.bincount(skills, minlength=len(self.optimal)).float()
+        ids = env_ids.cpu()
+        if len(ids) and int(ids.max()) < len(self._age):  # environments it records (see record)
+            self._end_halves(ids, skills)
         return skills.to(env_ids.device)
 
+    def _end_halves(self, ids: torch.Tensor, skills: torch.Tensor) -> None:
+        """New halves start in ``ids``: their previous halves end. Called inside the env's step,
+        before that step is recorded; the step belongs to the ended half, so its length is the
+        recorded steps + 1, and the new half's count starts at -1."""
+        k = len(self.optimal)
+        seen = self._seen_start[ids]
+        ended = self._current[ids][seen]
+        self._ended_sum += torch.bincount(ended, weights=(self._age[ids][seen] + 1).float(), minlength=k)
+        self._ended_count += torch.bincount(ended, minlength=k).float()
+        self._current[ids] = skills
+        self._age[ids] = -1
+        self._seen_start[ids] = True
+
     def state_dict(self) -> dict:
-        keys = ("mean_goal", "seen", "score", "weights", "probs", "steps_per_draw")
+        keys = ("mean_goal", "seen", "score", "weights", "probs", "half_length")
         return {k: getattr(self, k).clone() for k in keys}
 
     def load_state_dict(self, data: dict) -> None:
         for k, v in data.items():
-            setattr(self, k, v.clone())
+            # "steps_per_draw": the first step_share runs' name of L_x (steps over draws)
+            setattr(self, "half_length" if k == "steps_per_draw" else k, v.clone())

@@ -163,7 +163,7 @@ class AMPPPO(PPO):
                 if self.acsm_cfg.enabled:  # off: the scores are still logged, sampling is uniform
                     stats[f"ACSM/weight_{name}"] = float(self.acsm.weights[k])
                     stats[f"ACSM/probability_{name}"] = float(self.acsm.probs[k])
-                    stats[f"ACSM/steps_per_draw_{name}"] = float(self.acsm.steps_per_draw[k])
+                    stats[f"ACSM/half_length_{name}"] = float(self.acsm.half_length[k])
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start

@@ -68,7 +68,7 @@ class AcsmConfig:
     # iteration's mean only, the paper's eq. 5).
     smoothing: float = 1.0
     # Not in the paper: the weights set each skill's share of simulated steps, not of draws
-    # (p_x ~ w_x / L_x, L_x the mean steps per half of skill x; see trainer/acsm.py).
+    # (p_x ~ w_x / L_x, L_x the mean length of skill x's halves; see trainer/acsm.py).
     step_share: bool = False
 
 

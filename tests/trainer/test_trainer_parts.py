@@ -202,9 +202,11 @@ def test_acsm_keeps_a_skill_without_steps_at_its_last_estimate():
     assert acsm.score.tolist() == pytest.approx([0.9, 0.5])
 
 
-def _step_shares(step_share: bool, half_length: dict[int, int], rollouts: int = 60) -> torch.Tensor:
-    """Share of simulated steps per skill when halves of each skill last a fixed number of steps."""
-    acsm = ACSMSampler(torch.tensor([1.0, 1.0]), floor=0.5, step_share=step_share)
+def _step_shares(step_share: bool, half_length: dict[int, int], rollouts: int = 60,
+                 acsm: ACSMSampler | None = None) -> tuple[torch.Tensor, ACSMSampler]:
+    """Share of simulated steps per skill when halves of each skill last a fixed number of steps,
+    with the env's call order: a step ends halves and draws new ones, then the trainer records it."""
+    acsm = acsm or ACSMSampler(torch.tensor([1.0, 1.0]), floor=0.5, step_share=step_share)
     gen = torch.Generator().manual_seed(0)
     n = 512
     skill = acsm.sample(torch.arange(n), None, gen)
@@ -212,26 +214,33 @@ def _step_shares(step_share: bool, half_length: dict[int, int], rollouts: int = 
     steps = torch.zeros(2)
     for r in range(rollouts):
         for _ in range(24):
-            acsm.record(torch.full((n,), 0.5), skill)  # equal scores: equal weights
-            if r >= rollouts // 2:
-                steps += torch.bincount(skill, minlength=2).float()
-            left -= 1
+            left -= 1  # env.step: halves that end draw their successor ...
             done = torch.nonzero(left == 0).flatten()
+            stepped = skill.clone()  # ... and the step is reported with the ended half's skill
             if len(done):
                 skill[done] = acsm.sample(done, None, gen)
                 left[done] = torch.tensor([half_length[int(s)] for s in skill[done]])
+            acsm.record(torch.full((n,), 0.5), stepped)  # equal scores: equal weights
+            if r >= rollouts // 2:
+                steps += torch.bincount(stepped, minlength=2).float()
         acsm.update()
-    return steps / steps.sum()
+    return steps / steps.sum(), acsm
 
 
 def test_acsm_step_share_gives_short_halves_their_share_of_steps():
     lengths = {BIPED: 10, QUADRUPED: 100}  # a biped that falls fast, a quadruped that walks on
-    by_draws = _step_shares(False, lengths)
+    by_draws, _ = _step_shares(False, lengths)
     assert abs(by_draws[BIPED] - 10 / 110) < 0.02  # the paper's sampling: equal draws, few biped steps
-    by_steps = _step_shares(True, lengths)
+    by_steps, acsm = _step_shares(True, lengths)
     assert abs(by_steps[BIPED] - 0.5) < 0.05  # equal weights now mean equal steps
-    acsm = ACSMSampler(torch.tensor([1.0, 1.0]), step_share=True)
-    assert torch.equal(acsm.probs, torch.tensor([0.5, 0.5]))  # uniform until both lengths are measured
+    torch.testing.assert_close(acsm.half_length, torch.tensor([10.0, 100.0]))  # the true half lengths
+    fresh = ACSMSampler(torch.tensor([1.0, 1.0]), step_share=True)
+    assert torch.equal(fresh.probs, torch.tensor([0.5, 0.5]))  # uniform until both lengths are measured
+    # a resumed sampler keeps its lengths: the halves running when it is attached are not measured
+    resumed = ACSMSampler(torch.tensor([1.0, 1.0]), step_share=True)
+    resumed.load_state_dict({"half_length": torch.tensor([10.0, 100.0])})
+    _, resumed = _step_shares(True, lengths, rollouts=1, acsm=resumed)
+    torch.testing.assert_close(resumed.half_length, torch.tensor([10.0, 100.0]))
 
 
 @pytest.mark.parametrize("name", PRESETS)

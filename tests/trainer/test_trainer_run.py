@@ -204,6 +204,19 @@ def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(m
     assert valid.sum() == 48 - 16 and not valid[2].any() and not valid[5].any()
 
 
+def test_acsm_step_share_measures_half_lengths_in_training(tmp_path, motions):
+    cfg = small_cfg(num_envs=32, steps=8, episode=16)
+    cfg = dataclasses.replace(cfg, acsm=dataclasses.replace(cfg.acsm, step_share=True))
+    runner = build_runner(cfg, motions, log_dir=tmp_path)
+    logged = quiet_learn(runner, 4)
+    acsm = runner.alg.acsm
+    # halves last at most the 8-step half of the 16-step episode, at least one step
+    assert ((acsm.half_length >= 1) & (acsm.half_length <= 8)).all()
+    assert logged["ACSM/half_length_biped"][-1] == pytest.approx(float(acsm.half_length[BIPED]))
+    expected = acsm.weights / acsm.half_length
+    torch.testing.assert_close(acsm.probs, expected / expected.sum())
+
+
 def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
     runner = build_runner(small_cfg(num_envs=32, steps=8, episode=16), motions, log_dir=tmp_path)
     logged = quiet_learn(runner, 3)
