@@ -4,7 +4,8 @@
 
 Reads each run's TensorBoard events with smsl_train.eval.logs.read_scalars and draws, against
 the iteration: goal reward per step for each skill, the style reward, the mean episode length,
-the policy's action std and the ACSM sampling probability of the biped skill.
+the policy's action std, the ACSM sampling probability of the biped skill, the biped's share of
+the steps and its ACSM score.
 """
 
 from __future__ import annotations
@@ -16,11 +17,13 @@ from smsl_train.eval.logs import read_scalars
 
 PANELS = [
     ("/goal/quadruped", "quadruped goal reward / step (max 1.75)"),
-    ("/goal/biped", "biped goal reward / step (max 10.08)"),
+    ("/goal/biped", "biped goal reward / step (max 10.08 with Table 2)"),
     ("/reward/style", "style reward r^I (eq. 2)"),
     ("Train/mean_episode_length", "mean episode length (steps)"),
     ("Policy/mean_std", "action std"),
     ("ACSM/probability_biped", "ACSM p(biped)"),
+    ("/command/biped_fraction", "share of steps under the biped command"),
+    ("ACSM/score_biped", "ACSM score biped (eq. 6)"),
 ]
 
 
@@ -34,7 +37,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6), constrained_layout=True)
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6), constrained_layout=True)
     for spec in args.runs:
         label, _, folder = spec.partition("=")
         scalars = read_scalars(folder)
