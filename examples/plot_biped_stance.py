@@ -21,11 +21,10 @@ import numpy as np
 
 import robots
 from smsl_train.env import BIPED, SKILLS, SkillEnv
-from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval.config import EvalConfig
 from smsl_train.eval.gait import upright_steps
 from smsl_train.eval.rollout import FixedStartSampler, PerEnvSkillSampler, expert_start, run_rollout, velocity_target
-from smsl_train.eval.survival import eval_env_config
+from smsl_train.eval.survival import count_causes, describe_causes, eval_env_config
 from smsl_train.trainer.runner import load_actor, load_motions, read_run_config
 
 
@@ -71,9 +70,7 @@ def main() -> None:
               f"target {target[steady].mean():+.3f}, |v - target| {np.abs(ro.forward_velocity - target)[steady].mean():.3f}"
               f", fell {int(ro.died.sum())}/{len(ro.died)}"
               + (f" after {np.median(ro.death_step[ro.died]) * dt:.1f} s (median), ended by "
-                 + ", ".join(f"{c} {n}" for c, n in zip(TERMINAL_CAUSES, np.bincount(
-                     ro.death_cause[ro.died], minlength=len(TERMINAL_CAUSES)), strict=True) if n)
-                 if ro.died.any() else ""))
+                 + describe_causes(count_causes(ro.death_cause[ro.died])) if ro.died.any() else ""))
         t = np.arange(ro.alive.shape[1]) * dt
         for a in range(min(args.plot_agents, args.agents)):
             live = ro.alive[a]

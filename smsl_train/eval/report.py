@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval import figures
 from smsl_train.eval.gait import pattern_name
 from smsl_train.eval.logs import REWARD_TAGS, acsm_curves
+from smsl_train.eval.survival import describe_causes
 
 FIGURES = ("survival", "velocity_tracking", "dtw_noise", "correspondence", "tsne", "acsm", "training_curves")
 
@@ -176,7 +176,7 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
         for a, first in enumerate(s.skills):
             for b, second in enumerate(s.skills):
                 life = s.median_life_s[a, b]
-                why = ", ".join(f"{c} {n}" for c, n in zip(TERMINAL_CAUSES, s.death_causes[a, b], strict=True) if n)
+                why = describe_causes(s.death_causes[a, b])
                 rows.append([first, second, f"{s.rate[a, b]:.3f}", str(s.died_first_half[a, b]),
                              str(s.died_second_half[a, b]), "-" if np.isnan(life) else f"{life:.2f}",
                              why or "-", str(s.censored[a, b])])

@@ -78,6 +78,16 @@ class SurvivalResult:
         }
 
 
+def count_causes(death_cause: np.ndarray) -> np.ndarray:
+    """(C,) int: how many of the given deaths each terminal rule ended (TERMINAL_CAUSES order)."""
+    return np.bincount(death_cause, minlength=len(TERMINAL_CAUSES))
+
+
+def describe_causes(counts: np.ndarray) -> str:
+    """'contact 30, front_feet_down 2' (rules that ended none left out; '' if none died)."""
+    return ", ".join(f"{c} {int(n)}" for c, n in zip(TERMINAL_CAUSES, counts, strict=True) if n)
+
+
 def eval_env_config(train_env: EnvConfig, num_envs: int, terrain: str, steps: int, switch_step: int,
                     noise: ObservationNoise | None = None, seed: int = 0, same_start: bool = False) -> EnvConfig:
     """The training env's settings for an evaluation: num_envs, terrain, one episode of ``steps``
@@ -125,7 +135,7 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
         died1[a, b] = int(((d >= 0) & (d < cfg.switch_step)).sum())
         died2[a, b] = int((d >= cfg.switch_step).sum())
         cens[a, b] = int((ro.censor_step[rows] >= 0).sum())
-        causes[a, b] = np.bincount(ro.death_cause[rows][d >= 0], minlength=len(TERMINAL_CAUSES))
+        causes[a, b] = count_causes(ro.death_cause[rows][d >= 0])
         if (d >= 0).any():
             life[a, b] = float(np.median(d[d >= 0] + 1)) * env.dt
     err, count = steady_velocity_error(ro, cfg)
