@@ -95,6 +95,15 @@ class TerminationConfig:
     # feet stays free.
     biped_front_feet_end_after_standing: bool = False
     stood_front_feet: float = 0.25  # m, eq. 13's top threshold
+    # Not in the paper (0 = off), per skill (index as SKILLS): for this many seconds after a
+    # half of the skill starts (episode start or skill switch), only contact of the
+    # contact_grace_links ends the episode. A come-down from the bipedal stance lands hard and
+    # often touches a knee or thigh on the way to four feet; with no grace every such landing
+    # ended the half within 0.3 s (README "Learning so far"), so the policy never practised
+    # the recovery. After the grace the full terminating_links apply again, so kneeling is
+    # never a way to live.
+    contact_grace_s: tuple[float, ...] = (0.0, 0.0)
+    contact_grace_links: tuple[str, ...] = ("base",)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ Terminal, per the commanded skill (config.TerminationConfig):
   [min_pitch, max_pitch], with the angles defined in state.py;
 - a simulation that MuJoCo reports as failed, or any non-finite state;
 - optional (``biped_front_feet_end_after_standing``): a front foot on the ground under the biped
-  command after the robot stood in this half (both front feet above ``stood_front_feet``).
+  command after the robot stood in this half (both front feet above ``stood_front_feet``);
+- optional (``contact_grace_s``): in the first seconds of a half, only the grace links' contact
+  (default the base) counts, so that a hard landing after a skill switch can be recovered.
 Time-outs (not the agent's doing): the episode's step limit, and on the rough terrain, a base
 that reaches the edge of the finite height-field patch.
 """
@@ -63,6 +65,7 @@ class TerminationRule:
         device: torch.device,
         num_envs: int,
         biped: int,
+        policy_dt: float,
     ):
         num_links = sum(len(v) for v in link_contact_groups.values())
         if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
@@ -74,6 +77,16 @@ class TerminationRule:
                     raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
                 mask[skill, link_contact_groups[group]] = True
         self.link_mask = mask.to(device)  # (skills, k)
+        if len(cfg.contact_grace_s) != num_skills:
+            raise ValueError(f"contact_grace_s needs one entry per skill ({num_skills})")
+        grace_mask = torch.zeros(num_links, dtype=torch.bool)
+        for group in cfg.contact_grace_links:
+            if group not in link_contact_groups:
+                raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
+            grace_mask[link_contact_groups[group]] = True
+        self.grace_mask = grace_mask.to(device)  # (k,)
+        self.grace_steps = torch.tensor([round(g / policy_dt) for g in cfg.contact_grace_s], device=device)
+        self.half_steps = torch.zeros(num_envs, dtype=torch.long, device=device)  # steps into this half
         self.max_roll = torch.tensor([o.max_roll for o in cfg.orientation], device=device)
         self.min_pitch = torch.tensor([o.min_pitch for o in cfg.orientation], device=device)
         self.max_pitch = torch.tensor([o.max_pitch for o in cfg.orientation], device=device)
@@ -82,8 +95,9 @@ class TerminationRule:
         self.stood = torch.zeros(num_envs, dtype=torch.bool, device=device)  # stood in this half
 
     def reset(self, ids: torch.Tensor) -> None:
-        """Episode start or skill switch: the robot has not stood yet."""
+        """Episode start or skill switch: the robot has not stood yet, and the grace restarts."""
         self.stood[ids] = False
+        self.half_steps[ids] = 0
 
     def evaluate(
         self,
@@ -96,7 +110,11 @@ class TerminationRule:
     ) -> Terminations:
         """This step's endings. With the optional front-feet rule it also marks, per environment,
         that the biped has stood in this half (cleared by ``reset``)."""
-        contact = (state.link_contacts & self.link_mask[skill]).any(-1)
+        self.half_steps += 1
+        watched = self.link_mask[skill]
+        in_grace = self.half_steps <= self.grace_steps[skill]
+        watched = torch.where(in_grace[:, None], watched & self.grace_mask, watched)
+        contact = (state.link_contacts & watched).any(-1)
         front_down = torch.zeros_like(contact)
         if self.cfg.biped_front_feet_end_after_standing:
             biped = skill == self.biped

@@ -83,7 +83,8 @@ class SkillEnv(VecEnv):
         self.resets = ResetManager(cfg.resets, self.robot, expert, state_sampler)
         self.goal_rewards = GoalRewards(self.num_envs, cfg.rewards, self.dt, self.device)
         self.terminations = TerminationRule(
-            cfg.terminations, self.backend.link_contact_groups, len(SKILLS), self.device, self.num_envs, BIPED
+            cfg.terminations, self.backend.link_contact_groups, len(SKILLS), self.device, self.num_envs, BIPED,
+            self.dt,
         )
         self.default_pose = torch.as_tensor(self.robot.default_pose, dtype=torch.float32, device=self.device)
         self.action_scale = self.robot.control.action_scale

@@ -214,7 +214,7 @@ def test_front_feet_down_ends_a_biped_half_only_after_standing():
 
     groups = {"base": [0], "upper_legs": [1, 2, 3, 4], "lower_legs": [5, 6, 7, 8]}
     rule = TerminationRule(TerminationConfig(biped_front_feet_end_after_standing=True), groups, 2,
-                           torch.device("cpu"), num_envs=2, biped=BIPED)
+                           torch.device("cpu"), num_envs=2, biped=BIPED, policy_dt=0.02)
     skill = torch.tensor([BIPED, QUADRUPED])
     failed = torch.zeros(2, dtype=torch.bool)
     length = torch.zeros(2, dtype=torch.long)
@@ -231,6 +231,36 @@ def test_front_feet_down_ends_a_biped_half_only_after_standing():
     assert step(0.0, True) == [True, False]  # tipped onto the front feet: the biped ends, the quadruped never
     rule.reset(torch.tensor([0]))  # a new half starts free again
     assert step(0.0, True) == [False, False]
-    off = TerminationRule(TerminationConfig(), groups, 2, torch.device("cpu"), num_envs=2, biped=BIPED)
+    off = TerminationRule(TerminationConfig(), groups, 2, torch.device("cpu"), num_envs=2, biped=BIPED, policy_dt=0.02)
     rule = off
     assert step(0.30, False) == [False, False] and step(0.0, True) == [False, False]  # the paper's rule
+
+
+def test_contact_grace_lets_only_the_base_end_the_first_steps_of_a_half():
+    from smsl_train.env.config import TerminationConfig
+    from smsl_train.env.terminations import TerminationRule
+
+    groups = {"base": [0], "upper_legs": [1, 2, 3, 4], "lower_legs": [5, 6, 7, 8]}
+    # 0.1 s of grace for the quadruped at 0.02 s per step = 5 steps; none for the biped.
+    rule = TerminationRule(TerminationConfig(contact_grace_s=(0.0, 0.1)), groups, 2, torch.device("cpu"),
+                           num_envs=2, biped=BIPED, policy_dt=0.02)
+    skill = torch.tensor([BIPED, QUADRUPED])
+    failed = torch.zeros(2, dtype=torch.bool)
+    length = torch.zeros(2, dtype=torch.long)
+    rule.reset(torch.tensor([0, 1]))
+
+    def step(link):
+        contacts = torch.zeros(2, 9, dtype=torch.bool)
+        contacts[:, link] = True
+        return rule.evaluate(constructed_state(2, link_contacts=contacts), skill, failed, length, 1000,
+                             None).contact.tolist()
+
+    for _ in range(5):  # a shin (link 6) on the ground: the biped ends at once, the quadruped is in grace
+        assert step(6) == [True, False]
+    assert step(6) == [True, True]  # the 6th step of the half: the grace is over
+    rule.reset(torch.tensor([1]))  # a skill switch restarts the grace
+    assert step(2) == [True, False]  # an upper leg is in grace too
+    assert step(0) == [True, True]  # the base always ends the half
+    with pytest.raises(ValueError, match="one entry per skill"):
+        TerminationRule(TerminationConfig(contact_grace_s=(1.0,)), groups, 2, torch.device("cpu"),
+                        num_envs=2, biped=BIPED, policy_dt=0.02)
