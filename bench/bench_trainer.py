@@ -32,7 +32,7 @@ import torch  # noqa: E402
 from bench_env import action_sequence, raw_rates  # noqa: E402
 
 from smsl_train.trainer.config import preset  # noqa: E402
-from smsl_train.trainer.runner import build_runner, load_motions  # noqa: E402
+from smsl_train.trainer.runner import build_runner, load_motions, with_native_precision  # noqa: E402
 from smsl_train.trainer.synthetic_clips import write_synthetic_clips  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -65,6 +65,7 @@ def main() -> None:
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.envs), ppo=ppo,
                               rollout_threads=args.rollout_threads or cfg.rollout_threads,
                               update_threads=args.update_threads or cfg.update_threads)
+    cfg = with_native_precision(cfg)  # what build_runner will run, so that the printed setup is true
     paths = sorted((REPO / "motions").glob("*.mcap"))
     with tempfile.TemporaryDirectory() as tmp:
         source = "motions/"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -167,6 +168,7 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
                  motion_paths: Sequence[str | Path] = (), parent_checkpoint: str | Path | None = None) -> SMSLRunner:
     """Seed, set torch threads, make the env and the runner; write config.json into log_dir
     (with the checkpoint a new stage starts from, when given)."""
+    cfg = with_native_precision(cfg)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
@@ -177,6 +179,24 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
         write_run_config(log_dir, cfg, motion_paths, parent_checkpoint)
     return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
                       device=cfg.device)
+
+
+def bf16_is_native(device: str) -> bool:
+    """Whether bf16 autocast runs on hardware here: any accelerator, or a CPU with AMX or AVX512-BF16."""
+    if not device.startswith("cpu"):
+        return True
+    return torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+
+
+def with_native_precision(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` with bf16 autocast of the PPO update turned off where the CPU would emulate it. On a
+    2-core AMD EPYC (Zen 3, no AVX512-BF16) the CPU preset's PPO update took 7.8 s per iteration
+    with it and ~0.4 s in float32 (bench_trainer, 2026-12-16). Says so on stderr when it does."""
+    if not cfg.ppo.use_mixed_precision or bf16_is_native(cfg.device):
+        return cfg
+    print("smsl-train: this CPU has no native bf16 (AMX or AVX512-BF16); the PPO update runs in float32",
+          file=sys.stderr)
+    return _replace(cfg, ppo=_replace(cfg.ppo, use_mixed_precision=False))
 
 
 def _replace(obj, **changes):

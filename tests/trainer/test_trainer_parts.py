@@ -280,6 +280,24 @@ def test_config_overrides_by_dotted_path():
             with_overrides(base, [bad])
 
 
+def test_bf16_update_only_where_the_cpu_computes_bf16(monkeypatch, capsys):
+    from smsl_train.trainer import runner
+
+    cfg = preset("smsl", "cpu")
+    assert cfg.ppo.use_mixed_precision  # the preset asks for it
+    for amx, avx512_bf16, kept in [(False, False, False), (True, False, True), (False, True, True)]:
+        monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v)
+        monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda v=avx512_bf16: v)
+        out = runner.with_native_precision(cfg)
+        assert out.ppo.use_mixed_precision is kept
+        assert out.ppo.num_learning_epochs == cfg.ppo.num_learning_epochs and out.env == cfg.env
+        assert ("runs in float32" in capsys.readouterr().err) is not kept
+    gpu = with_overrides(cfg, ["device=cuda"])
+    assert runner.with_native_precision(gpu).ppo.use_mixed_precision  # accelerators keep it
+    off = with_overrides(cfg, ["ppo.use_mixed_precision=false"])
+    assert runner.with_native_precision(off) == off
+
+
 def test_export_layout_follows_the_policy_inputs():
     from smsl_train.env.config import EnvConfig
     from smsl_train.trainer.export import observation_layout
