@@ -46,6 +46,14 @@ class GoalRewardConfig:
     # command by rocking between upright and tilted (README "Learning so far").
     biped_velocity_upright_only: bool = False
     sigma_velocity: float = 0.25  # m/s, sigma^v (Table 2)
+    # Not in the paper (off): pay each skill's r^G divided by its optimum r*_x (the ACSM's, from
+    # these definitions), so that both skills pay at most about 1 per step. With the paper's
+    # weights the biped's optimum is 10.08 per step (13.08 with w_biped_velocity = 4), the
+    # quadruped's 1.75. rsl-rl normalises the advantages over the whole batch and the critic's
+    # loss is dominated by the larger returns, so the quadruped's learning signal shrinks as the
+    # biped gets steps (runs E and F: no trot after 1 hour), and eq. 8's threshold, k x the mean
+    # mu over all environments, keeps only biped states in the STA buffer.
+    scale_to_optimum: bool = False
     w_biped_base: float = 1.0  # omega^B_base (Table 2)
     sigma_biped_base: float = 0.1  # m, sigma^base (Table 2)
     biped_base_target: float = 0.45  # m, expected biped base height (eq. 17)

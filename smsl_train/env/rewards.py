@@ -27,8 +27,9 @@ Decisions where the paper is ambiguous (DOMAIN.md section 1):
 - Velocity v_t (eqs. 11, 16): the base velocity along the heading (state.py), the same frame for
   both skills; the biped's target is -|c_v| as printed (it walks towards its back).
 - Base height (eq. 17): base origin above the ground under it.
-- Not in the paper, off by default: ``w_biped_velocity`` (eq. 16's omega^v apart from eq. 11's)
-  and ``biped_velocity_upright_only`` (eq. 16 pays only while eq. 13's top step is reached).
+- Not in the paper, off by default: ``w_biped_velocity`` (eq. 16's omega^v apart from eq. 11's),
+  ``biped_velocity_upright_only`` (eq. 16 pays only while eq. 13's top step is reached) and
+  ``scale_to_optimum`` (the reward paid is r^G / r*_x, r*_x = :func:`optimal_goal_rewards`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import math
 
 import torch
 
-from smsl_train.env.config import BIPED, QUADRUPED, GoalRewardConfig
+from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, GoalRewardConfig
 from smsl_train.env.state import RobotState
 
 TERMS = (
@@ -127,11 +128,37 @@ def base_height(height: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
     return cfg.w_biped_base * torch.exp(-(height - cfg.biped_base_target).abs() / cfg.sigma_biped_base)
 
 
+def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:
+    """r*_x per skill (SKILLS order), per policy step, of a robot doing its skill perfectly:
+
+    - gait (eq. 9 / 15): phases held exactly t^g* and equally long (t^e = 0) pay w t^g* once per
+      phase of t^g*, i.e. w dt per step on average;
+    - quadruped foot lift (eq. 10): the swing feet of the gait pattern at h*, its stance feet on
+      the ground (h = 0), mean over the four feet;
+    - front-feet height (eq. 13-14): every threshold passed and the pitch at its target: the sum of
+      the step values, times w^B_gait (eq. 15);
+    - velocity (eqs. 11, 16) and base height (eq. 17): exact tracking, their weights.
+    """
+    quad_pattern = torch.tensor(cfg.quad_gaits[0], dtype=torch.float32)
+    stance_value = math.exp(-cfg.foot_lift_target / cfg.sigma_foot_lift)
+    foot_lift = cfg.w_foot_lift * float((quad_pattern * stance_value + (1 - quad_pattern)).mean())
+    quad = cfg.w_quad_gait * dt + foot_lift + cfg.w_velocity
+    biped = cfg.w_biped_gait * (dt + sum(cfg.front_feet_values)) + cfg.w_biped_velocity + cfg.w_biped_base
+    out = torch.zeros(len(SKILLS))
+    out[QUADRUPED] = quad
+    out[BIPED] = biped
+    return out
+
+
 class GoalRewards:
     """All goal-reward terms for N environments, with the gait clocks they need."""
 
     def __init__(self, num_envs: int, cfg: GoalRewardConfig, dt: float, device: torch.device):
         self.cfg = cfg
+        # What the agent is paid per unit of r^G, per skill: 1, or 1 / r*_x (scale_to_optimum).
+        self.paid_scale = (
+            1.0 / optimal_goal_rewards(cfg, dt) if cfg.scale_to_optimum else torch.ones(len(SKILLS))
+        ).to(device)
         self.quad_gait = GaitPhaseTracker(num_envs, cfg.quad_gaits, dt, device)
         self.biped_gait = GaitPhaseTracker(num_envs, cfg.biped_gaits, dt, device)
 
@@ -145,7 +172,8 @@ class GoalRewards:
     ) -> dict[str, torch.Tensor]:
         """Every term (N,) for this step; a skill's terms are zero where the other is commanded.
 
-        The dict also holds "quadruped" (r^Q), "biped" (r^B) and "goal" (r^G = r^Q + r^B).
+        The dict also holds "quadruped" (r^Q), "biped" (r^B), "goal" (r^G = r^Q + r^B) and
+        "goal_paid" (r^G times the skill's ``paid_scale``: what the agent and STA see).
         """
         cfg = self.cfg
         quad = (skill == QUADRUPED).float()
@@ -174,4 +202,5 @@ class GoalRewards:
         terms["quadruped"] = terms["quad_gait"] + terms["quad_foot_lift"] + terms["quad_velocity"]
         terms["biped"] = terms["biped_gait"] + terms["biped_velocity"] + terms["biped_base_height"]
         terms["goal"] = terms["quadruped"] + terms["biped"]
+        terms["goal_paid"] = terms["goal"] * self.paid_scale[skill]
         return terms

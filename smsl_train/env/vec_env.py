@@ -10,6 +10,7 @@ at the switch step -> subset resets -> observations. No per-environment Python l
                            switch: for rows with done set it is the terminal state, the true s'
                            of the transition (the returned obs holds the next episode's start)
   "goal"       (N,)        r^G of the step (unweighted), for ACSM; "skill" (N,) long: its skill
+  "goal_paid"  (N,)        r^G as paid (times the skill's scale, GoalRewardConfig.scale_to_optimum), for STA
   "state"      ResetStates the pre-reset state s' of every row (what STA keeps), with
   "base_pos"   (N, 3) m    its base position and "velocity_command" (N,) m/s the step's c_v
   "forward_velocity" (N,) m/s  its base velocity along the heading (v_t of eqs. 11 and 16; evaluation)
@@ -171,6 +172,7 @@ class SkillEnv(VecEnv):
             "termination_cause": ends.cause(),
             "next_obs": next_obs,
             "goal": terms["goal"],
+            "goal_paid": terms["goal_paid"],
             "skill": skill,
             "state": ResetStates.from_robot_state(state),
             "base_pos": state.base_pos.clone(),
@@ -181,7 +183,7 @@ class SkillEnv(VecEnv):
             "pitch": state.pitch.clone(),
             "log": self._log(terms, skill, ends),
         }
-        return obs, self.cfg.rewards.w_goal * terms["goal"], dones, extras
+        return obs, self.cfg.rewards.w_goal * terms["goal_paid"], dones, extras
 
     # --- internals ---
     def _observe(self, state: RobotState | None = None) -> TensorDict:

@@ -20,33 +20,9 @@ resume) are left out, so a restored L_x is not disturbed.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
-from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, GoalRewardConfig
-
-
-def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:
-    """r*_x per skill (SKILLS order), per policy step, of a robot doing its skill perfectly:
-
-    - gait (eq. 9 / 15): phases held exactly t^g* and equally long (t^e = 0) pay w t^g* once per
-      phase of t^g*, i.e. w dt per step on average;
-    - quadruped foot lift (eq. 10): the swing feet of the gait pattern at h*, its stance feet on
-      the ground (h = 0), mean over the four feet;
-    - front-feet height (eq. 13-14): every threshold passed and the pitch at its target: the sum of
-      the step values, times w^B_gait (eq. 15);
-    - velocity (eqs. 11, 16) and base height (eq. 17): exact tracking, their weights.
-    """
-    quad_pattern = torch.tensor(cfg.quad_gaits[0], dtype=torch.float32)
-    stance_value = math.exp(-cfg.foot_lift_target / cfg.sigma_foot_lift)
-    foot_lift = cfg.w_foot_lift * float((quad_pattern * stance_value + (1 - quad_pattern)).mean())
-    quad = cfg.w_quad_gait * dt + foot_lift + cfg.w_velocity
-    biped = cfg.w_biped_gait * (dt + sum(cfg.front_feet_values)) + cfg.w_biped_velocity + cfg.w_biped_base
-    out = torch.zeros(len(SKILLS))
-    out[QUADRUPED] = quad
-    out[BIPED] = biped
-    return out
+from smsl_train.env.rewards import optimal_goal_rewards  # noqa: F401 (r*_x of eq. 6, re-exported)
 
 
 def skill_weights(score: torch.Tensor, floor: float) -> torch.Tensor:

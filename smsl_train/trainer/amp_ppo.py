@@ -27,7 +27,8 @@ from tensordict import TensorDict
 
 from smsl_train.env.config import SKILLS
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion
-from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards
+from smsl_train.env.rewards import optimal_goal_rewards
+from smsl_train.trainer.acsm import ACSMSampler
 from smsl_train.trainer.config import AcsmConfig, AmpConfig, StaConfig
 from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_reward
 from smsl_train.trainer.expert_data import ExpertTransitions

@@ -61,7 +61,7 @@ class RolloutStates:
         self.data["base_ang_vel"][step] = state.base_ang_vel
         self.skill[step] = extras["skill"]
         self.velocity_command[step] = extras["velocity_command"]
-        self.goal[step] = extras["goal"]
+        self.goal[step] = extras["goal_paid"]  # r^G in the units the critic's V is trained in
         self.valid[step] = ~dones.bool().view(-1)
 
 

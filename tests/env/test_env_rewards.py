@@ -264,3 +264,21 @@ def test_contact_grace_lets_only_the_base_end_the_first_steps_of_a_half():
     with pytest.raises(ValueError, match="one entry per skill"):
         TerminationRule(TerminationConfig(contact_grace_s=(1.0,)), groups, 2, torch.device("cpu"),
                         num_envs=2, biped=BIPED, policy_dt=0.02)
+
+
+def test_scale_to_optimum_pays_each_skill_its_share_of_the_optimum():
+    import dataclasses
+
+    from smsl_train.env.rewards import optimal_goal_rewards
+
+    heights = torch.tensor([[0.03, 0.0, 0.055, 0.03]])
+    state = constructed_state(foot_height=heights, forward_velocity=torch.tensor([0.2]))
+    scaled_cfg = dataclasses.replace(CFG, scale_to_optimum=True)
+    optimum = optimal_goal_rewards(CFG, DT)
+    assert float(optimum[BIPED]) / float(optimum[QUADRUPED]) > 5  # the scales the option evens out
+    for skill in (QUADRUPED, BIPED):
+        plain = compute(state, skill, 0.3)
+        scaled = compute(state, skill, 0.3, GoalRewards(1, scaled_cfg, DT, torch.device("cpu")))
+        assert float(plain["goal_paid"]) == float(plain["goal"])  # off: paid as defined
+        assert float(scaled["goal"]) == pytest.approx(float(plain["goal"]), rel=1e-6)  # ACSM sees r^G
+        assert float(scaled["goal_paid"]) == pytest.approx(float(plain["goal"]) / float(optimum[skill]), rel=1e-6)
