@@ -136,7 +136,8 @@ class AMPPPO(PPO):
             next_values = torch.cat((st.values[1:, :, 0], last_values[None]), dim=0)
             r = self.rollout_states
             selected, mu, threshold = select_good_states(
-                r.goal, next_values, r.valid, self.sta_cfg.w_sta, self.gamma, self.sta_cfg.k
+                r.goal, next_values, r.valid, self.sta_cfg.w_sta, self.gamma, self.sta_cfg.k,
+                groups=r.skill if self.sta_cfg.threshold_per_skill else None,
             )
             added = self.sta_buffer.add_selected(
                 r, selected, mu, self.sta_cfg.max_insert_per_iteration, self.generator

@@ -54,6 +54,11 @@ class StaConfig:
     # state is drawn from all skills' states, so that a biped state can start a quadruped episode
     # (the transitions the buffer is for). match_skill=True draws only states of the same skill.
     match_skill: bool = False
+    # Not in the paper (off): eq. 8's mean over the environments of the same commanded skill. With
+    # one mean over all, the skill with the larger mu fills the buffer: 100 % biped states in runs
+    # E and F (the biped's r^G per step is 5-7x the quadruped's), 98 % quadruped states in run H
+    # (scale_to_optimum), so one of the two switches gets no STA starts (README "Learning so far").
+    threshold_per_skill: bool = False
 
 
 @dataclass(frozen=True)

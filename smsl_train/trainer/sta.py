@@ -3,6 +3,9 @@
 Eq. 7: mu_{t+1}^n = r^G_{t,n} + w_STA gamma V_n(s_{t+1})
 Eq. 8: threshold_{t+1} = k mean_n mu_{t+1}^n
 A state s_{t+1} enters B_STA when mu_{t+1} > threshold_{t+1}. Decisions:
+- Not in the paper (off, ``StaConfig.threshold_per_skill``): the mean of eq. 8 runs over the
+  environments commanded the same skill, so each skill's best states enter whatever the two
+  skills' reward scales.
 - The mean runs over the environments whose transition t -> t+1 did not end the episode; a
   transition that ended it (fall or time-out) never adds its state: a fallen robot is no start
   state, and V(s_{t+1}) of the pre-reset state is not in the rollout (its V is the reset state's).
@@ -26,16 +29,25 @@ FIELDS = ("base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel", "ba
 
 
 def select_good_states(
-    goal: torch.Tensor, next_values: torch.Tensor, valid: torch.Tensor, w_sta: float, gamma: float, k: float
+    goal: torch.Tensor, next_values: torch.Tensor, valid: torch.Tensor, w_sta: float, gamma: float, k: float,
+    groups: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Eqs. 7-8 over a rollout. goal, next_values, valid: (T, N) (valid: the transition did not end
-    the episode). Returns (selected (T, N) bool, mu (T, N), threshold (T,))."""
+    the episode). Returns (selected (T, N) bool, mu (T, N), threshold (T,)). With ``groups`` (T, N)
+    long (the commanded skill, StaConfig.threshold_per_skill) eq. 8's mean runs over the
+    environments of the same group at each step, and the threshold is returned per element (T, N)."""
     mu = goal + w_sta * gamma * next_values
-    validf = valid.float()
-    count = validf.sum(-1).clamp_min(1.0)
-    threshold = k * (mu * validf).sum(-1) / count
-    selected = valid & (mu > threshold[:, None])
-    return selected, mu, threshold
+    if groups is None:
+        validf = valid.float()
+        threshold = k * (mu * validf).sum(-1) / validf.sum(-1).clamp_min(1.0)
+        return valid & (mu > threshold[:, None]), mu, threshold
+    threshold = torch.zeros_like(mu)
+    for g in torch.unique(groups).tolist():
+        member = groups == g
+        inside = (valid & member).float()
+        mean = (mu * inside).sum(-1) / inside.sum(-1).clamp_min(1.0)
+        threshold = torch.where(member, k * mean[:, None], threshold)
+    return valid & (mu > threshold), mu, threshold
 
 
 class RolloutStates:

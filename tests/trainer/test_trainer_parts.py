@@ -127,6 +127,22 @@ def test_sta_selects_exactly_mu_above_k_mean_and_skips_episode_ends():
     # env 3 at step 0 has the highest mu but its episode ended there: never selected
 
 
+def test_sta_threshold_per_skill_keeps_the_best_states_of_each_skill():
+    # One step, six environments: three of a high-paying skill (mu ~10) and three of a low one (~1).
+    goal = torch.tensor([[10.0, 11.0, 12.0, 1.0, 1.2, 1.4]])
+    values = torch.zeros(1, 6)
+    valid = torch.ones(1, 6, dtype=torch.bool)
+    skill = torch.tensor([[BIPED, BIPED, BIPED, QUADRUPED, QUADRUPED, QUADRUPED]])
+    one, _, _ = select_good_states(goal, values, valid, w_sta=0.01, gamma=0.99, k=1.05)
+    assert one.tolist() == [[True, True, True, False, False, False]]  # the mean (6.1) passes only the biped
+    per, _, threshold = select_good_states(goal, values, valid, w_sta=0.01, gamma=0.99, k=1.05, groups=skill)
+    torch.testing.assert_close(threshold, torch.tensor([[1.05 * 11.0] * 3 + [1.05 * 1.2] * 3]))
+    assert per.tolist() == [[False, False, True, False, False, True]]  # the best of each skill
+    valid[0, 5] = False  # an ended transition neither counts in its skill's mean nor enters
+    per, _, threshold = select_good_states(goal, values, valid, w_sta=0.01, gamma=0.99, k=1.05, groups=skill)
+    assert float(threshold[0, 3]) == pytest.approx(1.05 * 1.1) and per[0].tolist()[3:] == [False, True, False]
+
+
 def test_sta_buffer_fifo_eviction_sampling_and_round_trip():
     buf = STABuffer(capacity=4, num_joints=8)
     rollout = RolloutStates(num_steps=2, num_envs=3, num_joints=8)

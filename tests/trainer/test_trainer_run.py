@@ -217,6 +217,26 @@ def test_acsm_step_share_measures_half_lengths_in_training(tmp_path, motions):
     torch.testing.assert_close(acsm.probs, expected / expected.sum())
 
 
+def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motions):
+    from smsl_train.env.rewards import optimal_goal_rewards
+    from smsl_train.trainer.config import with_overrides
+
+    cfg = with_overrides(small_cfg(num_envs=32, steps=8, episode=16), [
+        "env.rewards.scale_to_optimum=true", "sta.threshold_per_skill=true", "env.terminations.contact_grace_s=[1.0,1.0]",
+    ])
+    runner = build_runner(cfg, motions, log_dir=tmp_path)
+    logged = quiet_learn(runner, 3)
+    stored = runner.alg.sta_buffer.skill[: len(runner.alg.sta_buffer)]
+    assert (stored == BIPED).any() and (stored != BIPED).any()  # each skill's best states enter
+    assert 0 < logged["STA/share_biped"][-1] < 1
+    env = runner.env
+    with torch.inference_mode():
+        _, reward, _, extras = env.step(torch.zeros(env.num_envs, env.num_actions))
+    scale = 1.0 / optimal_goal_rewards(cfg.env.rewards, env.dt)
+    torch.testing.assert_close(extras["goal_paid"], extras["goal"] * scale[extras["skill"]])
+    torch.testing.assert_close(reward, cfg.env.rewards.w_goal * extras["goal_paid"])
+
+
 def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
     runner = build_runner(small_cfg(num_envs=32, steps=8, episode=16), motions, log_dir=tmp_path)
     logged = quiet_learn(runner, 3)
