@@ -191,7 +191,7 @@ def bf16_is_native(device: str) -> bool:
 def with_native_precision(cfg: TrainConfig) -> TrainConfig:
     """``cfg`` with bf16 autocast of the PPO update turned off where the CPU would emulate it. On a
     2-core AMD EPYC (Zen 3, no AVX512-BF16) the CPU preset's PPO update took 7.8 s per iteration
-    with it and ~0.4 s in float32 (bench_trainer, 2026-12-16). Says so on stderr when it does."""
+    with it and 0.79 s in float32 (bench_trainer, 2026-12-16). Says so on stderr when it does."""
     if not cfg.ppo.use_mixed_precision or bf16_is_native(cfg.device):
         return cfg
     print("smsl-train: this CPU has no native bf16 (AMX or AVX512-BF16); the PPO update runs in float32",
