@@ -70,21 +70,12 @@ class TerminationRule:
         num_links = sum(len(v) for v in link_contact_groups.values())
         if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
             raise ValueError(f"termination config needs one entry per skill ({num_skills})")
-        mask = torch.zeros(num_skills, num_links, dtype=torch.bool)
-        for skill, groups in enumerate(cfg.terminating_links):
-            for group in groups:
-                if group not in link_contact_groups:
-                    raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
-                mask[skill, link_contact_groups[group]] = True
-        self.link_mask = mask.to(device)  # (skills, k)
+        self.link_mask = torch.stack(
+            [_group_mask(groups, link_contact_groups, num_links) for groups in cfg.terminating_links]
+        ).to(device)  # (skills, k)
         if len(cfg.contact_grace_s) != num_skills:
             raise ValueError(f"contact_grace_s needs one entry per skill ({num_skills})")
-        grace_mask = torch.zeros(num_links, dtype=torch.bool)
-        for group in cfg.contact_grace_links:
-            if group not in link_contact_groups:
-                raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
-            grace_mask[link_contact_groups[group]] = True
-        self.grace_mask = grace_mask.to(device)  # (k,)
+        self.grace_mask = _group_mask(cfg.contact_grace_links, link_contact_groups, num_links).to(device)  # (k,)
         self.grace_steps = torch.tensor([round(g / policy_dt) for g in cfg.contact_grace_s], device=device)
         self.half_steps = torch.zeros(num_envs, dtype=torch.long, device=device)  # steps into this half
         self.max_roll = torch.tensor([o.max_roll for o in cfg.orientation], device=device)
@@ -138,3 +129,13 @@ class TerminationRule:
             time_limit=episode_length >= max_episode_length,
             terrain_edge=edge,
         )
+
+
+def _group_mask(groups, link_contact_groups: dict[str, list[int]], num_links: int) -> torch.Tensor:
+    """(num_links,) bool: the link_contacts columns of the named link groups."""
+    mask = torch.zeros(num_links, dtype=torch.bool)
+    for group in groups:
+        if group not in link_contact_groups:
+            raise ValueError(f"unknown link group '{group}' (known: {', '.join(link_contact_groups)})")
+        mask[link_contact_groups[group]] = True
+    return mask
