@@ -120,6 +120,7 @@ class AMPPPO(PPO):
         log["/reward/style"] = r_style.mean()
         log["/reward/style_weighted"] = self.amp_cfg.w_style * r_style.mean()
         log["/reward/goal"] = extras["goal"].mean()
+        log["/reward/goal_weighted"] = rewards.mean()  # the env reward: w^G r^G, times the skill's scale
         log["/reward/total"] = total.mean()
         log["/amp/d_policy_rollout"] = d.mean()
         super().process_env_step(obs, total, dones, extras)

@@ -235,6 +235,10 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
     scale = 1.0 / optimal_goal_rewards(cfg.env.rewards, env.dt)
     torch.testing.assert_close(extras["goal_paid"], extras["goal"] * scale[extras["skill"]])
     torch.testing.assert_close(reward, cfg.env.rewards.w_goal * extras["goal_paid"])
+    # the logged PPO reward is the paid goal reward plus the weighted style reward (eq. 3)
+    total = np.array(logged["/reward/goal_weighted"]) + np.array(logged["/reward/style_weighted"])
+    np.testing.assert_allclose(logged["/reward/total"], total, rtol=1e-4, atol=1e-6)
+    assert not np.allclose(logged["/reward/goal_weighted"], logged["/reward/goal"])  # the scale is paid
 
 
 def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
