@@ -4,7 +4,8 @@
 
 For each checkpoint, agents start from the first biped clip's frame 0 (the eval's survival start)
 and hold the biped command for --seconds with c_v uniform in the range. The figure draws the
-nose-up pitch and the lower front foot's height of the first --agents agents. It also prints
+nose-up pitch and the lower front foot's height of --plot-agents agents that stayed up (solid)
+and as many that fell (dashed, x where the episode ended). It also prints
 the upright share, front-foot touchdowns per second and the mean velocity against its target
 over the steady steps (the evaluation's upright rule and settle window, EvalConfig), and how
 many agents fell and when. A held stance is a flat pitch line near pi/2. A robot that tips onto
@@ -46,7 +47,7 @@ def main() -> None:
     parser.add_argument("-o", "--out", required=True)
     parser.add_argument("--agents", type=int, default=32)
     parser.add_argument("--seconds", type=float, default=8.0)
-    parser.add_argument("--plot-agents", type=int, default=2)
+    parser.add_argument("--plot-agents", type=int, default=2, help="agents drawn of each outcome (stayed up, fell)")
     args = parser.parse_args()
 
     import matplotlib
@@ -72,12 +73,17 @@ def main() -> None:
               + (f" after {np.median(ro.death_step[ro.died]) * dt:.1f} s (median), ended by "
                  + describe_causes(count_causes(ro.death_cause[ro.died])) if ro.died.any() else ""))
         t = np.arange(ro.alive.shape[1]) * dt
-        for a in range(min(args.plot_agents, args.agents)):
-            live = ro.alive[a]
-            axes[0, col].plot(t[live], ro.pitch[a, live], lw=1)
-            axes[1, col].plot(t[live], front[a, live], lw=1)
+        # up to --plot-agents agents that stayed up (solid) and as many that fell (dashed, x at the end),
+        # so that the figure shows both outcomes whatever the first agents did
+        stayed, fell = np.flatnonzero(~ro.died)[: args.plot_agents], np.flatnonzero(ro.died)[: args.plot_agents]
+        for a in (*stayed, *fell):
+            live, style = ro.alive[a], ("--" if ro.died[a] else "-")
+            for row, series in ((0, ro.pitch[a]), (1, front[a])):
+                line, = axes[row, col].plot(t[live], series[live], style, lw=1)
+                if ro.died[a]:
+                    axes[row, col].plot(t[live][-1], series[live][-1], "x", color=line.get_color())
         axes[0, col].axhline(np.pi / 2, color="k", ls=":", lw=0.8)
-        axes[0, col].set_title(label)
+        axes[0, col].set_title(f"{label}: fell {int(ro.died.sum())}/{len(ro.died)} (dashed)")
         axes[1, col].set_xlabel("time (s)")
     axes[0, 0].set_ylabel("nose-up pitch (rad)")
     axes[1, 0].set_ylabel("lower front foot height (m)")

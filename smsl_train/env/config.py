@@ -112,6 +112,11 @@ class TerminationConfig:
     # never a way to live.
     contact_grace_s: tuple[float, ...] = (0.0, 0.0)
     contact_grace_links: tuple[str, ...] = ("base",)
+    # Not in the paper (0 = off): per step in which the grace forgave a watched link's contact,
+    # this much is taken from the env reward (in the units of w_goal r^G as paid). Without it the
+    # grace is a cliff: run H's bipeds rose resting on a hind thigh or shin, and the 13 of 64 that
+    # still touched when the grace ended died at 1.0-1.3 s (README "Learning so far").
+    contact_grace_penalty: float = 0.0
 
 
 @dataclass(frozen=True)

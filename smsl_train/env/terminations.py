@@ -9,7 +9,8 @@ Terminal, per the commanded skill (config.TerminationConfig):
 - optional (``biped_front_feet_end_after_standing``): a front foot on the ground under the biped
   command after the robot stood in this half (both front feet above ``stood_front_feet``);
 - optional (``contact_grace_s``): in the first seconds of a half, only the grace links' contact
-  (default the base) counts, so that a hard landing after a skill switch can be recovered.
+  (default the base) counts, so that a hard landing after a skill switch can be recovered. The
+  contacts it forgives are reported (``graced_contact``) for the env's optional penalty.
 Time-outs (not the agent's doing): the episode's step limit, and on the rough terrain, a base
 that reaches the edge of the finite height-field patch.
 """
@@ -35,6 +36,7 @@ class Terminations:
     invalid: torch.Tensor  # (N,) bool: simulation failed or non-finite state
     time_limit: torch.Tensor  # (N,) bool
     terrain_edge: torch.Tensor  # (N,) bool
+    graced_contact: torch.Tensor  # (N,) bool: a watched link touches but the grace forgave it (not terminal)
 
     @property
     def terminated(self) -> torch.Tensor:
@@ -104,6 +106,7 @@ class TerminationRule:
         self.half_steps += 1
         watched = self.link_mask[skill]
         in_grace = self.half_steps <= self.grace_steps[skill]
+        touching = (state.link_contacts & watched).any(-1)
         watched = torch.where(in_grace[:, None], watched & self.grace_mask, watched)
         contact = (state.link_contacts & watched).any(-1)
         front_down = torch.zeros_like(contact)
@@ -128,6 +131,7 @@ class TerminationRule:
             invalid=failed | ~finite,
             time_limit=episode_length >= max_episode_length,
             terrain_edge=edge,
+            graced_contact=touching & ~contact,
         )
 
 

@@ -16,6 +16,8 @@ at the switch step -> subset resets -> observations. No per-environment Python l
   "forward_velocity" (N,) m/s  its base velocity along the heading (v_t of eqs. 11 and 16; evaluation)
   "foot_contact" (N, 4) bool, "foot_height" (N, 4) m, "pitch" (N,) rad: the pre-reset feet and
                            nose-up pitch the goal rewards saw (the evaluation's gait statistics)
+  "graced_contact" (N,) bool  a watched link touched in the contact grace (TerminationConfig);
+                           the reward is w_goal r^G as paid minus contact_grace_penalty for these
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
                            term's skill, "/termination/<cause>" fraction of environments per step
 """
@@ -181,9 +183,13 @@ class SkillEnv(VecEnv):
             "foot_contact": state.foot_contact.clone(),
             "foot_height": state.foot_height.clone(),
             "pitch": state.pitch.clone(),
+            "graced_contact": ends.graced_contact,
             "log": self._log(terms, skill, ends),
         }
-        return obs, self.cfg.rewards.w_goal * terms["goal_paid"], dones, extras
+        reward = self.cfg.rewards.w_goal * terms["goal_paid"]
+        if self.cfg.terminations.contact_grace_penalty:
+            reward = reward - self.cfg.terminations.contact_grace_penalty * ends.graced_contact.float()
+        return obs, reward, dones, extras
 
     # --- internals ---
     def _observe(self, state: RobotState | None = None) -> TensorDict:
@@ -249,7 +255,8 @@ class SkillEnv(VecEnv):
                 log[f"/goal/{name}"] = (terms[name] * quad).sum() / n_quad
             else:
                 log[f"/goal/{name}"] = (terms[name] * biped).sum() / n_biped
-        for cause in ("contact", "front_feet_down", "orientation", "invalid", "time_limit", "terrain_edge"):
+        for cause in ("contact", "front_feet_down", "orientation", "invalid", "time_limit", "terrain_edge",
+                      "graced_contact"):
             log[f"/termination/{cause}"] = getattr(ends, cause).float().mean()
         log["/command/biped_fraction"] = biped.mean()
         return log

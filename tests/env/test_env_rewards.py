@@ -252,15 +252,19 @@ def test_contact_grace_lets_only_the_base_end_the_first_steps_of_a_half():
     def step(link):
         contacts = torch.zeros(2, 9, dtype=torch.bool)
         contacts[:, link] = True
-        return rule.evaluate(constructed_state(2, link_contacts=contacts), skill, failed, length, 1000,
-                             None).contact.tolist()
+        ends = rule.evaluate(constructed_state(2, link_contacts=contacts), skill, failed, length, 1000, None)
+        forgiven.append(ends.graced_contact.tolist())
+        return ends.contact.tolist()
 
+    forgiven = []
     for _ in range(5):  # a shin (link 6) on the ground: the biped ends at once, the quadruped is in grace
         assert step(6) == [True, False]
+    assert forgiven == [[False, True]] * 5  # the contact the grace forgave (the env's optional penalty)
     assert step(6) == [True, True]  # the 6th step of the half: the grace is over
     rule.reset(torch.tensor([1]))  # a skill switch restarts the grace
     assert step(2) == [True, False]  # an upper leg is in grace too
     assert step(0) == [True, True]  # the base always ends the half
+    assert forgiven[5:] == [[False, False], [False, True], [False, False]]  # a terminal contact is not forgiven
     with pytest.raises(ValueError, match="one entry per skill"):
         TerminationRule(TerminationConfig(contact_grace_s=(1.0,)), groups, 2, torch.device("cpu"),
                         num_envs=2, biped=BIPED, policy_dt=0.02)

@@ -223,6 +223,7 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
 
     cfg = with_overrides(small_cfg(num_envs=32, steps=8, episode=16), [
         "env.rewards.scale_to_optimum=true", "sta.threshold_per_skill=true", "env.terminations.contact_grace_s=[1.0,1.0]",
+        "env.terminations.contact_grace_penalty=0.5",
     ])
     runner = build_runner(cfg, motions, log_dir=tmp_path)
     logged = quiet_learn(runner, 3)
@@ -234,7 +235,8 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
         _, reward, _, extras = env.step(torch.zeros(env.num_envs, env.num_actions))
     scale = 1.0 / optimal_goal_rewards(cfg.env.rewards, env.dt)
     torch.testing.assert_close(extras["goal_paid"], extras["goal"] * scale[extras["skill"]])
-    torch.testing.assert_close(reward, cfg.env.rewards.w_goal * extras["goal_paid"])
+    torch.testing.assert_close(reward, cfg.env.rewards.w_goal * extras["goal_paid"] - 0.5 * extras["graced_contact"])
+    assert max(logged["/termination/graced_contact"]) > 0  # the grace forgave contacts, so the penalty was paid
     # the logged PPO reward is the paid goal reward plus the weighted style reward (eq. 3)
     total = np.array(logged["/reward/goal_weighted"]) + np.array(logged["/reward/style_weighted"])
     np.testing.assert_allclose(logged["/reward/total"], total, rtol=1e-4, atol=1e-6)
