@@ -119,6 +119,9 @@ class AMPPPO(PPO):
         log = extras.setdefault("log", {})
         log["/reward/style"] = r_style.mean()
         log["/reward/style_weighted"] = self.amp_cfg.w_style * r_style.mean()
+        for k, name in enumerate(SKILLS):  # r^I under each commanded skill (NaN-free: 0 when none)
+            of_skill = (extras["skill"] == k).float()
+            log[f"/reward/style_{name}"] = (r_style * of_skill).sum() / of_skill.sum().clamp_min(1)
         log["/reward/goal"] = extras["goal"].mean()
         log["/reward/goal_weighted"] = rewards.mean()  # the env reward: w^G r^G, times the skill's scale
         log["/reward/total"] = total.mean()

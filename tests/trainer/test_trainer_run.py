@@ -241,6 +241,8 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
     total = np.array(logged["/reward/goal_weighted"]) + np.array(logged["/reward/style_weighted"])
     np.testing.assert_allclose(logged["/reward/total"], total, rtol=1e-4, atol=1e-6)
     assert not np.allclose(logged["/reward/goal_weighted"], logged["/reward/goal"])  # the scale is paid
+    for tag in ("/reward/style_biped", "/reward/style_quadruped"):
+        assert all(0 <= x <= 1 for x in logged[tag]), tag
 
 
 def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
