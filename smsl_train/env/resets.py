@@ -98,7 +98,7 @@ class ExpertMotion:
         )
 
 
-def _skill_index(skill: int | str, where: str) -> int:
+def skill_index(skill: int | str, where: str) -> int:
     if isinstance(skill, str):
         if skill not in SKILLS:
             raise ValueError(f"{where}: unknown skill '{skill}' (known: {', '.join(SKILLS)})")
@@ -174,7 +174,7 @@ class ExpertResetSource:
             jvel.append(torch.as_tensor(np.gradient(q, dt, axis=0)))
             lvel.append(torch.as_tensor(np.stack([np.zeros_like(vz), np.zeros_like(vz), vz], axis=1)))
             avel.append(w)
-            skill.append(torch.full((len(q),), _skill_index(m.skill, where), dtype=torch.long))
+            skill.append(torch.full((len(q),), skill_index(m.skill, where), dtype=torch.long))
         self.joint_pos = torch.cat(pos).float()
         self.base_quat = torch.cat(quat).float()
         self.joint_vel = torch.cat(jvel).float()

@@ -54,7 +54,9 @@ class AMPPPO(PPO):
         self.acsm_cfg: AcsmConfig = _cfg(AcsmConfig, acsm)
         state_dim = storage.observations["amp"].shape[-1]
         a = self.amp_cfg
-        self.discriminator = Discriminator(state_dim, a.hidden_dims, a.activation, a.normalize_input).to(self.device)
+        self.discriminator = Discriminator(
+            state_dim, a.hidden_dims, a.activation, a.normalize_input, num_skills=len(SKILLS) if a.condition_on_skill else 0
+        ).to(self.device)
         self.disc_optimizer = torch.optim.AdamW(
             self.discriminator.parameter_groups(a.weight_decay_trunk, a.weight_decay_head), lr=a.learning_rate
         )
@@ -103,10 +105,11 @@ class AMPPPO(PPO):
         step = self.storage.step
         s = self.transition.observations["amp"]
         s_next = extras["next_obs"]["amp"].to(self.device)
-        d = self.discriminator(s, s_next)
+        skill = extras["skill"].to(self.device)  # the transition's commanded skill (before any switch)
+        d = self.discriminator(s, s_next, skill if self.amp_cfg.condition_on_skill else None)
         r_style = style_reward(d)
         total = rewards + self.amp_cfg.w_style * r_style
-        self.replay.insert(s, s_next)
+        self.replay.insert(s, s_next, skill)
         if self.rollout_states is not None:
             self.rollout_states.write(step, extras, dones)
         if self.acsm is not None:
@@ -211,12 +214,14 @@ class AMPPPO(PPO):
             disc.update_normalization(e_s.to(self.device))
         sums = torch.zeros(7)
         steps = a.num_epochs * a.num_mini_batches
+        conditioned = a.condition_on_skill
         for _ in range(steps):
-            p_s, p_next = self.replay.sample(n, self.generator)
-            e_s, e_next = self.expert.sample(n, self.generator)
-            x_e = disc.normalize(e_s.to(self.device), e_next.to(self.device))
+            p_s, p_next, p_skill = self.replay.sample_labeled(n, self.generator)
+            e_s, e_next, e_skill = self.expert.sample_labeled(n, self.generator)
+            x_e = disc.normalize(e_s.to(self.device), e_next.to(self.device),
+                                 e_skill.to(self.device) if conditioned else None)
             d_e, gp = disc.output_and_penalty(x_e)
-            d_p = disc(p_s, p_next)
+            d_p = disc(p_s, p_next, p_skill if conditioned else None)
             l_e, l_p = lsgan_loss(d_e, d_p)
             loss = l_e + l_p + a.w_gradient_penalty * gp
             if a.logit_regularization > 0:

@@ -35,6 +35,11 @@ class AmpConfig:
     # Sampling weight of each expert clip (None: equal). Clips are sampled by weight, then a time
     # uniformly inside the clip; (q(t), q(t + policy dt)) are interpolated from the clip's frames.
     clip_weights: tuple[float, ...] | None = None
+    # Not in the paper (off): the discriminator also gets the transition's skill (one-hot: the
+    # expert clip's skill, the policy's commanded skill), so each skill is judged against its own
+    # clips. With one unconditioned discriminator a biped that trots, or a quadruped that moves
+    # like the biped clip, can still look expert-like.
+    condition_on_skill: bool = False
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,10 @@
 LSGAN targets: +1 expert, -1 policy. The gradient penalty is taken with respect to the
 discriminator's (normalised) input on expert samples. Inputs are normalised with a running
 mean/std of the joint positions (one normaliser for s and s'), updated from policy and expert data.
+
+Optional (``num_skills`` > 0, not in the paper): d(s, s', x) also gets the one-hot skill x of
+the transition (the expert clip's skill, the policy's commanded skill), so that a biped's motion
+is judged against the biped clips only. The gradient penalty stays on the joint columns.
 """
 
 from __future__ import annotations
@@ -26,28 +30,36 @@ def lsgan_loss(d_expert: torch.Tensor, d_policy: torch.Tensor) -> tuple[torch.Te
 
 
 class Discriminator(nn.Module):
-    """d(s, s'): MLP on [norm(s), norm(s')], s and s' joint positions (n,) rad, output a scalar."""
+    """d(s, s'): MLP on [norm(s), norm(s')], s and s' joint positions (n,) rad, output a scalar;
+    with ``num_skills`` > 0, on [norm(s), norm(s'), one_hot(skill)]."""
 
-    def __init__(self, state_dim: int, hidden_dims: tuple[int, ...], activation: str = "relu", normalize: bool = True):
+    def __init__(self, state_dim: int, hidden_dims: tuple[int, ...], activation: str = "relu", normalize: bool = True,
+                 num_skills: int = 0):
         super().__init__()
         self.state_dim = state_dim
+        self.num_skills = num_skills
         self.normalizer = EmpiricalNormalization(state_dim) if normalize else nn.Identity()
-        self.mlp = MLP(2 * state_dim, 1, list(hidden_dims), activation)
+        self.mlp = MLP(2 * state_dim + num_skills, 1, list(hidden_dims), activation)
 
     @property
     def head(self) -> nn.Linear:
         return [m for m in self.mlp.modules() if isinstance(m, nn.Linear)][-1]
 
-    def normalize(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
-        """(B, n), (B, n) -> (B, 2n) network input."""
-        return torch.cat((self.normalizer(s), self.normalizer(s_next)), dim=-1)
+    def normalize(self, s: torch.Tensor, s_next: torch.Tensor, skill: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, n), (B, n)[, (B,) long] -> (B, 2n [+ num_skills]) network input."""
+        parts = [self.normalizer(s), self.normalizer(s_next)]
+        if self.num_skills:
+            if skill is None:
+                raise ValueError("this discriminator is conditioned on the skill: pass each transition's skill")
+            parts.append(nn.functional.one_hot(skill.long(), self.num_skills).to(s.dtype))
+        return torch.cat(parts, dim=-1)
 
     def forward_normalized(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(x).squeeze(-1)
 
-    def forward(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+    def forward(self, s: torch.Tensor, s_next: torch.Tensor, skill: torch.Tensor | None = None) -> torch.Tensor:
         """(B,) discriminator output."""
-        return self.forward_normalized(self.normalize(s, s_next))
+        return self.forward_normalized(self.normalize(s, s_next, skill))
 
     def update_normalization(self, states: torch.Tensor) -> None:
         """states (B, n) rad, policy or expert joint positions."""
@@ -55,18 +67,16 @@ class Discriminator(nn.Module):
             self.normalizer.update(states)
 
     def gradient_penalty(self, x: torch.Tensor) -> torch.Tensor:
-        """Eq. 1's last term without its weight: mean over x (B, 2n) of ||grad_x d(x)||^2."""
-        x = x.detach().requires_grad_(True)
-        d = self.forward_normalized(x)
-        (grad,) = torch.autograd.grad(d.sum(), x, create_graph=True)
-        return grad.square().sum(-1).mean()
+        """Eq. 1's last term without its weight: mean over x (B, 2n [+ skills]) of ||grad d||^2
+        with respect to the 2n joint columns."""
+        return self.output_and_penalty(x)[1]
 
     def output_and_penalty(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """d(x) (B,) and the penalty of :meth:`gradient_penalty` from one forward pass."""
         x = x.detach().requires_grad_(True)
         d = self.forward_normalized(x)
         (grad,) = torch.autograd.grad(d.sum(), x, create_graph=True)
-        return d, grad.square().sum(-1).mean()
+        return d, grad[:, : 2 * self.state_dim].square().sum(-1).mean()
 
     def logit_regularization(self) -> torch.Tensor:
         """||W_out||^2 of the output layer (optional regulariser)."""

@@ -3,7 +3,8 @@
 A clip is drawn by its weight, then a time t uniformly in [0, duration - dt]; s = q(t) and
 s' = q(t + dt) are linearly interpolated between the clip's frames, dt = the policy step (0.02 s
 on the Solo8), so clips recorded at any frame rate give transitions of the same time step as the
-policy's. Only joint positions enter (paper section 3.1).
+policy's. Only joint positions enter (paper section 3.1). ``sample_labeled`` also gives each
+transition's skill (its clip's), for the optional skill-conditioned discriminator.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from smsl_train.env.resets import ExpertMotion
+from smsl_train.env.resets import ExpertMotion, skill_index
 
 
 class ExpertTransitions:
@@ -42,6 +43,7 @@ class ExpertTransitions:
             raise ValueError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
         self.weights = w / w.sum()
         self.state_dim = self.q[0].shape[1]
+        self.skills = torch.tensor([skill_index(m.skill, m.name or f"clip {k}") for k, m in enumerate(motions)])
 
     def _at(self, clip: int, t: torch.Tensor) -> torch.Tensor:
         """q of clip at times t (B,) s, linear between frames."""
@@ -53,6 +55,12 @@ class ExpertTransitions:
 
     def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """(n, joints) s and s' rad."""
+        s, s_next, _ = self.sample_labeled(n, generator)
+        return s, s_next
+
+    def sample_labeled(self, n: int, generator: torch.Generator | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(n, joints) s and s' rad, and (n,) long the skill of each transition's clip."""
         clips = torch.multinomial(self.weights, n, replacement=True, generator=generator)
         u = torch.rand(n, generator=generator)
         s = torch.empty(n, self.state_dim)
@@ -62,4 +70,4 @@ class ExpertTransitions:
             t = u[rows] * (self.durations[c] - self.dt)
             s[rows] = self._at(c, t)
             s_next[rows] = self._at(c, t + self.dt)
-        return s, s_next
+        return s, s_next, self.skills[clips]

@@ -75,6 +75,52 @@ def test_discriminator_separates_expert_from_random_transitions():
     assert style_reward(d_expert).mean() > 0.8 and style_reward(d_random).mean() < 0.3
 
 
+def test_skill_conditioned_discriminator_judges_each_skill_against_its_own_clips():
+    """Expert: pattern A under skill 0, pattern B under skill 1. Policy: pattern B under skill 0
+    (a biped that trots). Only the conditioned discriminator can tell it from the expert."""
+    torch.manual_seed(0)
+    t = torch.arange(400) * 0.02
+    pattern_a = torch.stack([0.3 * torch.sin(2 * math.pi * 2 * t + k) for k in range(8)], -1)
+    pattern_b = torch.stack([0.5 * torch.cos(2 * math.pi * 1 * t + 2 * k) for k in range(8)], -1)
+    e_s, e_next = torch.cat((pattern_a[:-1], pattern_b[:-1])), torch.cat((pattern_a[1:], pattern_b[1:]))
+    e_skill = torch.cat((torch.zeros(399), torch.ones(399))).long()
+    p_s, p_next, p_skill = pattern_b[:-1], pattern_b[1:], torch.zeros(399, dtype=torch.long)
+
+    def train(num_skills):
+        disc = Discriminator(8, (32, 32), num_skills=num_skills)
+        disc.update_normalization(torch.cat((pattern_a, pattern_b)))
+        opt = torch.optim.Adam(disc.parameters(), lr=1e-3)
+        cond = (lambda k: k) if num_skills else (lambda k: None)
+        for _ in range(300):
+            e, p = torch.randint(len(e_s), (64,)), torch.randint(len(p_s), (64,))
+            d_e, gp = disc.output_and_penalty(disc.normalize(e_s[e], e_next[e], cond(e_skill[e])))
+            l_e, l_p = lsgan_loss(d_e, disc(p_s[p], p_next[p], cond(p_skill[p])))
+            opt.zero_grad()
+            (l_e + l_p + 1.0 * gp).backward()
+            opt.step()
+        with torch.no_grad():
+            return disc(p_s, p_next, cond(p_skill)).mean(), disc(p_s, p_next, cond(torch.ones_like(p_skill))).mean()
+
+    as_biped, as_quadruped = train(num_skills=2)
+    assert as_biped < -0.5 and as_quadruped > 0.5  # B is expert-like only under its own skill
+    plain, _ = train(num_skills=0)
+    # unconditioned, B is half the expert data and all the policy data: LSGAN's optimum
+    # d* = (p_e - p_p) / (p_e + p_p) = (0.5 - 1) / 1.5 = -1/3, still a style reward of 0.56
+    assert -0.5 < plain < -0.15
+    with pytest.raises(ValueError, match="conditioned on the skill"):
+        Discriminator(8, (4,), num_skills=2)(p_s, p_next)
+
+
+def test_gradient_penalty_of_a_conditioned_discriminator_leaves_the_skill_columns_out():
+    disc = Discriminator(2, (4,), normalize=False, num_skills=2)
+    disc.mlp = torch.nn.Sequential(torch.nn.Linear(6, 1))
+    with torch.no_grad():
+        disc.head.weight.copy_(torch.tensor([[1.0, -2.0, 0.5, 3.0, 7.0, -7.0]]))
+    x = disc.normalize(torch.randn(10, 2), torch.randn(10, 2), torch.tensor([0, 1] * 5))
+    assert x.shape == (10, 6) and (x[:, 4:].sum(-1) == 1).all()
+    assert math.isclose(disc.gradient_penalty(x).item(), 1 + 4 + 0.25 + 9, rel_tol=1e-6)  # joints only
+
+
 def test_replay_ring_wraps_around_and_keeps_the_newest():
     ring = TransitionReplay(5, 1)
     ring.insert(torch.tensor([[0.0], [1.0], [2.0]]), torch.tensor([[10.0], [11.0], [12.0]]))
@@ -90,6 +136,13 @@ def test_replay_ring_wraps_around_and_keeps_the_newest():
     copy = TransitionReplay(5, 1)
     copy.load_state_dict(ring.state_dict())
     assert torch.equal(copy.states, ring.states) and copy.position == ring.position and copy.size == 5
+    # each transition keeps its skill through the wrap and the round trip
+    ring.insert(torch.arange(3.0)[:, None], torch.arange(3.0)[:, None] + 10, torch.tensor([1, 0, 1]))
+    s, s_next, skill = ring.sample_labeled(200, torch.Generator().manual_seed(1))
+    assert (skill == 1).any() and torch.equal(skill[s[:, 0] == 0], torch.ones_like(skill[s[:, 0] == 0]))
+    assert (skill[s[:, 0] >= 7] == 0).all()  # the older rows, inserted without skills
+    copy.load_state_dict(ring.state_dict())
+    assert torch.equal(copy.skills, ring.skills)
 
 
 def test_expert_transitions_are_one_policy_step_apart_at_any_clip_rate():
@@ -103,6 +156,9 @@ def test_expert_transitions_are_one_policy_step_apart_at_any_clip_rate():
     s, s_next = data.sample(2000, torch.Generator().manual_seed(1))
     step = (s_next - s)[:, 0]
     from_first = step > 0
+    motions[0] = ExpertMotion(motions[0].q, motions[0].base_quat_xyzw, 30.0, "biped")  # skills by name or index
+    s, s_next, skill = ExpertTransitions(motions, dt).sample_labeled(500, torch.Generator().manual_seed(1))
+    assert torch.equal(skill, torch.where((s_next - s)[:, 0] > 0, BIPED, QUADRUPED))  # each clip's skill
     torch.testing.assert_close(step[from_first], torch.full((int(from_first.sum()),), dt), atol=1e-5, rtol=0)
     torch.testing.assert_close(step[~from_first], torch.full((int((~from_first).sum()),), -2 * dt), atol=1e-5, rtol=0)
     assert 0.45 < from_first.float().mean() < 0.55  # equal clip weights

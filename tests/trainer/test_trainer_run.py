@@ -223,13 +223,15 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
 
     cfg = with_overrides(small_cfg(num_envs=32, steps=8, episode=16), [
         "env.rewards.scale_to_optimum=true", "sta.threshold_per_skill=true", "env.terminations.contact_grace_s=[1.0,1.0]",
-        "env.terminations.contact_grace_penalty=0.5",
+        "env.terminations.contact_grace_penalty=0.5", "amp.condition_on_skill=true",
     ])
     runner = build_runner(cfg, motions, log_dir=tmp_path)
     logged = quiet_learn(runner, 3)
     stored = runner.alg.sta_buffer.skill[: len(runner.alg.sta_buffer)]
     assert (stored == BIPED).any() and (stored != BIPED).any()  # each skill's best states enter
     assert 0 < logged["STA/share_biped"][-1] < 1
+    alg = runner.alg
+    assert alg.discriminator.num_skills == 2 and set(alg.replay.skills[: alg.replay.size].tolist()) == {0, 1}
     env = runner.env
     with torch.inference_mode():
         _, reward, _, extras = env.step(torch.zeros(env.num_envs, env.num_actions))
