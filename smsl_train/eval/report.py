@@ -170,19 +170,22 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
            + ("frame 0 of the first clip of the first skill" if cfg.start == "expert" else "default pose, at rest")
            + f"), the skill command switches at step {cfg.switch_step} of {cfg.steps}; c_v uniform in the training "
            "range per agent and half. An agent dies when its episode terminates (fall); time-outs at the rough "
-           "patch's edge are counted apart (censored) and not as deaths.", ""]
+           "patch's edge are counted apart (censored) and not as deaths. Upright: the share of each half's living "
+           "steps, outside the settle window, that pass the upright rule of the gait table below (a biped half "
+           "that lives on four feet survives but reads 0 here).", ""]
     for s in results.survival:
         rows = []
         for a, first in enumerate(s.skills):
             for b, second in enumerate(s.skills):
                 life = s.median_life_s[a, b]
                 why = describe_causes(s.death_causes[a, b])
+                up = " / ".join("-" if np.isnan(v) else f"{v:.2f}" for v in s.upright_share[a, b])
                 rows.append([first, second, f"{s.rate[a, b]:.3f}", str(s.died_first_half[a, b]),
                              str(s.died_second_half[a, b]), "-" if np.isnan(life) else f"{life:.2f}",
-                             why or "-", str(s.censored[a, b])])
+                             why or "-", str(s.censored[a, b]), up])
         md += [f"**{s.terrain}** (mean survival {s.rate.mean():.3f})", "",
                _table(["first", "then", "survival", "died before switch", "died after switch",
-                       "median time to death (s)", "ended by", "censored"], rows), ""]
+                       "median time to death (s)", "ended by", "censored", "upright 1st / 2nd half"], rows), ""]
     if "survival" in figs:
         md += ["![survival](figures/survival.png)", ""]
 

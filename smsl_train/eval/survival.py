@@ -22,7 +22,7 @@ from smsl_train.env import BIPED, SKILLS, ExpertMotion, SkillEnv
 from smsl_train.env.config import CommandConfig, EnvConfig, ObservationNoise
 from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval.config import EvalConfig
-from smsl_train.eval.gait import GaitStats, gait_statistics
+from smsl_train.eval.gait import GaitStats, gait_statistics, upright_steps
 from smsl_train.eval.rollout import (
     FixedStartSampler,
     PerEnvSkillSampler,
@@ -47,6 +47,9 @@ class SurvivalResult:
     censored: np.ndarray  # (S, S) int: time-outs before the end (terrain edge)
     death_causes: np.ndarray  # (S, S, C) int: deaths per terminal rule (TERMINAL_CAUSES order)
     median_life_s: np.ndarray  # (S, S) float: median time from the start to death of those who died, NaN none
+    # (S, S, 2) float: share of each half's steady living steps that are upright (EvalConfig's rule),
+    # NaN where none; a biped half that survives on four feet shows here, not in the rate
+    upright_share: np.ndarray
     # Steady-state velocity tracking of the survival runs, per commanded skill: steps of living
     # agents outside the settle window after the start and the switch.
     velocity_abs_error: dict[str, float]
@@ -71,6 +74,8 @@ class SurvivalResult:
             "censored": self.censored.tolist(),
             "death_causes": {c: self.death_causes[:, :, i].tolist() for i, c in enumerate(TERMINAL_CAUSES)},
             "median_life_s": [[None if np.isnan(v) else round(float(v), 3) for v in row] for row in self.median_life_s],
+            "upright_share_first_second_half": [[[None if np.isnan(v) else round(float(v), 4) for v in pair]
+                                                 for pair in row] for row in self.upright_share],
             "mean_rate": float(self.rate.mean()),
             "velocity_abs_error_mps": self.velocity_abs_error,
             "velocity_samples": self.velocity_samples,
@@ -128,6 +133,10 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
     cens = np.zeros_like(died1)
     causes = np.zeros((num_skills, num_skills, len(TERMINAL_CAUSES)), dtype=np.int64)
     life = np.full((num_skills, num_skills), np.nan)
+    upright_share = np.full((num_skills, num_skills, 2), np.nan)
+    upright = upright_steps(ro, cfg.upright_min_pitch, cfg.upright_min_front_feet)
+    steady = steady_mask(cfg.steps, cfg.switch_step, cfg.settle_steps)
+    halves = [steady & (np.arange(cfg.steps) < cfg.switch_step), steady & (np.arange(cfg.steps) >= cfg.switch_step)]
     for k, (a, b) in enumerate(pairs):
         rows = slice(k * n, (k + 1) * n)
         d = ro.death_step[rows]
@@ -138,13 +147,18 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
         causes[a, b] = count_causes(ro.death_cause[rows][d >= 0])
         if (d >= 0).any():
             life[a, b] = float(np.median(d[d >= 0] + 1)) * env.dt
+        for h, in_half in enumerate(halves):
+            counted = ro.alive[rows] & in_half[None]
+            if counted.any():
+                upright_share[a, b, h] = float(upright[rows][counted].mean())
     err, count = steady_velocity_error(ro, cfg)
     hc, hv, hs = half_means(ro, cfg)
     rewards = env.cfg.rewards
     gait = gait_statistics(ro, steady_mask(cfg.steps, cfg.switch_step, cfg.settle_steps),
                            [rewards.biped_gaits if s == BIPED else rewards.quad_gaits for s in range(num_skills)],
                            SKILLS, env.dt, cfg.upright_min_pitch, cfg.upright_min_front_feet)
-    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, causes, life, err, count, hc, hv, hs, gait, ro)
+    return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, causes, life, upright_share, err, count,
+                          hc, hv, hs, gait, ro)
 
 
 def steady_mask(steps: int, switch_step: int, settle: int) -> np.ndarray:

@@ -66,11 +66,16 @@ def test_survival_of_scripted_policies_with_known_outcomes(motions):
     # balance) before the switch, the trotting robot stands
     r = survival(zero_policy, EnvConfig(), motions, "flat", cfg, progress=False)
     assert r.rate[BIPED].tolist() == [0.0, 0.0] and r.rate[QUADRUPED].tolist() == [1.0, 1.0]
+    # upright per half: the biped start frame stands until it topples (0.16 s), nobody lives into
+    # the second half (NaN); the trotting start never is
+    assert r.upright_share[BIPED, :, 0].tolist() == [1.0, 1.0] and np.isnan(r.upright_share[BIPED, :, 1]).all()
+    assert (r.upright_share[QUADRUPED] == 0.0).all()
     assert r.died_first_half[BIPED].tolist() == [4, 4] and r.died_second_half.sum() == 0
     # from the standing start zero actions survive every pair (termination does not depend on
     # the commanded skill's stance)
     r = survival(zero_policy, EnvConfig(), motions, "flat", dataclasses.replace(cfg, start="stand"), progress=False)
     assert (r.rate == 1.0).all()
+    assert (r.upright_share == 0.0).all()  # alive in every half, never upright: on four feet throughout
     # folding under the biped command: quadruped -> biped dies after the switch, quadruped ->
     # quadruped survives, biped first dies in the first half; all agents of a pair start alike
     r = survival(fold_when_biped, EnvConfig(), motions, "flat", dataclasses.replace(cfg, start="stand"),
