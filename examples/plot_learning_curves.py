@@ -3,7 +3,8 @@
     python examples/plot_learning_curves.py LABEL=RUN_DIR [LABEL=RUN_DIR ...] -o curves.png
 
 Reads each run's TensorBoard events with smsl_train.eval.logs.read_scalars and draws, against
-the iteration: goal reward per step for each skill, the style reward, the mean episode length,
+the iteration: goal reward per step for each skill (dashed: each run's optimum r*_x from its
+config.json, the ACSM's reference), the style reward, the mean episode length,
 the policy's action std, the ACSM sampling probability of the biped skill, the biped's share of
 the steps and its ACSM score.
 """
@@ -13,11 +14,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import robots
+from smsl_train.env.config import SKILLS
+from smsl_train.env.rewards import optimal_goal_rewards
 from smsl_train.eval.logs import read_scalars
+from smsl_train.trainer.runner import read_run_config
 
 PANELS = [
-    ("/goal/quadruped", "quadruped goal reward / step (max 1.75)"),
-    ("/goal/biped", "biped goal reward / step (max 10.08 with Table 2)"),
+    ("/goal/quadruped", "quadruped goal reward / step (dashed: optimum)"),
+    ("/goal/biped", "biped goal reward / step (dashed: optimum)"),
     ("/reward/style", "style reward r^I (eq. 2)"),
     ("Train/mean_episode_length", "mean episode length (steps)"),
     ("Policy/mean_std", "action std"),
@@ -41,10 +46,15 @@ def main() -> None:
     for spec in args.runs:
         label, _, folder = spec.partition("=")
         scalars = read_scalars(folder)
+        env_cfg = read_run_config(folder)[0].env
+        optimum = optimal_goal_rewards(env_cfg.rewards, robots.load(env_cfg.robot).control.policy_dt)
         for ax, (tag, title) in zip(axes.flat, PANELS, strict=True):
             if tag in scalars:
                 it, v = scalars[tag]
-                ax.plot(it, v, label=label, lw=1)
+                line, = ax.plot(it, v, label=label, lw=1)
+                skill = tag.removeprefix("/goal/")
+                if skill in SKILLS:
+                    ax.axhline(float(optimum[SKILLS.index(skill)]), color=line.get_color(), ls="--", lw=0.8)
             ax.set_title(title, fontsize=9)
             ax.set_xlabel("iteration", fontsize=8)
     axes.flat[0].legend(fontsize=8)
