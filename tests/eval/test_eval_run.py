@@ -8,6 +8,7 @@ import contextlib
 import dataclasses
 import io
 import json
+import os
 import re
 import subprocess
 import sys
@@ -135,6 +136,20 @@ def test_training_logs_are_read_back(trained_run):
     assert ((w >= 0.5) & (w <= 1.0)).all()  # clip(1 - score, 0.5, 1)
     p = scalars["ACSM/probability_biped"][1] + scalars["ACSM/probability_quadruped"][1]
     np.testing.assert_allclose(p, 1.0, atol=1e-6)
+
+
+def test_example_figure_scripts_run_on_a_trained_run(trained_run, tmp_path):
+    """The README's learning-curve and stance figures come from these two scripts."""
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    curves = subprocess.run([sys.executable, str(REPO / "examples" / "plot_learning_curves.py"), f"A={trained_run}",
+                             "-o", str(tmp_path / "curves.png")], capture_output=True, text=True, env=env)
+    assert curves.returncode == 0, curves.stderr
+    stance = subprocess.run([sys.executable, str(REPO / "examples" / "plot_biped_stance.py"),
+                             f"A={trained_run / 'model_1.pt'}", "-o", str(tmp_path / "stance.png"), "--agents", "4",
+                             "--seconds", "0.5"], capture_output=True, text=True, env=env)
+    assert stance.returncode == 0, stance.stderr
+    assert re.search(r"A: upright .* fell \d/4", stance.stdout), stance.stdout
+    assert (tmp_path / "curves.png").stat().st_size > 0 and (tmp_path / "stance.png").stat().st_size > 0
 
 
 def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
