@@ -154,7 +154,7 @@ def survival(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotio
     err, count = steady_velocity_error(ro, cfg)
     hc, hv, hs = half_means(ro, cfg)
     rewards = env.cfg.rewards
-    gait = gait_statistics(ro, steady_mask(cfg.steps, cfg.switch_step, cfg.settle_steps),
+    gait = gait_statistics(ro, steady,
                            [rewards.biped_gaits if s == BIPED else rewards.quad_gaits for s in range(num_skills)],
                            SKILLS, env.dt, cfg.upright_min_pitch, cfg.upright_min_front_feet)
     return SurvivalResult(terrain, SKILLS, pairs, n, rate, died1, died2, cens, causes, life, upright_share, err, count,
