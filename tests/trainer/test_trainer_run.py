@@ -20,10 +20,11 @@ from conftest import REPO
 from rsl_rl.utils.log_writer import LogWriter
 
 from smsl_train.cli import main as cli_main
-from smsl_train.env import BIPED
+from smsl_train.env import BIPED, SKILLS
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
 from smsl_train.trainer.config import preset
+from smsl_train.trainer.discriminator import style_reward
 from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
 from smsl_train.trainer.synthetic_clips import write_synthetic_clips
 
@@ -184,19 +185,27 @@ def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(m
     alg, env = runner.alg, runner.env
     alg.replay.position = alg.replay.size = 0
     obs = env.get_observations()
-    seen = []
+    seen, skills = [], []
     with torch.inference_mode():
         for _ in range(6):
             before = obs["amp"].clone()
             actions = alg.act(obs)
             obs, rewards, dones, extras = env.step(actions)
             seen.append((before, extras["next_obs"]["amp"].clone(), obs["amp"].clone(), dones.clone()))
+            skills.append(extras["skill"].clone())
             alg.process_env_step(obs, rewards, dones, extras)
+            # the per-skill style log, computed apart from the trainer
+            r = style_reward(alg.discriminator(before, seen[-1][1]))
+            for k, name in enumerate(SKILLS):
+                mine = skills[-1] == k
+                want = r[mine].mean() if mine.any() else torch.tensor(0.0)
+                torch.testing.assert_close(extras["log"][f"/reward/style_{name}"], want)
     assert sum(int(d.sum()) for *_, d in seen) == 16  # two time-outs per environment
     for k, (before, true_next, returned, done) in enumerate(seen):
         rows = slice(8 * k, 8 * (k + 1))
         assert torch.equal(alg.replay.states[rows], before)
         assert torch.equal(alg.replay.next_states[rows], true_next)  # s' before the reset
+        assert torch.equal(alg.replay.skills[rows], skills[k])  # each transition's commanded skill
         if done.any():
             assert not torch.allclose(true_next[done], returned[done])  # the reset moved the robot
     # the STA record keeps the same pre-reset states and marks the ends as invalid
@@ -243,8 +252,6 @@ def test_per_skill_sta_threshold_and_scaled_rewards_in_training(tmp_path, motion
     total = np.array(logged["/reward/goal_weighted"]) + np.array(logged["/reward/style_weighted"])
     np.testing.assert_allclose(logged["/reward/total"], total, rtol=1e-4, atol=1e-6)
     assert not np.allclose(logged["/reward/goal_weighted"], logged["/reward/goal"])  # the scale is paid
-    for tag in ("/reward/style_biped", "/reward/style_quadruped"):
-        assert all(0 <= x <= 1 for x in logged[tag]), tag
 
 
 def test_sta_buffer_fills_and_resets_draw_from_it(tmp_path, motions):
