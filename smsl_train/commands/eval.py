@@ -12,7 +12,10 @@ _DEFAULTS = EvalConfig()
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate a checkpoint: survival, DTW, correspondence, t-SNE, curves -> report")
     p.add_argument("checkpoint", help="model_*.pt, or a run folder (its newest checkpoint)")
-    p.add_argument("--out", default=None, help="report folder (default <run>/eval/<checkpoint name>)")
+    p.add_argument("--out", default=None, help="report folder (default <run>/eval/<checkpoint name>; "
+                   "with --last: <run>/eval/last_<N>)")
+    p.add_argument("--last", type=int, default=None, metavar="N",
+                   help="evaluate the run folder's N newest checkpoints and compare them (checkpoints.md)")
     p.add_argument("--motions", nargs="+", default=None, help="expert clips (default: the run's, from config.json)")
     p.add_argument("--agents", type=int, default=_DEFAULTS.agents, help="agents per skill pair (paper: 500)")
     p.add_argument("--steps", type=int, default=_DEFAULTS.steps, help="steps per survival run (paper: 1,000)")
@@ -39,9 +42,23 @@ def config_from_args(args: argparse.Namespace) -> EvalConfig:
 def run(args: argparse.Namespace) -> int:
     from smsl_train.eval.evaluate import evaluate_checkpoint
 
+    if args.last is not None:
+        return run_last(args)
+
     paths = evaluate_checkpoint(args.checkpoint, args.out, config_from_args(args), motion_paths=args.motions,
                                 video=args.video, video_schedule=args.video_schedule)
     print(f"eval: wrote {paths.markdown} and {paths.json} ({len(paths.figures)} figures in {paths.folder / 'figures'})")
     if paths.video is not None:
         print(f"eval: video {paths.video}")
+    return 0
+
+
+def run_last(args: argparse.Namespace) -> int:
+    from smsl_train.eval.checkpoints import evaluate_newest_checkpoints
+
+    if args.video:
+        raise ValueError("--video renders one checkpoint; leave it out with --last")
+    out = evaluate_newest_checkpoints(args.checkpoint, args.last, config_from_args(args), args.out,
+                                      motion_paths=args.motions)
+    print(f"eval: compared {len(out.reports)} checkpoints in {out.markdown} and {out.json}")
     return 0

@@ -51,12 +51,22 @@ def summary_metrics(report: dict) -> dict[str, float]:
                 m[f"survival/{s['terrain']}/{first}->{second}"] = s["rate"][a][b]
         for skill, v in s["velocity_abs_error_mps"].items():
             m[f"velocity_error/{s['terrain']}/{skill}"] = v
+        for a, first in enumerate(names):  # upright share of each pair's second half (None where none)
+            for b, second in enumerate(names):
+                shares = s.get("upright_share_first_second_half")
+                if shares is not None:
+                    m[f"upright/{s['terrain']}/{first}->{second}"] = shares[a][b][1]
         for skill, g in s.get("gait", {}).items():
             m[f"gait/{s['terrain']}/{skill}/upright_fraction"] = g["upright_fraction"]
             m[f"gait/{s['terrain']}/{skill}/phase_switches_per_s"] = g["phase_switches_per_s"]
     for cond, per_cmd in report["dtw_own_clip"].items():
         for cmd, v in per_cmd.items():
             m[f"dtw/{cond}/{cmd.split(' (')[-1].rstrip(')')}"] = v
+    for ro in report.get("command_rollouts", []):
+        for c in ro["commands"]:
+            clip = c["name"].split(" (")[-1].rstrip(")")
+            m[f"velocity/{ro['condition']}/{clip}"] = c["velocity_mean_mps"]
+            m[f"alive/{ro['condition']}/{clip}"] = c["survived"] / ro["agents_per_command"]
     for cond, c in report["correspondence"].items():
         if c["correct"] is not None:
             m[f"correspondence/{cond}/matched_fraction"] = float(np.mean(c["correct"]))
@@ -171,9 +181,9 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
     }
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "ablation.json"
-    _write_atomic(json_path, json.dumps(data, indent=1))
+    write_atomic(json_path, json.dumps(data, indent=1))
     md_path = out / "ablation.md"
-    _write_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
+    write_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
     return AblationPaths(out, md_path, json_path, figs, runs)
 
 
@@ -227,7 +237,7 @@ def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path) -> s
     return "\n".join(md)
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.partial")
     tmp.write_text(text)
     os.replace(tmp, path)

@@ -11,7 +11,7 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 
-from smsl_train.env.config import EnvConfig, ResetConfig
+from smsl_train.env.config import EnvConfig, GoalRewardConfig, ResetConfig, TerminationConfig
 
 
 @dataclass(frozen=True)
@@ -129,10 +129,35 @@ PRESETS = ("smsl", "no-sta", "no-acsm", "amp")
 SIZES = ("cpu", "paper")
 
 
+def cpu_env_recipe() -> EnvConfig:
+    """The environment of the ``cpu`` size: the paper's, plus the options (all off by default,
+    each documented at its field) that gave run K, the first 1-hour 2-core policy here that
+    trots both ways, stands, walks on its hind legs and switches both ways (README "Learning so
+    far": 2 seeds, biped up and down 100/100). The paper's values stay the field defaults and
+    the ``paper`` size keeps them."""
+    return EnvConfig(
+        num_envs=1024,
+        policy_base_ang_vel=True,  # the IMU's gyro: balancing upright (run D)
+        rewards=GoalRewardConfig(
+            w_biped_velocity=4.0,  # the biped's velocity term was ~6 % of its optimum (run A)
+            biped_velocity_upright_only=True,  # no velocity pay for rocking (run B)
+            scale_to_optimum=True,  # both skills pay at most ~1 per step (run H)
+        ),
+        terminations=TerminationConfig(
+            biped_front_feet_end_after_standing=True,  # no tipping onto the front feet (run C)
+            contact_grace_s=(1.0, 1.0),  # s, practise the come-down and the rise (run H)
+            contact_grace_penalty=1.0,  # the grace is not a cliff (run K)
+        ),
+    )
+
+
 def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
     resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
-    ``cpu`` size (2 cores) or the ``paper`` size (4,096 environments)."""
+    ``cpu`` size (2 cores, 1 hour: the paper's method with run K's environment options, see
+    :func:`cpu_env_recipe`, and ACSM step shares) or the ``paper`` size (4,096 environments,
+    the paper's values throughout). All four presets of a size share one environment, so the
+    ablations compare the method alone."""
     if name not in PRESETS:
         raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
     if size not in SIZES:
@@ -148,7 +173,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
         # mini-batches keep the learning side near the collection time (figures in README "The
         # trainer": 5 x 4 costs ~25% more update time).
-        env = EnvConfig(num_envs=1024)
+        env = cpu_env_recipe()
         # entropy_coef 0.001, not rsl-rl's usual 0.01: with 0.01 the action std grew from 1.0 to
         # 2.8 over 980 iterations of the smsl preset on the shipped clips (flailing, style reward
         # 0.65 -> 0.045, goal flat at ~1.75 per step after iteration 100); with 0.001 the std fell
@@ -160,7 +185,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # Issue 9's budget: a CPU run of at most 1 hour on 2 cores (~2,200-2,500 iterations at
         # 1.4-1.6 s each); the iteration count is only a ceiling.
         iterations, time_limit = 5000, 60.0
-    acsm = AcsmConfig()
+    # Not in the paper: each skill's share of simulated steps, not of draws (run K's setting).
+    acsm = AcsmConfig(step_share=size == "cpu")
     if name in ("no-sta", "amp"):
         sta = dataclasses.replace(sta, enabled=False)
     if name in ("no-acsm", "amp"):

@@ -23,7 +23,8 @@ from smsl_train.env import BIPED, QUADRUPED, EnvConfig
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval import EvalConfig, NoiseCondition
-from smsl_train.eval.ablation import AblationConfig, run_ablation
+from smsl_train.eval.ablation import AblationConfig, run_ablation, summary_metrics
+from smsl_train.eval.checkpoints import newest_checkpoints
 from smsl_train.eval.logs import read_scalars
 from smsl_train.eval.report import FIGURES
 from smsl_train.eval.survival import survival
@@ -129,9 +130,11 @@ def trained_run(tmp_path_factory, clip_paths, motions):
 
 def test_training_logs_are_read_back(trained_run):
     scalars = read_scalars(trained_run)
-    for tag in ("ACSM/weight_biped", "ACSM/probability_quadruped", "/reward/style", "Train/mean_episode_length"):
+    for tag in ("ACSM/weight_biped", "ACSM/probability_quadruped", "/reward/style", "/reward/goal"):
         steps, values = scalars[tag]
         assert steps.tolist() == [0, 1] and np.isfinite(values).all(), tag
+    steps, values = scalars["Train/mean_episode_length"]  # logged in iterations where an episode ended
+    assert set(steps.tolist()) <= {0, 1} and len(steps) and np.isfinite(values).all()
     w = np.concatenate([scalars[f"ACSM/weight_{s}"][1] for s in ("biped", "quadruped")])
     assert ((w >= 0.5) & (w <= 1.0)).all()  # clip(1 - score, 0.5, 1)
     p = scalars["ACSM/probability_biped"][1] + scalars["ACSM/probability_quadruped"][1]
@@ -192,6 +195,47 @@ def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
         assert cli_main(args[:-1]) == 0
     assert not (out / "play.mp4").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def test_cli_eval_last_compares_the_newest_checkpoints(trained_run, tmp_path, capsys):
+    """`eval RUN --last 2`: each checkpoint's numbers are those of its own evaluation."""
+    small = ["--agents", "3", "--steps", "60", "--switch-step", "30", "--dtw-agents", "3", "--dtw-steps", "40",
+             "--tsne-agents", "0", "--terrains", "flat"]
+    out = tmp_path / "last"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli_main(["eval", str(trained_run), "--last", "2", "--out", str(out), *small]) == 0
+        assert cli_main(["eval", str(trained_run / "model_1.pt"), "--out", str(tmp_path / "alone"), *small]) == 0
+    data = json.loads((out / "checkpoints.json").read_text())
+    assert data["checkpoints"] == ["model_0", "model_1"] and data["iterations"] == [0, 1]
+    alone = json.loads((tmp_path / "alone" / "report.json").read_text())
+    own = [json.loads((out / name / "report.json").read_text()) for name in data["checkpoints"]]
+    for key in ("survival/flat/biped->quadruped", "survival/flat/mean", "velocity/clean/trot_forward",
+                "alive/clean/biped_walk"):
+        m = data["metrics"][key]
+        assert m["values"][1] == pytest.approx(summary_metrics(alone)[key])  # the same as an eval of its own
+        assert m["values"] == pytest.approx([summary_metrics(r)[key] for r in own])
+        assert m["mean"] == pytest.approx(np.mean(m["values"])) and m["n"] == 2
+        assert m["min"] == min(m["values"]) and m["max"] == max(m["values"])
+    rates = [np.array(r["survival"][0]["rate"]) for r in own]
+    assert data["metrics"]["survival/flat/quadruped->biped"]["values"] == pytest.approx([r[1, 0] for r in rates])
+    md = (out / "checkpoints.md").read_text()
+    assert "| `survival/flat/mean` |" in md and "(model_1/report.md)" in md
+    # a file where a run folder is needed, and a count below one: one line each, exit 2
+    assert cli_main(["eval", str(trained_run / "model_1.pt"), "--last", "2"]) == 2
+    assert "needs a run folder" in capsys.readouterr().err
+    assert cli_main(["eval", str(trained_run), "--last", "0"]) == 2
+    assert "at least 1" in capsys.readouterr().err
+
+
+def test_newest_checkpoints_go_by_the_iteration_in_the_name(tmp_path):
+    names = ["model_50.pt", "model_1000.pt", "model_950.pt", "model_1781_interrupted.pt", "model_best.pt",
+             "model_200.pt"]
+    for k, name in enumerate(names):
+        (tmp_path / name).write_bytes(b"")
+        os.utime(tmp_path / name, (1e9 - k, 1e9 - k))  # file times in the opposite order
+    got = [p.name for p in newest_checkpoints(tmp_path, 3)]
+    assert got == ["model_950.pt", "model_1000.pt", "model_1781_interrupted.pt"]
+    assert len(newest_checkpoints(tmp_path, 10)) == 5  # model_best.pt names no iteration
 
 
 def test_cli_eval_reports_bad_input_in_one_line(tmp_path, capsys):

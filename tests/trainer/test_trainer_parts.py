@@ -1,13 +1,14 @@
 """The trainer's parts on constructed inputs with known answers: style reward, LSGAN, gradient
 penalty, replay ring, expert sampling, STA selection and buffer, ACSM weights, configs."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from smsl_train.env.config import BIPED, QUADRUPED, GoalRewardConfig
+from smsl_train.env.config import BIPED, QUADRUPED, EnvConfig, GoalRewardConfig
 from smsl_train.env.resets import ExpertMotion
 from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards, skill_weights
 from smsl_train.trainer.config import PRESETS, SIZES, from_dict, preset, to_dict, with_overrides
@@ -329,6 +330,21 @@ def test_presets_and_config_round_trip(name, size):
         assert cfg.env.resets.p_state_sampler == 0.3  # Table 2
     assert cfg.amp.w_style == 0.02 and cfg.sta.w_sta == 0.01  # Table 2
     assert cfg.time_limit_min == (None if size == "paper" else 60.0)  # issue 9: at most 1 hour on 2 cores
+    # the paper size keeps the paper's values; the cpu size adds run K's options (README)
+    env, smsl_env = cfg.env, preset("smsl", size).env
+    rewards, ends = env.rewards, env.terminations
+    if size == "paper":
+        assert env == dataclasses.replace(EnvConfig(num_envs=4096), resets=env.resets)
+        assert not cfg.acsm.step_share
+    else:
+        assert env.policy_base_ang_vel and cfg.acsm.step_share
+        assert (rewards.w_biped_velocity, rewards.biped_velocity_upright_only, rewards.scale_to_optimum) == (4.0, True, True)
+        assert ends.biped_front_feet_end_after_standing and ends.contact_grace_s == (1.0, 1.0)
+        assert ends.contact_grace_penalty == 1.0
+    # the paper's Table 2 weights are untouched in both sizes
+    assert (rewards.w_goal, rewards.w_quad_gait, rewards.w_biped_gait, rewards.w_velocity) == (1.0, 5.0, 4.0, 1.0)
+    # the four presets of a size share one environment (the amp baseline differs in its resets only)
+    assert dataclasses.replace(env, resets=smsl_env.resets) == smsl_env
     with pytest.raises(ValueError, match="unknown preset"):
         preset("nope")
 

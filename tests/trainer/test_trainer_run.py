@@ -88,11 +88,11 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
     stage = tmp_path / "stage"
     with contextlib.redirect_stdout(io.StringIO()):
         assert cli_main(["resume", str(run), "--checkpoint", str(run / "model_1.pt"), "--iterations", "1", "--set",
-                         "env.terminations.biped_front_feet_end_after_standing=true", "--out", str(stage)]) == 0
+                         "env.terminations.contact_grace_penalty=0.5", "--out", str(stage)]) == 0
     staged, _ = read_run_config(stage)
-    assert staged.env.terminations.biped_front_feet_end_after_standing and (stage / "model_2.pt").is_file()
+    assert staged.env.terminations.contact_grace_penalty == 0.5 and (stage / "model_2.pt").is_file()
     assert json.loads((stage / "config.json").read_text())["parent_checkpoint"] == str((run / "model_1.pt").resolve())
-    assert not read_run_config(run)[0].env.terminations.biped_front_feet_end_after_standing
+    assert read_run_config(run)[0].env.terminations.contact_grace_penalty == 1.0  # the preset's, kept
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
         assert cli_main(["resume", str(run), "--iterations", "1", "--set", "seed=1"]) == 2  # --set needs --out
@@ -122,8 +122,9 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
     np.testing.assert_allclose(onnx, expected, atol=1e-5)
     meta = load_metadata(exp / "policy.onnx")
     assert meta == load_metadata(exp / "policy.pt")
-    assert meta["joint_names"][0] == "FL_HFE" and meta["action_scale"] == 0.5 and meta["observation_dim"] == 32
-    assert [f["name"] for f in meta["observation_layout"]][-1] == "command"
+    assert meta["joint_names"][0] == "FL_HFE" and meta["action_scale"] == 0.5
+    assert meta["observation_dim"] == 35  # the paper's 32 + the gyro of the cpu size
+    assert [f["name"] for f in meta["observation_layout"]][-2:] == ["command", "base_ang_vel"]
 
     mp4 = tmp_path / "play.mp4"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
@@ -325,7 +326,7 @@ def test_short_training_run_learns_to_stay_up(tmp_path, motions):
     logged = quiet_learn(runner, 20)
     falls = logged["/termination/contact"]  # fraction of the environments falling per step
     lengths = logged["Train/mean_episode_length"]
-    # measured (seed 0): falls 0.074 (max of the first 3) -> 0.031, lengths 10.1 -> 27.9 steps
+    # measured (seed 0, cpu preset of 2026-12-17): falls 0.020 (max of the first 3) -> 0.0065, lengths 19.6 -> 57.8
     assert statistics.mean(falls[-3:]) < 0.6 * max(falls[:3]), falls
     assert statistics.mean(lengths[-3:]) > 2.0 * lengths[0], lengths
     assert logged["AMP/d_expert"][-1] > logged["AMP/d_policy"][-1]  # the discriminator tells them apart
