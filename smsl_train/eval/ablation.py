@@ -46,16 +46,14 @@ def summary_metrics(report: dict) -> dict[str, float]:
     for s in report["survival"]:
         m[f"survival/{s['terrain']}/mean"] = s["mean_rate"]
         names = s["rows_first_skill"]
+        upright = s.get("upright_share_first_second_half")  # absent in older reports
         for a, first in enumerate(names):
             for b, second in enumerate(names):
                 m[f"survival/{s['terrain']}/{first}->{second}"] = s["rate"][a][b]
+                if upright is not None:  # the upright share of the pair's second half (None: nobody alive)
+                    m[f"upright/{s['terrain']}/{first}->{second}"] = upright[a][b][1]
         for skill, v in s["velocity_abs_error_mps"].items():
             m[f"velocity_error/{s['terrain']}/{skill}"] = v
-        for a, first in enumerate(names):  # upright share of each pair's second half (None where none)
-            for b, second in enumerate(names):
-                shares = s.get("upright_share_first_second_half")
-                if shares is not None:
-                    m[f"upright/{s['terrain']}/{first}->{second}"] = shares[a][b][1]
         for skill, g in s.get("gait", {}).items():
             m[f"gait/{s['terrain']}/{skill}/upright_fraction"] = g["upright_fraction"]
             m[f"gait/{s['terrain']}/{skill}/phase_switches_per_s"] = g["phase_switches_per_s"]

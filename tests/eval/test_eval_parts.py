@@ -136,3 +136,14 @@ def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     assert m["gait/flat/biped/upright_fraction"] == 0.63 and m["gait/flat/biped/phase_switches_per_s"] == 1.8
     assert "gait/flat/quadruped/upright_fraction" not in m and m["gait/flat/quadruped/phase_switches_per_s"] == 0.2
     assert m["survival/flat/biped->quadruped"] == 0.8
+    assert not any(k.startswith(("upright/", "velocity/", "alive/")) for k in m)  # an older report has none
+    # the upright share of each pair's second half, and each command's velocity and alive share
+    report["survival"][0]["upright_share_first_second_half"] = [[[1.0, 0.9], [1.0, None]], [[None, 0.4], [0.0, 0.0]]]
+    report["command_rollouts"] = [{"condition": "clean", "agents_per_command": 16, "commands": [
+        {"name": "biped -0.20 m/s (biped_walk)", "survived": 12, "velocity_mean_mps": -0.15},
+        {"name": "quadruped +0.30 m/s (trot_forward)", "survived": 16, "velocity_mean_mps": None}]}]
+    m = summary_metrics(report)
+    assert m["upright/flat/biped->biped"] == 0.9 and m["upright/flat/quadruped->biped"] == 0.4
+    assert "upright/flat/biped->quadruped" not in m  # None: no agent was alive in that half
+    assert m["velocity/clean/biped_walk"] == -0.15 and m["alive/clean/biped_walk"] == 0.75
+    assert "velocity/clean/trot_forward" not in m and m["alive/clean/trot_forward"] == 1.0
