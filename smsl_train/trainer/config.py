@@ -133,8 +133,8 @@ def cpu_env_recipe() -> EnvConfig:
     """The environment of the ``cpu`` size: the paper's, plus the options (all off by default,
     each documented at its field) that gave run K, the first 1-hour 2-core policy here that
     trots both ways, stands, walks on its hind legs and switches both ways (README "Learning so
-    far": 2 seeds, biped up and down 100/100). The paper's values stay the field defaults and
-    the ``paper`` size keeps them."""
+    far": K's 2 seeds and run L, this recipe with seed 2, all 3 with the biped up and down
+    100/100). The paper's values stay the field defaults and the ``paper`` size keeps them."""
     return EnvConfig(
         num_envs=1024,
         policy_base_ang_vel=True,  # the IMU's gyro: balancing upright (run D)
@@ -185,7 +185,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # Issue 9's budget: a CPU run of at most 1 hour on 2 cores (~2,200-2,500 iterations at
         # 1.4-1.6 s each); the iteration count is only a ceiling.
         iterations, time_limit = 5000, 60.0
-    # Not in the paper: each skill's share of simulated steps, not of draws (run K's setting).
+    # Not in the paper: each skill's share of simulated steps, not of draws (run E onwards).
     acsm = AcsmConfig(step_share=size == "cpu")
     if name in ("no-sta", "amp"):
         sta = dataclasses.replace(sta, enabled=False)
