@@ -65,6 +65,14 @@ class GoalRewardConfig:
     # t^{g*}: the longest gait-phase duration that is rewarded. Not given in the paper (our choice):
     # 0.3 s is about half a stride of a 1.7 Hz trot, and 15 policy steps.
     gait_max_duration: float = 0.3  # s
+    # Not in the paper (off), per skill in SKILLS order (biped, quadruped): a phase that ends
+    # after t <= t^g* pays t^2 / t^g* instead of eq. 9's min(t, t^g*). Eq. 9 pays a phase once, at
+    # its end, so with it every cadence whose phases are shorter than t^g* earns the same per
+    # second (runs K and L: 12-14 touchdowns per second per foot). The ramp pays t / t^g* of
+    # that, so phases of exactly t^g* pay best; 0.3 s is the shipped clips' half stride (1.67 Hz
+    # in all 3 clips). The optimum r*_x is unchanged (a phase of t^g* pays t^g* either way), and
+    # so is t^e.
+    gait_ramp: tuple[bool, bool] = (False, False)
     # Gait patterns, contact per foot in [FL, FR, HL, HR] order (paper section 4.4.1.1/4.4.2.1).
     # The paper's first quadruped gait [T,F,T,F] is a lateral pair while its second [F,T,T,F] is
     # diagonal; a trot alternates the diagonals, so we read the first as the typo for [T,F,F,T].

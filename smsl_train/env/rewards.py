@@ -95,6 +95,12 @@ class GaitPhaseTracker:
         return t_gait, t_e
 
 
+def gait_pay(t_gait: torch.Tensor, ramp: bool, max_duration: float) -> torch.Tensor:
+    """What an ended phase of capped duration t_gait (s) earns before its weight: t_gait itself
+    (eq. 9), or with ``ramp`` t_gait^2 / t^g* (``GoalRewardConfig.gait_ramp``)."""
+    return t_gait * t_gait / max_duration if ramp else t_gait
+
+
 def foot_lift(foot_height: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
     """Eq. 10, mean over the feet: w^fh exp(-|h_foot - h*| / sigma^fh). foot_height (N, 4) m."""
     per_foot = torch.exp(-(foot_height - cfg.foot_lift_target).abs() / cfg.sigma_foot_lift)
@@ -154,6 +160,8 @@ class GoalRewards:
     """All goal-reward terms for N environments, with the gait clocks they need."""
 
     def __init__(self, num_envs: int, cfg: GoalRewardConfig, dt: float, device: torch.device):
+        if len(cfg.gait_ramp) != len(SKILLS):
+            raise ValueError(f"gait_ramp needs one entry per skill ({len(SKILLS)})")
         self.cfg = cfg
         # What the agent is paid per unit of r^G, per skill: 1, or 1 / r*_x (scale_to_optimum).
         self.paid_scale = (
@@ -180,6 +188,8 @@ class GoalRewards:
         biped = (skill == BIPED).float()
         tq, teq = self.quad_gait.update(state.foot_contact, cfg.gait_max_duration)
         tb, teb = self.biped_gait.update(state.foot_contact, cfg.gait_max_duration)
+        tq = gait_pay(tq, cfg.gait_ramp[QUADRUPED], cfg.gait_max_duration)
+        tb = gait_pay(tb, cfg.gait_ramp[BIPED], cfg.gait_max_duration)
         ffh = front_feet_height(state.foot_height[:, :2], state.pitch, cfg)
         upright = (
             (state.foot_height[:, :2].min(-1).values >= cfg.front_feet_thresholds[-1]).float()

@@ -81,6 +81,43 @@ def test_quadruped_gait_term_is_weighted_duration_minus_asymmetry():
     assert sum(values) == pytest.approx(values[5] + values[15], abs=1e-6)
 
 
+def gait_pay_per_second(cfg, skill, phase_steps, patterns, seconds=6.0):
+    """Mean gait term per second of a robot alternating ``patterns`` every ``phase_steps`` steps."""
+    rewards = GoalRewards(1, cfg, DT, torch.device("cpu"))
+    name = "quad_gait" if skill == QUADRUPED else "biped_gait"
+    steps = round(seconds / DT)
+    seq = [patterns[(k // phase_steps) % 2] for k in range(steps)]
+    total = 0.0
+    for contacts in seq:
+        total += float(compute(constructed_state(foot_contact=torch.tensor([contacts])), skill, 0.0, rewards)[name])
+    return total / seconds
+
+
+@pytest.mark.parametrize("phase_steps", [2, 5, 10, 15, 30])
+def test_gait_ramp_pays_phases_of_t_star_best(phase_steps):
+    """Eq. 9 pays every cadence with phases up to t* (15 steps) the same per second; the ramp pays
+    t / t* of that, so phases of exactly t* earn the most; longer phases are capped either way."""
+    t = phase_steps * DT
+    ramp = GoalRewardConfig(gait_ramp=(False, True))  # SKILLS order: biped, quadruped
+    # phases after the first are equally long (t^e = 0): w t per phase of t, minus the first
+    # phase's missing pay, so compare against the same count of ended phases
+    ended = (round(6.0 / DT) - 1) // phase_steps
+    capped = min(t, CFG.gait_max_duration)
+    assert gait_pay_per_second(CFG, QUADRUPED, phase_steps, (A, B)) == pytest.approx(
+        5.0 * capped * ended / 6.0, rel=1e-4)
+    assert gait_pay_per_second(ramp, QUADRUPED, phase_steps, (A, B)) == pytest.approx(
+        5.0 * capped**2 / CFG.gait_max_duration * ended / 6.0, rel=1e-4)
+    # the biped's gait is not ramped in this config
+    biped = ([False, False, True, False], [False, False, False, True])
+    assert gait_pay_per_second(ramp, BIPED, phase_steps, biped) == pytest.approx(
+        gait_pay_per_second(CFG, BIPED, phase_steps, biped), rel=1e-6)
+
+
+def test_gait_ramp_needs_one_entry_per_skill():
+    with pytest.raises(ValueError, match="gait_ramp"):
+        GoalRewards(1, GoalRewardConfig(gait_ramp=(True,)), DT, torch.device("cpu"))
+
+
 def test_biped_terms_equal_hand_computation():
     # front feet 0.30 m and 0.26 m up, body vertical nose-up: every threshold of eq. 13 is met
     heights = torch.tensor([[0.30, 0.26, 0.0, 0.0]])
