@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +21,7 @@ from pathlib import Path
 from dataset_tools.errors import InputError
 from smsl_train.eval.ablation import aggregate, summary_metrics, write_atomic
 from smsl_train.eval.config import EvalConfig
-
-_CHECKPOINT = re.compile(r"^model_(\d+)(_interrupted)?\.pt$")
+from smsl_train.trainer.runner import newest_checkpoints
 
 
 @dataclass
@@ -32,23 +30,6 @@ class CheckpointComparison:
     markdown: Path
     json: Path
     reports: list[Path]
-
-
-def newest_checkpoints(run_dir: str | Path, n: int) -> list[Path]:
-    """The ``n`` checkpoints of a run folder with the highest iterations, oldest first. The
-    iteration is read from the name (``model_<it>.pt``, ``model_<it>_interrupted.pt``), not from
-    the file time, which a copy changes."""
-    if n < 1:
-        raise ValueError(f"--last must be at least 1, got {n}")
-    found = []
-    for path in Path(run_dir).glob("model_*.pt"):
-        match = _CHECKPOINT.match(path.name)
-        if match:
-            found.append((int(match.group(1)), match.group(2) is not None, path))
-    if not found:
-        raise InputError("no checkpoint (model_<iteration>.pt) in this run folder", run_dir)
-    found.sort()
-    return [path for _, _, path in found[-n:]]
 
 
 def compare_reports(reports: Sequence[dict], labels: Sequence[str]) -> dict:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sys
 import threading
@@ -225,11 +226,30 @@ def read_run_config(run_dir: str | Path) -> tuple[TrainConfig, list[Path]]:
     return from_dict(data["train"]), [Path(p) for p in data["motions"]]
 
 
+_CHECKPOINT = re.compile(r"^model_(\d+)(_interrupted)?\.pt$")  # as train() names them
+
+
+def newest_checkpoints(run_dir: str | Path, n: int) -> list[Path]:
+    """The ``n`` checkpoints of a run folder with the highest iterations, oldest first. The
+    iteration is read from the name (``model_<it>.pt``, ``model_<it>_interrupted.pt``), not from
+    the file time, which a copy changes."""
+    if n < 1:
+        raise ValueError(f"--last must be at least 1, got {n}")  # the CLI's option
+    found = []
+    for path in Path(run_dir).glob("model_*.pt"):
+        match = _CHECKPOINT.match(path.name)
+        if match:
+            found.append((int(match.group(1)), match.group(2) is not None, path))
+    if not found:
+        raise InputError("no checkpoint (model_<iteration>.pt) in this run folder", run_dir)
+    found.sort()
+    return [path for _, _, path in found[-n:]]
+
+
 def latest_checkpoint(run_dir: str | Path) -> Path:
-    ckpts = sorted(Path(run_dir).glob("model_*.pt"), key=lambda p: os.path.getmtime(p))
-    if not ckpts:
-        raise InputError("no checkpoint (model_*.pt) in this run folder", run_dir)
-    return ckpts[-1]
+    """The run folder's checkpoint of the highest iteration (:func:`newest_checkpoints`): what
+    ``resume``, ``play`` and ``eval RUN`` take when no checkpoint is named."""
+    return newest_checkpoints(run_dir, 1)[-1]
 
 
 def train(runner: SMSLRunner, iterations: int, progress: bool = False,

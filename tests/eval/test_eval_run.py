@@ -18,19 +18,26 @@ import pytest
 import torch
 from conftest import REPO
 
+from dataset_tools.errors import InputError
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.terminations import TERMINAL_CAUSES
 from smsl_train.eval import EvalConfig, NoiseCondition
 from smsl_train.eval.ablation import AblationConfig, run_ablation, summary_metrics
-from smsl_train.eval.checkpoints import newest_checkpoints
 from smsl_train.eval.logs import read_scalars
 from smsl_train.eval.report import FIGURES
 from smsl_train.eval.survival import survival
 from smsl_train.eval.tracking import command_rollouts, commands_for, load_references, window_length
 from smsl_train.trainer.config import preset
-from smsl_train.trainer.runner import build_runner, find_motions, load_motions, train
+from smsl_train.trainer.runner import (
+    build_runner,
+    find_motions,
+    latest_checkpoint,
+    load_motions,
+    newest_checkpoints,
+    train,
+)
 
 MOTIONS = REPO / "motions"
 LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
@@ -236,6 +243,15 @@ def test_newest_checkpoints_go_by_the_iteration_in_the_name(tmp_path):
     got = [p.name for p in newest_checkpoints(tmp_path, 3)]
     assert got == ["model_950.pt", "model_1000.pt", "model_1781_interrupted.pt"]
     assert len(newest_checkpoints(tmp_path, 10)) == 5  # model_best.pt names no iteration
+    # resume, play and `eval RUN` take the same file as `eval RUN --last 1`
+    assert latest_checkpoint(tmp_path).name == "model_1781_interrupted.pt"
+    (tmp_path / "model_1781.pt").write_bytes(b"")  # a finished save of the same iteration comes first
+    assert latest_checkpoint(tmp_path).name == "model_1781_interrupted.pt"
+    only_named = tmp_path / "named"
+    only_named.mkdir()
+    (only_named / "model_best.pt").write_bytes(b"")
+    with pytest.raises(InputError, match="no checkpoint"):
+        latest_checkpoint(only_named)
 
 
 def test_cli_eval_reports_bad_input_in_one_line(tmp_path, capsys):
