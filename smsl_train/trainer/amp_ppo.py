@@ -34,6 +34,7 @@ from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_re
 from smsl_train.trainer.expert_data import ExpertTransitions
 from smsl_train.trainer.replay import TransitionReplay
 from smsl_train.trainer.sta import RolloutStates, STABuffer, select_good_states
+from smsl_train.trainer.style_schedule import StyleWeightSchedule
 
 
 def _cfg(cls, value):
@@ -67,6 +68,7 @@ class AMPPPO(PPO):
         self.sta_buffer: STABuffer | None = None
         self.rollout_states: RolloutStates | None = None
         self.acsm: ACSMSampler | None = None
+        self.style_weight = StyleWeightSchedule(self.amp_cfg)  # omega^I of eq. 3 over the run
         self.iteration_stats: dict[str, float] = {}
         self._rollout_sums = torch.zeros(4)  # style, goal, STA resets, all resets
         self._rollout_start = None
@@ -108,7 +110,8 @@ class AMPPPO(PPO):
         skill = extras["skill"].to(self.device)  # the transition's commanded skill (before any switch)
         d = self.discriminator(s, s_next, skill if self.amp_cfg.condition_on_skill else None)
         r_style = style_reward(d)
-        total = rewards + self.amp_cfg.w_style * r_style
+        w_style = self.style_weight.weight
+        total = rewards + w_style * r_style
         self.replay.insert(s, s_next, skill)
         if self.rollout_states is not None:
             self.rollout_states.write(step, extras, dones)
@@ -121,7 +124,7 @@ class AMPPPO(PPO):
         )
         log = extras.setdefault("log", {})
         log["/reward/style"] = r_style.mean()
-        log["/reward/style_weighted"] = self.amp_cfg.w_style * r_style.mean()
+        log["/reward/style_weighted"] = w_style * r_style.mean()
         for k, name in enumerate(SKILLS):  # r^I under each commanded skill (NaN-free: 0 when none)
             of_skill = (extras["skill"] == k).float()
             log[f"/reward/style_{name}"] = (r_style * of_skill).sum() / of_skill.sum().clamp_min(1)
@@ -175,6 +178,7 @@ class AMPPPO(PPO):
                     stats[f"ACSM/half_length_{name}"] = float(self.acsm.half_length[k])
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
+            stats["AMP/w_style"] = self.style_weight.update(self.acsm.score)
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start
         self.iteration_stats = stats
 
@@ -260,6 +264,7 @@ class AMPPPO(PPO):
             out["sta_buffer"] = self.sta_buffer.state_dict()
         if self.acsm is not None:
             out["acsm"] = self.acsm.state_dict()
+        out["style_weight"] = self.style_weight.state_dict()
         return out
 
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
@@ -275,4 +280,6 @@ class AMPPPO(PPO):
             self.sta_buffer.load_state_dict(loaded_dict["sta_buffer"])
         if want.get("acsm") and self.acsm is not None and "acsm" in loaded_dict:
             self.acsm.load_state_dict(loaded_dict["acsm"])
+        if want.get("acsm") and "style_weight" in loaded_dict:  # raised with the ACSM scores
+            self.style_weight.load_state_dict(loaded_dict["style_weight"])
         return iteration

@@ -40,6 +40,15 @@ class AmpConfig:
     # clips. With one unconditioned discriminator a biped that trots, or a quadruped that moves
     # like the biped clip, can still look expert-like.
     condition_on_skill: bool = False
+    # Not in the paper (off: None): w_style becomes this once every skill's ACSM score (eq. 6)
+    # has been at or above style_raise_scores (SKILLS order: biped, quadruped) for
+    # style_raise_patience iterations in a row, and stays there (trainer/style_schedule.py).
+    # Run M (0.2 from the start) never reared; stage N (0.2 after run L's hour) kept every skill.
+    w_style_raised: float | None = None
+    # Run L: the biped's score passed 0.75 at iteration ~700, as it began to stand; the
+    # quadruped's was 0.43-0.79 throughout, so it sets no condition here.
+    style_raise_scores: tuple[float, ...] = (0.75, 0.0)
+    style_raise_patience: int = 20  # iterations; one iteration's score is noisy
 
 
 @dataclass(frozen=True)

@@ -396,3 +396,31 @@ def test_export_layout_follows_the_policy_inputs():
     assert gyro[:-1] == paper
     assert gyro[-1]["name"] == "base_ang_vel" and (gyro[-1]["start"], gyro[-1]["stop"]) == (32, 35)
     assert gyro[-1]["scale"] == 0.25 and gyro[-1]["unit"] == "rad/s"
+
+
+def test_style_weight_is_raised_once_after_the_scores_hold_for_the_patience():
+    from smsl_train.trainer.config import AmpConfig
+    from smsl_train.trainer.style_schedule import StyleWeightSchedule
+
+    cfg = AmpConfig(w_style=0.02, w_style_raised=0.2, style_raise_scores=(0.75, 0.5), style_raise_patience=3)
+    schedule = StyleWeightSchedule(cfg)
+    scores = [(0.8, 0.6), (0.8, 0.6), (0.7, 0.9),  # the biped dips below 0.75: the streak starts over
+              (0.76, 0.5), (0.9, 0.55), (0.75, 0.5),  # three in a row, thresholds included
+              (0.1, 0.1)]  # raised for good
+    weights = [schedule.update(torch.tensor(s)) for s in scores]
+    assert weights == [0.02] * 5 + [0.2, 0.2]
+    saved = schedule.state_dict()
+    again = StyleWeightSchedule(cfg)
+    again.load_state_dict(saved)
+    assert again.weight == 0.2 and again.raised and again.update(torch.tensor([0.0, 0.0])) == 0.2
+    # off (None): the configured weight throughout, whatever the scores
+    off = StyleWeightSchedule(AmpConfig(w_style=0.05))
+    assert {off.update(torch.tensor([1.0, 1.0])) for _ in range(30)} == {0.05}
+    # an unraised state resumed under another w_style (a stage run's --set) takes the new one
+    half = StyleWeightSchedule(cfg)
+    half.update(torch.tensor([0.9, 0.9]))
+    staged = StyleWeightSchedule(AmpConfig(w_style=0.2))
+    staged.load_state_dict(half.state_dict())
+    assert staged.weight == 0.2 and staged.streak == 1
+    with pytest.raises(ValueError, match="one entry per skill"):
+        StyleWeightSchedule(AmpConfig(w_style_raised=0.2, style_raise_scores=(0.5,))).update(torch.tensor([1.0, 1.0]))

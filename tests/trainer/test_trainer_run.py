@@ -180,6 +180,23 @@ def test_checkpoint_round_trip_restores_discriminator_normalisers_replay_sta_and
     assert other.env.resets.state_sampler is new.sta_buffer and other.env.commands.sampler is new.acsm
 
 
+def test_raised_style_weight_is_paid_from_the_next_rollout_and_resumes(tmp_path, motions):
+    cfg = small_cfg()
+    cfg = dataclasses.replace(cfg, amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    logged = quiet_learn(runner, 3)
+    assert logged["AMP/w_style"] == [0.02, 0.5, 0.5]  # the weight for the next rollout
+    paid = [0.02, 0.02, 0.5]  # rollouts 1 and 2 before the raise, 3 after it
+    style = np.array(logged["/reward/style"])
+    np.testing.assert_allclose(logged["/reward/style_weighted"], np.array(paid) * style, rtol=1e-5)
+    path = tmp_path / "ckpt.pt"
+    runner.save(str(path))
+    other = build_runner(cfg, motions, log_dir=tmp_path / "b")
+    other.load(str(path))
+    assert other.alg.style_weight.raised and other.alg.style_weight.weight == 0.5
+
+
 def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(motions):
     cfg = small_cfg(num_envs=8, steps=6, episode=3)  # every environment times out at step 3
     runner = build_runner(cfg, motions)

@@ -1,0 +1,50 @@
+"""The style weight omega^I of eq. 3 over a run: constant (the paper), or raised once when the
+skills are learned (``AmpConfig.w_style_raised``).
+
+Why: with Table 2's 0.02 the style reward is ~0.5 % of what the policy is paid, and the quadruped
+settles on a shuffle (runs K, L). With 0.2 from the start the biped never rears (run M); with 0.2
+after an hour of 0.02 every skill stays and the gait moves toward the clips (stage N). The raise
+waits for each skill's ACSM score (eq. 6, this iteration's mean goal reward over its optimum) to
+hold at or above its threshold for ``style_raise_patience`` iterations in a row, and is never
+undone.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from smsl_train.trainer.config import AmpConfig
+
+
+class StyleWeightSchedule:
+    def __init__(self, cfg: AmpConfig):
+        self.cfg = cfg
+        self.weight = cfg.w_style  # omega^I in use
+        self.streak = 0  # iterations in a row with every score at or above its threshold
+        self.raised = False
+
+    def update(self, score: torch.Tensor) -> float:
+        """After an iteration's ACSM update: this iteration's per-skill scores (SKILLS order).
+        Returns the weight for the next rollout."""
+        cfg = self.cfg
+        if cfg.w_style_raised is None or self.raised:
+            return self.weight
+        thresholds = torch.as_tensor(cfg.style_raise_scores, dtype=score.dtype)
+        if len(thresholds) != len(score):
+            raise ValueError(f"style_raise_scores needs one entry per skill ({len(score)})")
+        self.streak = self.streak + 1 if bool((score >= thresholds).all()) else 0
+        if self.streak >= cfg.style_raise_patience:
+            self.raised, self.weight = True, cfg.w_style_raised
+        return self.weight
+
+    def state_dict(self) -> dict:
+        return {"weight": self.weight, "streak": self.streak, "raised": self.raised}
+
+    def load_state_dict(self, data: dict) -> None:
+        """A raised weight stays raised on resume; an unraised one follows this run's config."""
+        self.streak = int(data["streak"])
+        self.raised = bool(data["raised"])
+        if self.raised and self.cfg.w_style_raised is not None:
+            self.weight = self.cfg.w_style_raised
+        elif not self.raised:
+            self.weight = self.cfg.w_style
