@@ -31,9 +31,11 @@ class RobotState:
     link_contacts: torch.Tensor  # (N, k) bool, collision geoms touching the ground (backend order)
 
     @staticmethod
-    def from_backend(backend: PhysicsBackend, contact_threshold: float) -> RobotState:
-        qpos = backend.qpos.float()
-        qvel = backend.qvel.float()
+    def from_backend(backend: PhysicsBackend, contact_threshold: float, rows: torch.Tensor | None = None) -> RobotState:
+        """The state of every simulation, or of ``rows`` (indices) only, in that order."""
+        pick = (lambda a: a) if rows is None else (lambda a: a[rows])
+        qpos = pick(backend.qpos).float()
+        qvel = pick(backend.qvel).float()
         base_pos = qpos[:, :3]
         quat = qpos[:, 3:7]
         quat = quat / quat.norm(dim=-1, keepdim=True)
@@ -46,7 +48,7 @@ class RobotState:
         # where the base's x axis points up and has no horizontal part.
         heading = torch.stack((y_axis[:, 1], -y_axis[:, 0]), dim=-1)
         heading = heading / heading.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-        foot_pos = backend.foot_pos.float()
+        foot_pos = pick(backend.foot_pos).float()
         ground_feet = backend.ground_height(foot_pos[..., :2])
         ground_base = backend.ground_height(base_pos[:, :2])
         return RobotState(
@@ -58,7 +60,7 @@ class RobotState:
             joint_pos=qpos[:, 7:],
             joint_vel=qvel[:, 6:],
             foot_pos=foot_pos,
-            foot_contact=backend.foot_force.float() > contact_threshold,
+            foot_contact=pick(backend.foot_force).float() > contact_threshold,
             foot_height=foot_pos[..., 2] - backend.foot_radius - ground_feet,
             base_height=base_pos[:, 2] - ground_base,
             heading=heading,
@@ -67,5 +69,5 @@ class RobotState:
             # when the robot tips backwards (> pi/2) and negative nose-down.
             pitch=torch.atan2(x_axis[:, 2], z_axis[:, 2]),
             roll=torch.asin(y_axis[:, 2].clamp(-1, 1)),
-            link_contacts=backend.link_contacts > 0,
+            link_contacts=pick(backend.link_contacts) > 0,
         )

@@ -165,7 +165,7 @@ class SkillEnv(VecEnv):
         changed = torch.nonzero(switch | dones).flatten()
         if len(changed):
             obs = next_obs.clone()
-            obs[changed] = self._observe()[changed]
+            obs[changed] = self._observe(rows=changed)
         else:
             obs = next_obs
         self.obs = obs
@@ -192,13 +192,18 @@ class SkillEnv(VecEnv):
         return obs, reward, dones, extras
 
     # --- internals ---
-    def _observe(self, state: RobotState | None = None) -> TensorDict:
-        if state is None:
+    def _observe(self, state: RobotState | None = None, rows: torch.Tensor | None = None) -> TensorDict:
+        """Observations of ``state`` (default: the current state), or of the current state of
+        ``rows`` only (after a step's resets and switches: the other rows keep the step's)."""
+        if rows is not None:
+            state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold, rows)
+        elif state is None:
             state = self.robot_state()
+        pick = slice(None) if rows is None else rows
         return compute_observations(
             state,
-            self.last_action,
-            self.commands.as_observation(),
+            self.last_action[pick],
+            self.commands.as_observation()[pick],
             self.default_pose,
             self.cfg.obs_scales,
             self.cfg.noise,

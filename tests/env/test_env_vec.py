@@ -111,6 +111,9 @@ def test_terminal_transition_carries_the_pre_reset_state():
     assert int(env.episode_length_buf[0]) == 0
     for key in ("policy", "critic", "amp"):  # rows that did not reset are the same observation
         assert torch.equal(nxt[key][1:], obs[key][1:])
+    full = env._observe()  # all rows' observation of the current state, as computed for step 0
+    for key in ("policy", "critic", "amp"):  # the reset row's is that of its new state
+        torch.testing.assert_close(obs[key][0], full[key][0])
     assert float(extras["log"]["/termination/contact"]) == pytest.approx(0.25)
 
 
