@@ -14,14 +14,13 @@ shapes on construction and save to / load from ``.npz`` (written atomically).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.errors import InputError
 
 
@@ -39,15 +38,12 @@ def _check_common(names: tuple[str, ...], t: np.ndarray, confidence: np.ndarray,
 
 def _save_npz(path: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    write_atomic(path, write)
 
 
 def _load_npz(path: Path, kind: str) -> tuple[dict[str, Any], Any]:

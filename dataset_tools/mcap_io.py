@@ -31,6 +31,7 @@ import numpy as np
 from mcap.records import Attachment, Channel, Metadata, Schema
 
 from dataset_tools import cdr
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.clip import PROVENANCE_KEYS, Clip
 from dataset_tools.errors import InputError
 from dataset_tools.mcap_frames import LeadMessage, write_framed_mcap
@@ -241,8 +242,8 @@ def write_clip(
         ),
     ]
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             write_framed_mcap(
                 fh,
@@ -262,10 +263,8 @@ def write_clip(
             )
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    write_atomic(path, write)
 
 
 def fill_message_rows(

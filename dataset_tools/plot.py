@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.clip import Clip
 from dataset_tools.rotations import roll_pitch_yaw
 
@@ -37,11 +37,7 @@ def plot_clip(clip: Clip, out_path: str | Path, title: str | None = None) -> Pat
     fig.suptitle(title or f"{clip.robot} clip ({label}, {clip.num_frames} frames, {clip.fps:g} fps)")
     fig.tight_layout()
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_path.with_name(f".{out_path.stem}.{os.getpid()}.tmp{out_path.suffix}")
     try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, out_path)
+        return write_atomic(out_path, lambda tmp: fig.savefig(tmp, dpi=100), suffix=out_path.suffix)
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
-    return out_path

@@ -14,13 +14,13 @@ Files are written to a temporary name in the same folder and renamed when comple
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.clip import Clip
 from dataset_tools.errors import InputError
 
@@ -124,9 +124,9 @@ def render_clip(
         indices = list(_frame_indices(clip, rate, start_s, end_s))
     play_fps = clip.fps if len(indices) < 2 else 1.0 / float(np.median(np.diff(clip.t_s[indices])))
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial{suffix}")
     renderer = ClipRenderer(clip, robot, cfg)
-    try:
+
+    def write(tmp: Path) -> None:
         frames = renderer.frames(indices, progress=progress, desc=f"preview {out.name}")
         if suffix == ".mp4":
             _write_mp4(frames, tmp, play_fps, (cfg.width, cfg.height))
@@ -134,11 +134,11 @@ def render_clip(
             _write_gif(frames, tmp, play_fps)
         else:
             _write_png_strip(frames, tmp)
-        os.replace(tmp, out)
+
+    try:
+        return write_atomic(out, write, suffix=suffix)
     finally:
         renderer.close()
-        tmp.unlink(missing_ok=True)
-    return out
 
 
 def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float, size: tuple[int, int]) -> None:

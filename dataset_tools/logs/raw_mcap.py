@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dataset_tools import cdr
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.errors import InputError
 from dataset_tools.mcap_io import SCHEMAS, TOPIC_JOINT_STATES, _version, fill_message_rows, offered_qos_profiles
 
@@ -155,8 +156,8 @@ def write_raw_log(
     if quat_xyzw is not None:
         lay = cdr.imu_layout()
         imu_rows = fill_message_rows(lay.template, T, t_ns, lay.stamp_offset, lay.orientation_offset, quat_xyzw)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             w = Writer(fh, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
             w.start(profile="ros2", library=f"smsl-dataset {_version()}")
@@ -179,7 +180,5 @@ def write_raw_log(
                 if ch_imu is not None:
                     add(ch_imu, log_time=t, data=imu_rows[i].tobytes(), publish_time=t, sequence=i)
             w.finish()
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+
+    write_atomic(path, write)

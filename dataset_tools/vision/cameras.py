@@ -14,14 +14,13 @@ File layout (anipose's): one table per camera ``[cam_0]``, ``[cam_1]``... with `
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_text_atomic
 from dataset_tools.errors import InputError
 from dataset_tools.toml_files import read_toml
 
@@ -253,15 +252,7 @@ def calibration_toml(cams: CameraSet) -> str:
 def write_calibration(cams: CameraSet, path: Path | str) -> None:
     """Write ``calibration.toml`` atomically (a temporary file in the same folder, then rename)."""
     path = Path(path)
-    text = calibration_toml(cams)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, calibration_toml(cams))
 
 
 def _array(table: dict, key: str, shape: tuple[int, ...], path: Path, cam: str) -> np.ndarray:

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import pickle
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_text_atomic
 from dataset_tools.csv_cells import number_cells
 from dataset_tools.errors import InputError
 from dataset_tools.keypoints import Keypoints2D
@@ -304,14 +303,7 @@ def write_plain_csv(kp: Keypoints2D, path: Path | str, fps: float | None = None)
             else:
                 row += ["", "", "0"]
         w.writerow(row)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text_atomic(path, buf.getvalue())
 
 
 def detect_format(path: Path) -> str:

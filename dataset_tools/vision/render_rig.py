@@ -19,9 +19,11 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_atomic
 from dataset_tools.vision.boards import Board, aruco_dictionary
 from dataset_tools.vision.cameras import CameraModel
 
@@ -512,13 +514,16 @@ def write_video(path, frames: np.ndarray, fps: float) -> None:
     """(T, H, W, 3) RGB uint8 -> lossless FFV1 AVI at ``path`` (written to a temporary name, then renamed)."""
     import cv2
 
-    path = os.fspath(path)
-    tmp = os.path.join(os.path.dirname(path) or ".", f".{os.path.basename(path)}.tmp.avi")
     h, w = frames.shape[1:3]
-    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"FFV1"), float(fps), (w, h))
-    if not writer.isOpened():
-        raise RuntimeError(f"{path}: OpenCV cannot write FFV1 video here")
-    for f in frames:
-        writer.write(np.ascontiguousarray(f[:, :, ::-1]))
-    writer.release()
-    os.replace(tmp, path)
+
+    def write(tmp: Path) -> None:
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"FFV1"), float(fps), (w, h))
+        if not writer.isOpened():
+            raise RuntimeError(f"{os.fspath(path)}: OpenCV cannot write FFV1 video here")
+        try:
+            for f in frames:
+                writer.write(np.ascontiguousarray(f[:, :, ::-1]))
+        finally:
+            writer.release()
+
+    write_atomic(path, write, suffix=".avi")

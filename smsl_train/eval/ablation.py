@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dataset_tools.atomic_files import write_text_atomic
 from smsl_train.eval.config import EvalConfig
 
 # A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).
@@ -179,9 +180,9 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
     }
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "ablation.json"
-    write_atomic(json_path, json.dumps(data, indent=1))
+    write_text_atomic(json_path, json.dumps(data, indent=1))
     md_path = out / "ablation.md"
-    write_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
+    write_text_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
     return AblationPaths(out, md_path, json_path, figs, runs)
 
 
@@ -233,9 +234,3 @@ def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path) -> s
                                         for d in dirs)]
     md += [""]
     return "\n".join(md)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(text)
-    os.replace(tmp, path)

@@ -18,8 +18,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from dataset_tools.atomic_files import write_text_atomic
 from dataset_tools.errors import InputError
-from smsl_train.eval.ablation import aggregate, summary_metrics, write_atomic
+from smsl_train.eval.ablation import aggregate, summary_metrics
 from smsl_train.eval.config import EvalConfig
 from smsl_train.trainer.runner import newest_checkpoints
 
@@ -68,8 +69,8 @@ def evaluate_newest_checkpoints(run_dir: str | Path, n: int, cfg: EvalConfig | N
     data = {"run": str(run_dir), **compare_reports(reports, labels),
             "iterations": [r["info"]["iteration"] for r in reports]}
     json_path, md_path = out / "checkpoints.json", out / "checkpoints.md"
-    write_atomic(json_path, json.dumps(data, indent=1))
-    write_atomic(md_path, _markdown(data, paths, out))
+    write_text_atomic(json_path, json.dumps(data, indent=1))
+    write_text_atomic(md_path, _markdown(data, paths, out))
     return CheckpointComparison(out, md_path, json_path, paths)
 
 

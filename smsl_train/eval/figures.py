@@ -3,11 +3,12 @@ and returns its path."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from dataset_tools.atomic_files import write_atomic
 
 DPI = 110
 # Figure 8b's colours: trot blue, biped orange, transitions red (quadruped -> biped) and green.
@@ -32,11 +33,10 @@ def _plt():
 
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.partial.png")
-    fig.savefig(tmp, dpi=DPI, bbox_inches="tight")
-    _plt().close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=DPI, bbox_inches="tight"), suffix=".png")
+    finally:
+        _plt().close(fig)
 
 
 def _heatmap(ax, m: np.ndarray, rows: Sequence[str], cols: Sequence[str], cmap: str, fmt: str, vmin=None, vmax=None):

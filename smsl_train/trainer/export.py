@@ -12,13 +12,13 @@ and checks that TorchScript and ONNX Runtime give the actions of the in-Python a
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 
+from dataset_tools.atomic_files import write_atomic, write_text_atomic
 from smsl_train.env.config import SKILLS, EnvConfig
 from smsl_train.env.observations import layout_slices, policy_layout
 
@@ -59,16 +59,6 @@ def policy_metadata(robot, env_cfg: EnvConfig, obs_dim: int, extra: dict | None 
     }
 
 
-def _write_atomic(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def export_policy(actor, metadata: dict, out_dir: str | Path, check_obs: torch.Tensor | None = None) -> dict:
     """Write policy.pt, policy.onnx and policy.json for an rsl-rl MLPModel actor.
 
@@ -84,7 +74,7 @@ def export_policy(actor, metadata: dict, out_dir: str | Path, check_obs: torch.T
     obs_dim = metadata["observation_dim"]
 
     jit_model = torch.jit.script(actor.as_jit().to("cpu").eval())
-    _write_atomic(out / "policy.pt", lambda p: jit_model.save(str(p), _extra_files={"metadata.json": meta_json}))
+    write_atomic(out / "policy.pt", lambda p: jit_model.save(str(p), _extra_files={"metadata.json": meta_json}))
 
     onnx_model = actor.as_onnx().to("cpu").eval()
 
@@ -97,8 +87,8 @@ def export_policy(actor, metadata: dict, out_dir: str | Path, check_obs: torch.T
         entry.key, entry.value = METADATA_KEY, meta_json
         onnx.save(model, str(p))
 
-    _write_atomic(out / "policy.onnx", write_onnx)
-    _write_atomic(out / "policy.json", lambda p: p.write_text(meta_json))
+    write_atomic(out / "policy.onnx", write_onnx)
+    write_text_atomic(out / "policy.json", meta_json)
 
     if check_obs is None:
         check_obs = torch.randn(64, obs_dim, generator=torch.Generator().manual_seed(0))

@@ -12,7 +12,6 @@ A run folder holds ``config.json`` (the TrainConfig and the clip paths), TensorB
 from __future__ import annotations
 
 import json
-import os
 import re
 import signal
 import sys
@@ -25,6 +24,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
+from dataset_tools.atomic_files import write_text_atomic
 from dataset_tools.errors import InputError
 from smsl_train.env import SKILLS, ExpertMotion, SkillEnv
 from smsl_train.trainer.config import TrainConfig, from_dict, to_dict
@@ -209,13 +209,10 @@ def _replace(obj, **changes):
 def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path],
                      parent_checkpoint: str | Path | None = None) -> Path:
     path = log_dir / "config.json"
-    tmp = path.with_name(".config.json.partial")
     data = {"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]}
     if parent_checkpoint is not None:
         data["parent_checkpoint"] = str(Path(parent_checkpoint).resolve())
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(path, json.dumps(data, indent=1))
 
 
 def read_run_config(run_dir: str | Path) -> tuple[TrainConfig, list[Path]]:

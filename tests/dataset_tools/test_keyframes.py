@@ -156,7 +156,7 @@ def test_bad_keyframe_files_give_one_line_errors_and_no_output(tmp_path, capsys,
     assert main(["keyframes", str(path), "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"smsl-dataset: error: {path}: ") and "\n" not in err
-    assert not out.exists() and not list(tmp_path.glob(".*tmp"))
+    assert not out.exists() and not list(tmp_path.glob(".*partial*"))
 
 
 def test_keyframes_cli_writes_clip_and_plot(tmp_path, capsys):
