@@ -189,7 +189,13 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # to 0.27 and goal rose to 3.1 per step, episodes 780 steps long, by iteration 350
         # (measured 2026-12-15, same seed; README "The trainer").
         ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001)
-        amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096)
+        # w_style_raised: once the biped stands (its ACSM score holds 0.75), the style weight goes
+        # from Table 2's 0.02 to 0.2. Run Q against run L (same seed, identical up to the raise at
+        # iteration 766), both at iteration 1,700: DTW to the clips 7.4 / 10.5 / 14.0 against
+        # 23.7 / 17.3 / 22.1, 8.0 touchdowns per foot per second against 11-12, every skill kept
+        # (README "Learning so far").
+        amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
+                        w_style_raised=0.2)
         sta = StaConfig()
         # Issue 9's budget: a CPU run of at most 1 hour on 2 cores (~2,200-2,500 iterations at
         # 1.4-1.6 s each); the iteration count is only a ceiling.
