@@ -113,9 +113,9 @@ class SkillEnv(VecEnv):
             self.obs = self._observe()
         return self.obs
 
-    def robot_state(self) -> RobotState:
-        """The current state of every environment (after this step's resets)."""
-        return RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
+    def robot_state(self, rows: torch.Tensor | None = None) -> RobotState:
+        """The current state of every environment, or of ``rows`` only (after this step's resets)."""
+        return RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold, rows)
 
     # --- VecEnv ---
     def get_observations(self) -> TensorDict:
@@ -194,11 +194,10 @@ class SkillEnv(VecEnv):
     # --- internals ---
     def _observe(self, state: RobotState | None = None, rows: torch.Tensor | None = None) -> TensorDict:
         """Observations of ``state`` (default: the current state), or of the current state of
-        ``rows`` only (after a step's resets and switches: the other rows keep the step's)."""
-        if rows is not None:
-            state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold, rows)
-        elif state is None:
-            state = self.robot_state()
+        ``rows`` only (after a step's resets and switches: the other rows keep the step's); a
+        given ``state`` must hold those rows."""
+        if state is None:
+            state = self.robot_state(rows)
         pick = slice(None) if rows is None else rows
         return compute_observations(
             state,

@@ -13,38 +13,38 @@ from __future__ import annotations
 
 import torch
 
+from smsl_train.env.config import SKILLS
 from smsl_train.trainer.config import AmpConfig
 
 
 class StyleWeightSchedule:
-    def __init__(self, cfg: AmpConfig):
+    def __init__(self, cfg: AmpConfig, num_skills: int = len(SKILLS)):
+        if len(cfg.style_raise_scores) != num_skills:
+            raise ValueError(f"style_raise_scores needs one entry per skill ({num_skills})")
         self.cfg = cfg
-        self.weight = cfg.w_style  # omega^I in use
+        self.thresholds = torch.tensor(cfg.style_raise_scores)
         self.streak = 0  # iterations in a row with every score at or above its threshold
         self.raised = False
+
+    @property
+    def weight(self) -> float:
+        """omega^I in use: the raised weight once raised (while the config has one), else w_style."""
+        if self.raised and self.cfg.w_style_raised is not None:
+            return self.cfg.w_style_raised
+        return self.cfg.w_style
 
     def update(self, score: torch.Tensor) -> float:
         """After an iteration's ACSM update: this iteration's per-skill scores (SKILLS order).
         Returns the weight for the next rollout."""
-        cfg = self.cfg
-        if cfg.w_style_raised is None or self.raised:
-            return self.weight
-        thresholds = torch.as_tensor(cfg.style_raise_scores, dtype=score.dtype)
-        if len(thresholds) != len(score):
-            raise ValueError(f"style_raise_scores needs one entry per skill ({len(score)})")
-        self.streak = self.streak + 1 if bool((score >= thresholds).all()) else 0
-        if self.streak >= cfg.style_raise_patience:
-            self.raised, self.weight = True, cfg.w_style_raised
+        if self.cfg.w_style_raised is not None and not self.raised:
+            self.streak = self.streak + 1 if bool((score >= self.thresholds).all()) else 0
+            self.raised = self.streak >= self.cfg.style_raise_patience
         return self.weight
 
     def state_dict(self) -> dict:
-        return {"weight": self.weight, "streak": self.streak, "raised": self.raised}
+        return {"streak": self.streak, "raised": self.raised}
 
     def load_state_dict(self, data: dict) -> None:
         """A raised weight stays raised on resume; an unraised one follows this run's config."""
         self.streak = int(data["streak"])
         self.raised = bool(data["raised"])
-        if self.raised and self.cfg.w_style_raised is not None:
-            self.weight = self.cfg.w_style_raised
-        elif not self.raised:
-            self.weight = self.cfg.w_style

@@ -423,4 +423,4 @@ def test_style_weight_is_raised_once_after_the_scores_hold_for_the_patience():
     staged.load_state_dict(half.state_dict())
     assert staged.weight == 0.2 and staged.streak == 1
     with pytest.raises(ValueError, match="one entry per skill"):
-        StyleWeightSchedule(AmpConfig(w_style_raised=0.2, style_raise_scores=(0.5,))).update(torch.tensor([1.0, 1.0]))
+        StyleWeightSchedule(AmpConfig(w_style_raised=0.2, style_raise_scores=(0.5,)))
