@@ -74,14 +74,19 @@ def _cache_key(robot: RobotSpec, terrain: str, visual: bool) -> str:
 
 
 def _save_atomically(model: mujoco.MjModel, path: Path) -> None:
+    """Write the cache entry through a temporary beside it. Any failure (an unwritable folder, a
+    full disk, mj_saveModel's own error) only costs the compile time next run: the temporary is
+    removed and nothing is raised."""
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         os.close(fd)
         mujoco.mj_saveModel(model, tmp, None)
         os.replace(tmp, path)
-    except OSError:
-        pass  # an unwritable cache only costs the compile time next run
+    except Exception:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def build_spec(robot: RobotSpec, terrain: str = "flat", visual: bool = True) -> mujoco.MjSpec:

@@ -36,6 +36,20 @@ def test_compiled_model_is_cached_and_identical(solo8, tmp_path, monkeypatch):
     assert len(list((tmp_path / "mujoco").glob("*.mjb"))) == 2
 
 
+def test_failed_cache_write_leaves_no_temporary(solo8, tmp_path, monkeypatch):
+    monkeypatch.setenv("SMSL_CACHE_DIR", str(tmp_path))
+
+    def fail(model, filename, buffer):
+        with open(filename, "wb") as fh:  # half a file, then the error
+            fh.write(b"half")
+        raise ValueError("disk full")
+
+    monkeypatch.setattr(mujoco, "mj_saveModel", fail)
+    model = solo8.mujoco_model()  # the compiled model is still returned
+    assert model.nu == 8
+    assert list((tmp_path / "mujoco").iterdir()) == []
+
+
 def _broken(tmp_path, solo8, old, new):
     text = solo8.description_file.read_text()
     assert old in text
