@@ -49,6 +49,7 @@ def main() -> None:
     parser.add_argument("--update-threads", type=int, default=None, help="default: the preset's")
     parser.add_argument("--epochs", type=int, default=None, help="PPO learning epochs (default: the preset's)")
     parser.add_argument("--mini-batches", type=int, default=None, help="PPO mini-batches (default: the preset's)")
+    parser.add_argument("--activation", default=None, help="actor and critic activation (default: the preset's)")
     parser.add_argument("--mixed-precision", choices=("preset", "on", "off"), default="preset")
     args = parser.parse_args()
 
@@ -60,6 +61,8 @@ def main() -> None:
         ppo = dataclasses.replace(ppo, num_learning_epochs=args.epochs)
     if args.mini_batches:
         ppo = dataclasses.replace(ppo, num_mini_batches=args.mini_batches)
+    if args.activation:
+        ppo = dataclasses.replace(ppo, activation=args.activation)
     if args.mixed_precision != "preset":
         ppo = dataclasses.replace(ppo, use_mixed_precision=args.mixed_precision == "on")
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=args.envs), ppo=ppo,
@@ -86,7 +89,7 @@ def main() -> None:
     name = f"trainer_steps_per_s_{args.preset}_{env.num_envs}envs"
     ref = f"raw physics mujoco.batch {env.num_envs} sims x {env.backend.substeps} substeps"
     setup = (f"{source}, torch threads rollout {cfg.rollout_threads} update {cfg.update_threads}, bf16 {cfg.ppo.use_mixed_precision}, "
-             f"PPO {cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} mini-batches, "
+             f"PPO {cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} mini-batches, {cfg.ppo.activation}, "
              f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}")
     print(f"{name}: {rate:,.0f} steps/s (reference: {ref}: {raw:,.0f} steps/s, ratio {rate / raw:.2f}; {setup})")
     print(f"trainer_steps_per_cpu_second_{args.preset}_{env.num_envs}envs: {cpu_rate:,.0f} steps/cpu_s "
