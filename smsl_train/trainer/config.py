@@ -164,7 +164,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
     resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
     ``cpu`` size (2 cores, 1 hour: the paper's method with run K's environment options, see
-    :func:`cpu_env_recipe`, and ACSM step shares) or the ``paper`` size (4,096 environments,
+    :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the ``paper`` size (4,096 environments,
     the paper's values throughout). All four presets of a size share one environment, so the
     ablations compare the method alone."""
     if name not in PRESETS:
@@ -188,7 +188,12 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # 0.65 -> 0.045, goal flat at ~1.75 per step after iteration 100); with 0.001 the std fell
         # to 0.27 and goal rose to 3.1 per step, episodes 780 steps long, by iteration 350
         # (measured 2026-12-15, same seed; README "The trainer").
-        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001)
+        # activation relu, not rsl-rl's usual elu: on a CPU without bf16 (AMD EPYC Zen 3) elu's exp costs
+        # 24% of the fp32 PPO update and a share of the rollout; bench_trainer.py 0.51-0.52 of raw physics
+        # against 0.45-0.47 with elu (back to back, 2026-12-17), and run T learned like run Q (README
+        # "Learning so far").
+        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001,
+                        activation="relu")
         # w_style_raised: once the biped stands (its ACSM score holds 0.75), the style weight goes
         # from Table 2's 0.02 to 0.2. Run Q against run L (same seed, identical up to the raise at
         # iteration 766), both at iteration 1,700: DTW to the clips 7.4 / 10.5 / 14.0 against
