@@ -4,7 +4,9 @@ Runs the trainer (preset ``--preset``, CPU size, ``--envs`` environments) for ``
 ``--iterations`` measured iterations on the shipped clips (motions/*.mcap) or, when there are
 none, on generated clips (smsl_train.trainer.synthetic_clips), and in the same run the raw
 ``mujoco.batch`` physics of the same model, simulations and substeps (bench_env.raw_rates,
-random PD targets). Prints `name: value unit (reference: value unit, ratio R)`:
+random PD targets): 20 policy steps of it after each measured iteration, so that both sides of
+the ratio see the machine in the same state (a shared 2-core VM's speed can drift by 2x within
+minutes). Prints `name: value unit (reference: value unit, ratio R)`:
 
   trainer_steps_per_s_<preset>_<N>envs   policy steps per wall second, whole iterations
   trainer_<part>_s_per_iter              collection (env + policy), returns (GAE), ppo update,
@@ -78,14 +80,21 @@ def main() -> None:
     env = runner.env
     runner.learn(args.warmup)
     runner.alg.timings.clear()
-    start, cpu_start = time.perf_counter(), time.process_time()
-    runner.learn(args.iterations)
-    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    actions = action_sequence(env, 20, 0.3)
+    wall = cpu = 0.0
+    raw_rate, raw_cpu_rate = [], []
+    for _ in range(args.iterations):  # interleaved, so that both see the machine in the same state
+        start, cpu_start = time.perf_counter(), time.process_time()
+        runner.learn(1)
+        wall, cpu = wall + time.perf_counter() - start, cpu + time.process_time() - cpu_start
+        with torch.inference_mode():
+            r, r_cpu = raw_rates(env, actions)
+        raw_rate.append(r)
+        raw_cpu_rate.append(r_cpu)
     steps = args.iterations * env.num_envs * cfg.ppo.num_steps_per_env
     rate, cpu_rate = steps / wall, steps / cpu
-
-    with torch.inference_mode():
-        raw, raw_cpu = raw_rates(env, action_sequence(env, 20, 0.3))
+    # equal steps per window: the harmonic mean is all raw steps over all raw time
+    raw, raw_cpu = (len(raw_rate) / sum(1.0 / r for r in rates) for rates in (raw_rate, raw_cpu_rate))
     name = f"trainer_steps_per_s_{args.preset}_{env.num_envs}envs"
     ref = f"raw physics mujoco.batch {env.num_envs} sims x {env.backend.substeps} substeps"
     setup = (f"{source}, torch threads rollout {cfg.rollout_threads} update {cfg.update_threads}, bf16 {cfg.ppo.use_mixed_precision}, "
