@@ -164,8 +164,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
     resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
     ``cpu`` size (2 cores, 1 hour: the paper's method with run K's environment options, see
-    :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the ``paper`` size (4,096 environments,
-    the paper's values throughout). All four presets of a size share one environment, so the
+    :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
+    ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a size share one environment, so the
     ablations compare the method alone."""
     if name not in PRESETS:
         raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
@@ -190,8 +190,9 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # (measured 2026-12-15, same seed; README "The trainer").
         # activation relu, not rsl-rl's usual elu: on a CPU without bf16 (AMD EPYC Zen 3) elu's exp costs
         # 24% of the fp32 PPO update and a share of the rollout; bench_trainer.py 0.51-0.52 of raw physics
-        # against 0.45-0.47 with elu (back to back, 2026-12-17), and run T learned like run Q (README
-        # "Learning so far").
+        # against 0.45-0.47 with elu (back to back, 2026-12-17, idle). Run T (relu, 1 hour) reached every
+        # part of the goal like run Q (elu): a more diagonal trot, a rise of ~0.7 against ~0.93 (one seed
+        # each; README "Learning so far").
         ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001,
                         activation="relu")
         # w_style_raised: once the biped stands (its ACSM score holds 0.75), the style weight goes
