@@ -165,8 +165,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
     ``cpu`` size (2 cores, 1 hour: the paper's method with run K's environment options, see
     :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
-    ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a size share one environment, so the
-    ablations compare the method alone."""
+    ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a
+    size share one environment, so the ablations compare the method alone."""
     if name not in PRESETS:
         raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
     if size not in SIZES:

@@ -343,7 +343,7 @@ def test_short_training_run_learns_to_stay_up(tmp_path, motions):
     logged = quiet_learn(runner, 20)
     falls = logged["/termination/contact"]  # fraction of the environments falling per step
     lengths = logged["Train/mean_episode_length"]
-    # measured (seed 0, cpu preset of 2026-12-17): falls 0.020 (max of the first 3) -> 0.0065, lengths 19.6 -> 57.8
+    # measured (seed 0, cpu preset of 2026-12-17 with ReLU): falls 0.017 (max of the first 3) -> 0.0077, lengths 19.3 -> 59.8
     assert statistics.mean(falls[-3:]) < 0.6 * max(falls[:3]), falls
     assert statistics.mean(lengths[-3:]) > 2.0 * lengths[0], lengths
     assert logged["AMP/d_expert"][-1] > logged["AMP/d_policy"][-1]  # the discriminator tells them apart
