@@ -20,18 +20,18 @@ from robots.errors import RobotDescriptionError
 
 # Verb modules, in the order `--help` lists them.
 VERB_MODULES: list[str] = [
-    "dataset_tools.commands.robot",
-    "dataset_tools.commands.validate",
-    "dataset_tools.commands.info",
-    "dataset_tools.commands.plot",
-    "dataset_tools.commands.calibrate",
-    "dataset_tools.commands.track",
-    "dataset_tools.commands.triangulate",
-    "dataset_tools.commands.convert",
-    "dataset_tools.commands.record",
-    "dataset_tools.commands.replay",
-    "dataset_tools.commands.keyframes",
-    "dataset_tools.commands.preview",
+    "dataset_tools.verbs.robot",
+    "dataset_tools.verbs.validate",
+    "dataset_tools.verbs.info",
+    "dataset_tools.verbs.plot",
+    "dataset_tools.verbs.calibrate",
+    "dataset_tools.verbs.track",
+    "dataset_tools.verbs.triangulate",
+    "dataset_tools.verbs.convert",
+    "dataset_tools.verbs.record",
+    "dataset_tools.verbs.replay",
+    "dataset_tools.verbs.keyframes",
+    "dataset_tools.verbs.preview",
 ]
 
 PROG = "smsl-dataset"

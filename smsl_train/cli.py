@@ -18,15 +18,15 @@ from robots.errors import RobotDescriptionError
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
-    "smsl_train.commands.demo",
-    "smsl_train.commands.render_env",
-    "smsl_train.commands.train",
-    "smsl_train.commands.resume",
-    "smsl_train.commands.play",
-    "smsl_train.commands.export",
-    "smsl_train.commands.reset_hold",
-    "smsl_train.commands.eval",
-    "smsl_train.commands.experiment",
+    "smsl_train.verbs.demo",
+    "smsl_train.verbs.render_env",
+    "smsl_train.verbs.train",
+    "smsl_train.verbs.resume",
+    "smsl_train.verbs.play",
+    "smsl_train.verbs.export",
+    "smsl_train.verbs.reset_hold",
+    "smsl_train.verbs.eval",
+    "smsl_train.verbs.experiment",
 ]
 
 PROG = "smsl-train"

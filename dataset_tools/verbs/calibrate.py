@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dataset_tools.commands._vision_args import grid, named_paths
+from dataset_tools.verbs._vision_args import grid, named_paths
 from dataset_tools.errors import InputError
 
 
