@@ -20,8 +20,8 @@ import numpy as np
 
 import robots
 from dataset_tools import Clip, load_clip, save_clip
+from dataset_tools.clips.validate import validate_file
 from dataset_tools.rotations import quat_from_rpy
-from dataset_tools.validate import validate_file
 
 
 def synthetic_clip(frames: int, fps: float = 50.0) -> Clip:

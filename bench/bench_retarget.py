@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 def trot_targets():
     import robots
     from dataset_tools.keyframes import keyframes_to_clip
-    from dataset_tools.playback import playback_qpos
+    from dataset_tools.render.playback import playback_qpos
     from dataset_tools.retarget.kinematics import RobotKinematics, quat_to_matrix
 
     solo = robots.load("solo8")

@@ -18,7 +18,7 @@ import time
 import cv2
 import numpy as np
 
-from dataset_tools.keypoints import Keypoints2D
+from dataset_tools.retarget.keypoints import Keypoints2D
 from dataset_tools.vision.cameras import CameraModel, CameraSet
 from dataset_tools.vision.render_rig import look_at
 from dataset_tools.vision.triangulation import triangulate

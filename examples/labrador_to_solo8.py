@@ -61,7 +61,7 @@ def main(argv=None) -> int:
           f"{'passes' if report.count('error') == 0 else 'errors'}")
     print(format_metrics(result.quality[0].metrics))
     if args.plot:
-        from dataset_tools.plot import plot_clip
+        from dataset_tools.render.plot import plot_clip
 
         plot_clip(clip, args.plot)
         print(f"wrote {args.plot}")

@@ -80,8 +80,8 @@ def check_robot(robot: str, seconds: float) -> bool:
 def rebuild_clips(motions: Path, out_dir: Path) -> tuple[list[Path], bool]:
     """Rebuild ``motions/sources/*.toml`` into out_dir, compare with ``motions/<name>.mcap`` and
     validate. Returns the rebuilt clips and whether every one is valid (no error findings)."""
+    from dataset_tools.clips.validate import ERROR, validate_file
     from dataset_tools.keyframes import build_clips
-    from dataset_tools.validate import ERROR, validate_file
 
     sources = sorted((motions / "sources").glob("*.toml"))
     if not sources:

@@ -1,7 +1,7 @@
 """Log -> clips: read (``sources``), map (``mapping``), process (``processing``), validate, write.
 
 Every clip is written to a temporary file beside its target, validated there with
-``dataset_tools.validate.validate_file``, and only then renamed into place; a clip with error
+``dataset_tools.clips.validate.validate_file``, and only then renamed into place; a clip with error
 findings is refused (and nothing of the run is written) unless ``force``.
 """
 
@@ -11,8 +11,8 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dataset_tools.clip import Clip, source_provenance
-from dataset_tools.clip_output import write_validated_clips
+from dataset_tools.clips.clip import Clip, source_provenance
+from dataset_tools.clips.output import write_validated_clips
 from dataset_tools.errors import InputError
 from dataset_tools.logs.mapping import apply_mapping, identity_mapping, load_mapping
 from dataset_tools.logs.processing import ClipPiece, ProcessingConfig, process
@@ -81,7 +81,7 @@ def _source(path: Path, fmt: str, params: dict, time_range_s, details: dict) -> 
 
 def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | None = None) -> ConvertResult:
     import robots
-    from dataset_tools.mcap_io import _version
+    from dataset_tools.clips.mcap_io import _version
 
     opts = options or ConvertOptions()
     path, out = Path(path), Path(out)

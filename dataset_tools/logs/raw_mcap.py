@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools import cdr
-from dataset_tools.atomic_files import write_atomic
+from dataset_tools.clips import cdr
+from dataset_tools.clips.mcap_io import SCHEMAS, TOPIC_JOINT_STATES, _version, fill_message_rows, offered_qos_profiles
 from dataset_tools.errors import InputError
-from dataset_tools.mcap_io import SCHEMAS, TOPIC_JOINT_STATES, _version, fill_message_rows, offered_qos_profiles
+from dataset_tools.files import write_atomic
 
 TOPIC_IMU = "/imu"
 IMU_TYPE = "sensor_msgs/msg/Imu"

@@ -16,16 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools import cdr
-from dataset_tools.errors import InputError
-from dataset_tools.logs.joint_log import JointLog
-from dataset_tools.mcap_io import (
+from dataset_tools.clips import cdr
+from dataset_tools.clips.mcap_io import (
     JOINT_STATE_TYPES,
     TF_TYPES,
     JointStateLog,
     decode_joint_state_messages,
     read_joint_states,
 )
+from dataset_tools.errors import InputError
+from dataset_tools.logs.joint_log import JointLog
 
 IMU_TYPES = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")
 STORAGE_SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
@@ -94,7 +94,7 @@ def _files_from_metadata(meta: Path) -> list[Path]:
 def _open(path: Path) -> _StorageFile:
     storage = STORAGE_SUFFIXES.get(path.suffix)
     if storage == "mcap":
-        from dataset_tools.mcap_scan import scan
+        from dataset_tools.clips.mcap_scan import scan
 
         s = scan(path)
         fatal = s.fatal
@@ -307,7 +307,7 @@ def _add_orientation(log, opened, topics, orientation, base_frame, path) -> None
 def _fast_imu(f: _StorageFile, topic: str) -> tuple[np.ndarray, np.ndarray] | None:
     """Stamps (K,) and orientations (K, 4) of an Imu topic in an MCAP file, all at once, when its
     messages share one length and one frame id (so the orientation sits at one offset); else None."""
-    from dataset_tools.mcap_io import _columns, _constant_except, _fixed_rows, _stamps
+    from dataset_tools.clips.mcap_io import _columns, _constant_except, _fixed_rows, _stamps
 
     if f.storage != "mcap":
         return None

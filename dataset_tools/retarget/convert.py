@@ -16,10 +16,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from dataset_tools.clip import Clip, source_provenance
-from dataset_tools.clip_output import write_validated_clips
+from dataset_tools.clips.clip import Clip, source_provenance
+from dataset_tools.clips.output import write_validated_clips
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import KeypointSeq
+from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.retarget.metrics import QualityThresholds, check_metrics, compute_metrics
 from dataset_tools.retarget.pipeline import RetargetConfig
 from dataset_tools.toml_files import read_toml
@@ -79,7 +79,7 @@ def read_3d(path: Path, fmt: str, smap, fps_in: float | None) -> KeypointSeq:
 
 def _cut(seq, seg, path):
     """The part of a keypoint sequence inside a segment (s from its first sample)."""
-    from dataset_tools.keypoints import Keypoints2D
+    from dataset_tools.retarget.keypoints import Keypoints2D
 
     t = seq.t - seq.t[0]
     keep = (t >= seg.start_s - 1e-9) & (t <= seg.end_s + 1e-9)
@@ -93,8 +93,8 @@ def _cut(seq, seg, path):
 
 def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | None = None, fmt: str | None = None) -> MotionResult:
     import robots
+    from dataset_tools.clips.mcap_io import _version
     from dataset_tools.logs.convert import output_paths
-    from dataset_tools.mcap_io import _version
     from dataset_tools.retarget.kinematics import RobotKinematics
 
     opts = options or MotionOptions()
@@ -165,7 +165,7 @@ def _retarget_fn(smap):
 
 
 def _read_2d(path: Path, opts: MotionOptions):
-    from dataset_tools.keypoints import Keypoints2D
+    from dataset_tools.retarget.keypoints import Keypoints2D
     from dataset_tools.vision.keypoint_files import read_keypoints
 
     if opts.camera is None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dataset_tools.keypoints import KeypointSeq
+from dataset_tools.retarget.keypoints import KeypointSeq
 
 
 def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:

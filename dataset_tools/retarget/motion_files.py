@@ -24,7 +24,7 @@ import numpy as np
 
 from dataset_tools.csv_cells import number_cells
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import KeypointSeq
+from dataset_tools.retarget.keypoints import KeypointSeq
 
 UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "dm": 0.1}  # metres per unit
 # Right-handed rotations that take the source up axis to +z (applied as p_new = M @ p).

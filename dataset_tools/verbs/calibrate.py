@@ -11,8 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from dataset_tools.verbs._vision_args import grid, named_paths
 from dataset_tools.errors import InputError
+from dataset_tools.verbs._vision_args import grid, named_paths
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -172,9 +172,9 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
 
 
 def _run_log(args: argparse.Namespace) -> int:
+    from dataset_tools.clips.validate import ERROR, WARNING
     from dataset_tools.logs.convert import ConvertOptions, convert_log
     from dataset_tools.logs.processing import ProcessingConfig, Segment
-    from dataset_tools.validate import ERROR, WARNING
 
     if args.lowpass_order < 1:
         raise InputError("--lowpass-order must be at least 1")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from dataset_tools.mcap_io import load_clip
-from dataset_tools.summary import clip_summary, format_summary
+from dataset_tools.clips.mcap_io import load_clip
+from dataset_tools.clips.summary import clip_summary, format_summary
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

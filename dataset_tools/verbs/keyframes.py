@@ -13,7 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "keyframes",
         help="make clips from keyframe files (TOML: gait timing, key poses, base pose)",
         description="Interpolate keyframe files into clips, Pinocchio-checked (stance feet on the ground, "
-        "no penetration or skate, joint limits). Format: dataset_tools/keyframes.py; examples in motions/sources/.",
+        "no penetration or skate, joint limits). Format: dataset_tools/keyframes/synthesis.py; examples in motions/sources/.",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="keyframe file(s) (.toml)")
     out = p.add_mutually_exclusive_group(required=True)
@@ -32,12 +32,12 @@ def run(args: argparse.Namespace) -> int:
         stem = Path(args.output).stem
         clip = keyframes.convert_keyframes(args.files[0], args.output)
         if args.plot_dir:
-            from dataset_tools.plot import plot_clip
+            from dataset_tools.render.plot import plot_clip
 
             plot_clip(clip, Path(args.plot_dir) / f"{stem}.png")
         _print(Path(args.output), clip)
         return 0
-    from dataset_tools.mcap_io import load_clip
+    from dataset_tools.clips.mcap_io import load_clip
 
     for path in keyframes.build_clips(args.files, args.out_dir, args.plot_dir):
         _print(path, load_clip(path))

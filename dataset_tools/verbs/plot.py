@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dataset_tools.mcap_io import load_clip
+from dataset_tools.clips.mcap_io import load_clip
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -15,7 +15,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataset_tools.plot import plot_clip  # matplotlib is imported only here
+    from dataset_tools.render.plot import plot_clip  # matplotlib is imported only here
 
     out = plot_clip(load_clip(args.file), args.output)
     print(f"wrote {out}")

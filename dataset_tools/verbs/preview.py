@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dataset_tools.mcap_io import load_clip
+from dataset_tools.clips.mcap_io import load_clip
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dataset_tools.errors import InputError
-    from dataset_tools.preview import PreviewConfig, render_clip
+    from dataset_tools.render.preview import PreviewConfig, render_clip
 
     if args.width < 16 or args.height < 16:
         raise InputError(f"frame size {args.width}x{args.height} is too small (>= 16 px)")

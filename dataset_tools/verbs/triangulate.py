@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.verbs._vision_args import named_paths
 from dataset_tools.errors import InputError
+from dataset_tools.verbs._vision_args import named_paths
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -8,7 +8,7 @@ import sys
 
 from tqdm import tqdm
 
-from dataset_tools.validate import exit_code, format_report, validate_file
+from dataset_tools.clips.validate import exit_code, format_report, validate_file
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

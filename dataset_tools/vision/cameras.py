@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_text_atomic
 from dataset_tools.errors import InputError
+from dataset_tools.files import write_text_atomic
 from dataset_tools.toml_files import read_toml
 
 

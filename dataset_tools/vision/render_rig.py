@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_atomic
+from dataset_tools.files import write_atomic
 from dataset_tools.vision.boards import Board, aruco_dictionary
 from dataset_tools.vision.cameras import CameraModel
 

@@ -22,7 +22,7 @@ from itertools import combinations
 import numpy as np
 
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import Keypoints2D, KeypointSeq
+from dataset_tools.retarget.keypoints import Keypoints2D, KeypointSeq
 from dataset_tools.vision.cameras import CameraSet
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_text_atomic
+from dataset_tools.files import write_text_atomic
 from smsl_train.eval.config import EvalConfig
 
 # A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).

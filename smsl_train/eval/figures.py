@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_atomic
+from dataset_tools.files import write_atomic
 
 DPI = 110
 # Figure 8b's colours: trot blue, biped orange, transitions red (quadruped -> biped) and green.

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from dataset_tools.atomic_files import write_atomic, write_text_atomic
+from dataset_tools.files import write_atomic, write_text_atomic
 from smsl_train.env.config import SKILLS, EnvConfig
 from smsl_train.env.observations import layout_slices, policy_layout
 

@@ -1,4 +1,4 @@
-"""dataset_tools.atomic_files: the target is the old file or the whole new one; no temporary stays."""
+"""dataset_tools.files: the target is the old file or the whole new one; no temporary stays."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from dataset_tools.atomic_files import write_atomic, write_bytes_atomic, write_text_atomic
+from dataset_tools.files import write_atomic, write_bytes_atomic, write_text_atomic
 
 
 def test_text_and_bytes_reach_the_target_and_nothing_else_stays(tmp_path):

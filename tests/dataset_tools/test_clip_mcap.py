@@ -17,9 +17,9 @@ from conftest import REPO, shared_path
 from mcap.reader import make_reader
 
 import robots
-from dataset_tools import Clip, cdr, load_clip, save_clip
-from dataset_tools.errors import InputError
-from dataset_tools.mcap_io import (
+from dataset_tools import Clip, load_clip, save_clip
+from dataset_tools.clips import cdr
+from dataset_tools.clips.mcap_io import (
     METADATA_NAME,
     match_joint_names,
     read_clip_file,
@@ -27,6 +27,7 @@ from dataset_tools.mcap_io import (
     select_joints,
     write_clip,
 )
+from dataset_tools.errors import InputError
 
 FIXTURES = "data/rosbag2_fixtures"
 
@@ -183,7 +184,7 @@ def _write_foreign(path: Path, frames: list[tuple[int, list[str], list[float], l
     """A JointState bag written with mcap_ros2's writer: another tool, not ours."""
     from mcap_ros2.writer import Writer
 
-    from dataset_tools.mcap_io import SCHEMAS
+    from dataset_tools.clips.mcap_io import SCHEMAS
 
     with open(path, "wb") as fh:
         w = Writer(fh)
@@ -282,7 +283,7 @@ def test_validate_cli_on_rosbag2_fixtures_reports_reasons_without_traceback():
 
 
 def test_mcap_ros2_parser_noise_is_silenced():
-    from dataset_tools.validate import validate_file
+    from dataset_tools.clips.validate import validate_file
 
     path = shared_path(
         FIXTURES + "/rosbag2_tests/resources/mcap/bag_with_topics_and_service_events/"
@@ -312,7 +313,7 @@ def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, spec):
 
 def test_many_small_chunks_and_irregular_records(tmp_path, spec):
     """Chunks that split the JointState/TF pattern anywhere still decode on the fast path."""
-    from dataset_tools.mcap_scan import record_offsets, scan
+    from dataset_tools.clips.mcap_scan import record_offsets, scan
 
     t_ns, q, quat = trot_arrays(500)
     path = tmp_path / "small_chunks.mcap"

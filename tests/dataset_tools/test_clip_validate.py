@@ -14,9 +14,9 @@ from conftest import REPO
 import robots
 from dataset_tools import load_clip, save_clip
 from dataset_tools.cli import main
+from dataset_tools.clips.mcap_io import write_clip
+from dataset_tools.clips.validate import ERROR, WARNING, validate_file
 from dataset_tools.errors import InputError
-from dataset_tools.mcap_io import write_clip
-from dataset_tools.validate import ERROR, WARNING, validate_file
 
 FRAMES = 150
 K = 60  # the frame the defects are put at

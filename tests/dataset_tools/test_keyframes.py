@@ -51,7 +51,7 @@ def test_periodic_pchip_meets_keys_is_periodic_smooth_and_does_not_overshoot():
 def _feet_rel_hips(clip, robot):
     """(T, 4, 2) x of each foot relative to its hip along +x, and foot bottom height (Pinocchio,
     base at the playback height: lowest foot on the floor)."""
-    from dataset_tools.playback import playback_qpos
+    from dataset_tools.render.playback import playback_qpos
 
     model = robot.pinocchio_model()
     data = model.createData()
@@ -214,7 +214,7 @@ def _mujoco_com_xy(clip, robot):
     engine), base above the origin at the clip's playback height."""
     import mujoco
 
-    from dataset_tools.playback import playback_qpos
+    from dataset_tools.render.playback import playback_qpos
 
     model = robot.mujoco_model(visual=False)
     data = mujoco.MjData(model)

@@ -349,7 +349,7 @@ def test_messages_carrying_joint_subsets_are_merged(tmp_path, offset_ns, tol):
 
 
 def test_imu_fast_path_equals_message_by_message_decode(bags):
-    from dataset_tools import cdr
+    from dataset_tools.clips import cdr
     from dataset_tools.logs.rosbag import _fast_imu, _messages, _open
 
     root, _ = bags

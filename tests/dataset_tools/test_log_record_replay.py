@@ -17,6 +17,7 @@ from conftest import REPO
 from log_fixtures import SOLO8, q_true, quat_true
 
 from dataset_tools import load_clip
+from dataset_tools.clips.mcap_scan import scan
 from dataset_tools.errors import InputError
 from dataset_tools.logs.convert import convert_log
 from dataset_tools.logs.joint_log import JointLog
@@ -24,7 +25,6 @@ from dataset_tools.logs.record import record
 from dataset_tools.logs.replay import replay, replay_samples
 from dataset_tools.logs.rosbag import read_rosbag
 from dataset_tools.logs.udp import ProtocolError, Sample, decode_line, encode_sample, parse_address
-from dataset_tools.mcap_scan import scan
 
 T0 = 1_700_000_000 * 10**9
 

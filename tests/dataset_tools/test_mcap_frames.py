@@ -14,7 +14,7 @@ from mcap.records import Chunk, ChunkIndex, Message, MessageIndex, Statistics, S
 from mcap.stream_reader import StreamReader
 
 from dataset_tools import Clip, load_clip, save_clip
-from dataset_tools.mcap_io import write_clip
+from dataset_tools.clips.mcap_io import write_clip
 from dataset_tools.rotations import quat_from_rpy
 
 

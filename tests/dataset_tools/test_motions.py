@@ -8,9 +8,9 @@ import pytest
 from conftest import REPO
 
 from dataset_tools import load_clip
+from dataset_tools.clips.validate import validate_file
 from dataset_tools.keyframes import build_clips
-from dataset_tools.playback import foot_heights, playback_qpos
-from dataset_tools.validate import validate_file
+from dataset_tools.render.playback import foot_heights, playback_qpos
 
 MOTIONS = REPO / "motions"
 SOURCES = sorted((MOTIONS / "sources").glob("*.toml"))
@@ -158,7 +158,7 @@ def test_biped_pitch_stays_within_10_degrees_of_vertical(clips):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_pd_tracking_with_held_base_is_within_0_1_rad_rms(name, clips, solo8):
-    from dataset_tools.plausibility import track_held_base
+    from dataset_tools.clips.plausibility import track_held_base
 
     res = track_held_base(clips[name], solo8)
     assert res.rms_rad < 0.1, res.rms_per_joint_rad

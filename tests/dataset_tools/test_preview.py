@@ -10,7 +10,7 @@ from PIL import Image
 
 from dataset_tools import load_clip
 from dataset_tools.cli import main
-from dataset_tools.playback import foot_heights, playback_qpos
+from dataset_tools.render.playback import foot_heights, playback_qpos
 
 CLIP = REPO / "motions" / "trot_forward.mcap"
 SIZE = ["--width", "160", "--height", "120"]

@@ -7,7 +7,7 @@ import importlib.util
 import numpy as np
 from conftest import REPO, shared_path
 
-from dataset_tools import validate
+from dataset_tools.clips import validate
 from dataset_tools.retarget.metrics import format_metrics
 
 BVH = "data/labrador_mocap/dog_quad_walkrun_007_first240.bvh"

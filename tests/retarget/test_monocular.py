@@ -10,7 +10,7 @@ import robots
 from dataset_tools import load_clip
 from dataset_tools.cli import main
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import Keypoints2D
+from dataset_tools.retarget.keypoints import Keypoints2D
 from dataset_tools.retarget.monocular import _Model, default_point_map, fit_monocular
 from dataset_tools.vision.cameras import CameraSet, write_calibration
 from dataset_tools.vision.render_rig import demo_trajectory, look_at

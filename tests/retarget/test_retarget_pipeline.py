@@ -11,9 +11,9 @@ import robots
 from dataset_tools import load_clip
 from dataset_tools.cli import main
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import KeypointSeq
-from dataset_tools.playback import playback_qpos
+from dataset_tools.render.playback import playback_qpos
 from dataset_tools.retarget.body_ik import BodyIKConfig
+from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.retarget.kinematics import robot_keypoints
 from dataset_tools.retarget.metrics import compute_metrics
 from dataset_tools.retarget.motion_files import read_bvh, to_metres_z_up

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dataset_tools.errors import InputError
-from dataset_tools.keypoints import Keypoints2D, KeypointSeq
+from dataset_tools.retarget.keypoints import Keypoints2D, KeypointSeq
 from dataset_tools.vision.cameras import CameraModel, CameraSet
 from dataset_tools.vision.render_rig import look_at
 from dataset_tools.vision.triangulation import TriangulationConfig, jump_filter, median_filter, triangulate

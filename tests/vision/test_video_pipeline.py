@@ -8,7 +8,7 @@ import pytest
 from conftest import REPO
 
 from dataset_tools.cli import main
-from dataset_tools.keypoints import KeypointSeq
+from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.vision.cameras import CameraSet
 from dataset_tools.vision.markers import MarkerMap, quad_centre, track_frames
 from dataset_tools.vision.render_rig import solo8_feet_from_markers, solo8_markers, write_video

@@ -32,7 +32,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from dataset_tools.mcap_scan import MAGIC, MESSAGE_HEADER, RECORD_HEADER
+from dataset_tools.clips.mcap_scan import MAGIC, MESSAGE_HEADER, RECORD_HEADER
 
 
 @dataclass

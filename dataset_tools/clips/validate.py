@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools import mcap_io
-from dataset_tools.mcap_scan import scan
+from dataset_tools.clips import mcap_io
+from dataset_tools.clips.mcap_scan import scan
 
 ERROR = "error"
 WARNING = "warning"

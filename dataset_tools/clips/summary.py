@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dataset_tools.clip import Clip
+from dataset_tools.clips.clip import Clip
 from dataset_tools.rotations import roll_pitch_yaw
 
 

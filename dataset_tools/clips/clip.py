@@ -2,7 +2,7 @@
 
 A Clip is what every source converter produces and what the trainer consumes. Its invariants are
 structural (shapes, dtypes, strictly increasing time, finite values); physical plausibility (joint
-limits, speeds, quaternion norm) is the job of ``dataset_tools.validate``.
+limits, speeds, quaternion norm) is the job of ``dataset_tools.clips.validate``.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_atomic
-from dataset_tools.clip import Clip
+from dataset_tools.clips.clip import Clip
+from dataset_tools.files import write_atomic
 from dataset_tools.rotations import roll_pitch_yaw
 
 

@@ -6,10 +6,10 @@ import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from dataset_tools import validate
-from dataset_tools.clip import Clip
+from dataset_tools.clips import validate
+from dataset_tools.clips.clip import Clip
+from dataset_tools.clips.mcap_io import save_clip
 from dataset_tools.errors import InputError
-from dataset_tools.mcap_io import save_clip
 
 
 def write_validated_clips(

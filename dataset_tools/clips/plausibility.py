@@ -1,6 +1,6 @@
 """Physical plausibility of a clip's kinematics in MuJoCo: PD tracking with the base held.
 
-The base is held at each frame's playback pose (``dataset_tools.playback``: the clip's quaternion,
+The base is held at each frame's playback pose (``dataset_tools.render.playback``: the clip's quaternion,
 the lowest foot on the floor) while the robot's own PD controller (gains and torque limit from
 ``robots/<robot>.toml``) tracks the clip's joint positions against gravity, the legs' inertia and
 the floor. A clip whose joints the robot cannot follow, whose stance feet do not reach the floor
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dataset_tools.clip import Clip
+from dataset_tools.clips.clip import Clip
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def track_held_base(clip: Clip, robot=None, contact_height: float = 1e-3) -> Tra
     moves linearly from frame to frame over the physics substeps. ``contact_height``: a foot whose
     kinematic playback height is below it (m) is one that the clip puts on the floor."""
     import robots
-    from dataset_tools.playback import foot_heights, playback_qpos
+    from dataset_tools.render.playback import foot_heights, playback_qpos
 
     robot = robot or robots.load(clip.robot)
     model = robot.mujoco_model(visual=False)

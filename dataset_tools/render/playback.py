@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dataset_tools.clip import Clip
+from dataset_tools.clips.clip import Clip
 
 
 def playback_qpos(clip: Clip, robot, model: mujoco.MjModel | None = None) -> np.ndarray:

@@ -78,7 +78,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.clip import Clip, source_provenance
+from dataset_tools.clips.clip import Clip, source_provenance
 from dataset_tools.errors import InputError
 
 FORMAT = "smsl-keyframes"
@@ -744,7 +744,7 @@ def _skate(motion: KeyframeMotion, dt: float) -> tuple[np.ndarray, float]:
 def keyframes_to_clip(path: str | Path, config: KeyframeCheckConfig | None = None) -> Clip:
     """The clip a keyframe file describes (checked; InputError naming the file when it fails)."""
     import robots
-    from dataset_tools.mcap_io import _version
+    from dataset_tools.clips.mcap_io import _version
 
     src = load_keyframes(path)
     robot = robots.load(src.robot)
@@ -779,7 +779,7 @@ def keyframes_to_clip(path: str | Path, config: KeyframeCheckConfig | None = Non
 def convert_keyframes(path: str | Path, out: str | Path, config: KeyframeCheckConfig | None = None) -> Clip:
     """Keyframe file -> clip file (atomic write). The entry point for ``smsl-dataset keyframes`` and
     for a ``convert`` dispatcher on ``.toml`` keyframe files."""
-    from dataset_tools.mcap_io import save_clip
+    from dataset_tools.clips.mcap_io import save_clip
 
     clip = keyframes_to_clip(path, config)
     save_clip(clip, out)
@@ -802,7 +802,7 @@ def build_clips(
         out = out_dir / f"{src.stem}.mcap"
         clip = convert_keyframes(src, out)
         if plot_dir is not None:
-            from dataset_tools.plot import plot_clip
+            from dataset_tools.render.plot import plot_clip
 
             plot_clip(clip, Path(plot_dir) / f"{src.stem}.png", title=f"{clip.meta['name']} ({clip.skill}, {src.name})")
         written.append(out)

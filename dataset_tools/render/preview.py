@@ -1,7 +1,7 @@
 """``smsl-dataset preview``: render a clip offscreen with MuJoCo (``MUJOCO_GL=egl``), kinematically.
 
 The robot's visual model (URDF meshes, checker floor, a shadow-casting light) is posed frame by
-frame from the clip (``dataset_tools.playback``: the base above the origin, turned by the clip's
+frame from the clip (``dataset_tools.render.playback``: the base above the origin, turned by the clip's
 quaternion, lowest foot on the floor; clips carry no base position, so the robot walks on the
 spot and its stance feet slide over the floor at the walking speed). Output by suffix:
 
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_atomic
-from dataset_tools.clip import Clip
+from dataset_tools.clips.clip import Clip
 from dataset_tools.errors import InputError
+from dataset_tools.files import write_atomic
 
 SUFFIXES = (".mp4", ".gif", ".png")
 
@@ -59,7 +59,7 @@ class ClipRenderer:
         import mujoco
 
         import robots
-        from dataset_tools.playback import playback_qpos
+        from dataset_tools.render.playback import playback_qpos
 
         self.cfg = config or PreviewConfig()
         self.robot = robot or robots.load(clip.robot)
