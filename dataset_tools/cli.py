@@ -15,7 +15,7 @@ import sys
 # Before mujoco loads: offscreen rendering (preview, render rig) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from robots.errors import RobotDescriptionError
 
 # Verb modules, in the order `--help` lists them.

@@ -13,7 +13,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from robots.errors import RobotDescriptionError
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from smsl_train.eval.config import EvalConfig
 
 # Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, README "The

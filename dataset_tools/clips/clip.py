@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 # Keys of Clip.meta with a fixed meaning (all optional; validate warns when provenance is missing):
 #   "licence": str            licence of the data (e.g. "CC-BY-4.0", "MIT")

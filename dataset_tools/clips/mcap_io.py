@@ -34,8 +34,7 @@ from dataset_tools.clips import cdr
 from dataset_tools.clips.clip import PROVENANCE_KEYS, Clip
 from dataset_tools.clips.mcap_frames import LeadMessage, write_framed_mcap
 from dataset_tools.clips.mcap_scan import McapScan, scan
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_atomic
+from dataset_tools.files import InputError, write_atomic
 
 TOPIC_JOINT_STATES = "/joint_states"
 TOPIC_TF = "/tf"

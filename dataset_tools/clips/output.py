@@ -9,7 +9,7 @@ from pathlib import Path
 from dataset_tools.clips import validate
 from dataset_tools.clips.clip import Clip
 from dataset_tools.clips.mcap_io import save_clip
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 
 def write_validated_clips(

@@ -79,7 +79,7 @@ from pathlib import Path
 import numpy as np
 
 from dataset_tools.clips.clip import Clip, source_provenance
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 FORMAT = "smsl-keyframes"
 CONVERTER = "smsl-dataset keyframes"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from dataset_tools.clips.clip import Clip, source_provenance
 from dataset_tools.clips.output import write_validated_clips
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.mapping import apply_mapping, identity_mapping, load_mapping
 from dataset_tools.logs.processing import ClipPiece, ProcessingConfig, process
 from dataset_tools.logs.sources import read_log

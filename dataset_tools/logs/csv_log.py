@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.joint_log import JointLog
 
 # Time columns recognised by name (case-insensitive): seconds, or nanoseconds for the *_ns names.

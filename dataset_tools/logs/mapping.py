@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.joint_log import JointLog
 
 UNIT_SCALE = {"rad": 1.0, "deg": math.pi / 180.0}

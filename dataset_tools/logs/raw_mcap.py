@@ -17,8 +17,7 @@ import numpy as np
 
 from dataset_tools.clips import cdr
 from dataset_tools.clips.mcap_io import SCHEMAS, TOPIC_JOINT_STATES, _version, fill_message_rows, offered_qos_profiles
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_atomic
+from dataset_tools.files import InputError, write_atomic
 
 TOPIC_IMU = "/imu"
 IMU_TYPE = "sensor_msgs/msg/Imu"

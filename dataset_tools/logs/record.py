@@ -8,7 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.raw_mcap import RawLogWriter
 from dataset_tools.logs.udp import MAX_DATAGRAM, decode_datagram
 

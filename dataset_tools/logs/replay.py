@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.joint_log import JointLog
 from dataset_tools.logs.udp import Sample, encode_sample
 

@@ -24,7 +24,7 @@ from dataset_tools.clips.mcap_io import (
     decode_joint_state_messages,
     read_joint_states,
 )
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.joint_log import JointLog
 
 IMU_TYPES = ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")

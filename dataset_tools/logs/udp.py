@@ -111,7 +111,7 @@ def decode_datagram(data: bytes) -> tuple[list[Sample], int]:
 
 def parse_address(text: str, default_host: str = LOOPBACK) -> tuple[str, int]:
     """``udp://HOST:PORT``, ``HOST:PORT``, ``udp://:PORT`` or ``PORT`` -> (host, port); no host: loopback."""
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
 
     t = text if "//" in text else "udp://" + text
     if t.startswith("udp://") and t[6:].isdigit():

@@ -21,8 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from dataset_tools.clips.clip import Clip
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_atomic
+from dataset_tools.files import InputError, write_atomic
 
 SUFFIXES = (".mp4", ".gif", ".png")
 

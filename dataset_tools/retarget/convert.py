@@ -18,11 +18,10 @@ import numpy as np
 
 from dataset_tools.clips.clip import Clip, source_provenance
 from dataset_tools.clips.output import write_validated_clips
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError, read_toml
 from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.retarget.metrics import QualityThresholds, check_metrics, compute_metrics
 from dataset_tools.retarget.pipeline import RetargetConfig
-from dataset_tools.toml_files import read_toml
 
 CONVERTER = "smsl-dataset convert"
 MOTION_FORMATS = ("bvh", "points-csv", "keypoints3d", "keypoints2d")

@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_atomic
+from dataset_tools.files import InputError, write_atomic
 
 
 def _check_common(names: tuple[str, ...], t: np.ndarray, confidence: np.ndarray, what: str) -> None:

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
-from dataset_tools.toml_files import read_toml
+from dataset_tools.files import InputError, read_toml
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.csv_cells import number_cells
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError, number_cells
 from dataset_tools.retarget.keypoints import KeypointSeq
 
 UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "dm": 0.1}  # metres per unit

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.retarget.skeleton_map import SkeletonMap
 

@@ -30,8 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dataset_tools.errors import InputError
-from dataset_tools.toml_files import read_toml
+from dataset_tools.files import InputError, read_toml
 
 ROLES = ("hip", "knee", "foot")
 SCALE_MODES = ("height", "leg_length", "fixed")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 
 def named_paths(items: list[str], what: str) -> list[tuple[str, Path]]:

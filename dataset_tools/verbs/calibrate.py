@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.verbs._vision_args import grid, named_paths
 
 

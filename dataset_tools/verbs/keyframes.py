@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -28,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from dataset_tools.render.preview import PreviewConfig, render_clip
 
     if args.width < 16 or args.height < 16:

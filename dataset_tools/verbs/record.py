@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from dataset_tools.logs.record import record
     from dataset_tools.logs.udp import LOOPBACK, parse_address
 

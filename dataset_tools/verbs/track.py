@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

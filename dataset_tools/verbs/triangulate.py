@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.verbs._vision_args import named_paths
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.vision.boards import Board, BoardDetection
 from dataset_tools.vision.cameras import CameraModel, CameraSet, rotation_vector
 from dataset_tools.vision.video import FrameSource

@@ -20,9 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_text_atomic
-from dataset_tools.toml_files import read_toml
+from dataset_tools.files import InputError, read_toml, write_text_atomic
 
 
 def rodrigues(rvec: np.ndarray) -> np.ndarray:

@@ -27,9 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.csv_cells import number_cells
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_text_atomic
+from dataset_tools.files import InputError, number_cells, write_text_atomic
 from dataset_tools.retarget.keypoints import Keypoints2D
 
 FORMATS = ("dlc-csv", "dlc-h5", "sleap-h5", "csv")

@@ -30,9 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError, read_toml
 from dataset_tools.retarget.keypoints import Keypoints2D
-from dataset_tools.toml_files import read_toml
 from dataset_tools.vision.boards import ARUCO_DICTS, aruco_dictionary
 from dataset_tools.vision.video import FrameSource
 

@@ -481,7 +481,7 @@ class MarkerRobotScene:
         """Render a ``dataset_tools.Clip`` (joint positions and base orientation). A clip carries no
         base position: the base is held at ``base_height`` m above the origin unless ``base_pos``
         (T, 3) m is given."""
-        from dataset_tools.errors import InputError
+        from dataset_tools.files import InputError
 
         if tuple(clip.joint_names) != self.robot.joint_names:
             raise InputError(f"clip joints {list(clip.joint_names)} differ from {self.robot.name}'s {list(self.robot.joint_names)}")

@@ -21,7 +21,7 @@ from itertools import combinations
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import Keypoints2D, KeypointSeq
 from dataset_tools.vision.cameras import CameraSet
 

@@ -18,8 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_text_atomic
+from dataset_tools.files import InputError, write_text_atomic
 from smsl_train.eval.ablation import aggregate, summary_metrics
 from smsl_train.eval.config import EvalConfig
 from smsl_train.trainer.runner import newest_checkpoints

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from smsl_train.env import ExpertMotion
 from smsl_train.env.config import EnvConfig
 from smsl_train.eval.config import EvalConfig

@@ -24,8 +24,7 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
-from dataset_tools.errors import InputError
-from dataset_tools.files import write_text_atomic
+from dataset_tools.files import InputError, write_text_atomic
 from smsl_train.env import SKILLS, ExpertMotion, SkillEnv
 from smsl_train.trainer.config import TrainConfig, from_dict, to_dict
 

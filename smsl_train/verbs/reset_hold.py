@@ -26,7 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dataset_tools import load_clip
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from smsl_train.env import ExpertMotion
     from smsl_train.env.reset_hold import MODES, expert_reset_hold
 

@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer.runner import build_runner, load_motions, read_run_config, resolve_checkpoint, train
 

@@ -27,7 +27,7 @@ from dataset_tools.clips.mcap_io import (
     select_joints,
     write_clip,
 )
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 FIXTURES = "data/rosbag2_fixtures"
 

@@ -16,7 +16,7 @@ from dataset_tools import load_clip, save_clip
 from dataset_tools.cli import main
 from dataset_tools.clips.mcap_io import write_clip
 from dataset_tools.clips.validate import ERROR, WARNING, validate_file
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 
 FRAMES = 150
 K = 60  # the frame the defects are put at

@@ -9,7 +9,7 @@ from conftest import REPO
 
 from dataset_tools import load_clip
 from dataset_tools.cli import main
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.keyframes import (
     KeyframeCheckConfig,
     convert_keyframes,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from log_fixtures import AXIS, SOLO8, quat_true
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.joint_log import JointLog
 from dataset_tools.logs.mapping import apply_mapping, identity_mapping
 from dataset_tools.logs.processing import (

@@ -18,7 +18,7 @@ from log_fixtures import SOLO8, q_true, quat_true
 
 from dataset_tools import load_clip
 from dataset_tools.clips.mcap_scan import scan
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.convert import convert_log
 from dataset_tools.logs.joint_log import JointLog
 from dataset_tools.logs.record import record

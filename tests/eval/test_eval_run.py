@@ -18,7 +18,7 @@ import pytest
 import torch
 from conftest import REPO
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig
 from smsl_train.env.config import CommandConfig

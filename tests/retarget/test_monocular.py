@@ -9,7 +9,7 @@ import pytest
 import robots
 from dataset_tools import load_clip
 from dataset_tools.cli import main
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import Keypoints2D
 from dataset_tools.retarget.monocular import _Model, default_point_map, fit_monocular
 from dataset_tools.vision.cameras import CameraSet, write_calibration

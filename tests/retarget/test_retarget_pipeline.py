@@ -10,7 +10,7 @@ from conftest import REPO
 import robots
 from dataset_tools import load_clip
 from dataset_tools.cli import main
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.render.playback import playback_qpos
 from dataset_tools.retarget.body_ik import BodyIKConfig
 from dataset_tools.retarget.keypoints import KeypointSeq

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.vision.calibration import CalibrationConfig, calibrate, detect_views, quality_findings
 from dataset_tools.vision.cameras import CameraSet, rotation_angle_deg
 from dataset_tools.vision.render_rig import BoardScene, board_pose_facing, write_video

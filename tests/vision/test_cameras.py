@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.vision.cameras import CameraModel, CameraSet, read_calibration
 
 # Written the way anipose's CameraGroup.dump writes it (toml.dump of plain lists).

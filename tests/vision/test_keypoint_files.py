@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import shared_path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import Keypoints2D
 from dataset_tools.vision.keypoint_files import read_keypoints, write_plain_csv
 

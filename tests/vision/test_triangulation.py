@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import Keypoints2D, KeypointSeq
 from dataset_tools.vision.cameras import CameraModel, CameraSet
 from dataset_tools.vision.render_rig import look_at

@@ -151,7 +151,7 @@ def test_marker_layout_names_and_ids_are_unique():
     ],
 )
 def test_bad_marker_maps(tmp_path, text, message):
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
 
     path = tmp_path / "m.toml"
     path.write_text(text)
@@ -161,7 +161,7 @@ def test_bad_marker_maps(tmp_path, text, message):
 
 def test_render_clip_plays_a_clip_at_its_joint_angles(cameras, solo8):
     from dataset_tools import Clip
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from dataset_tools.vision.render_rig import MarkerRobotScene, demo_trajectory
 
     scene = MarkerRobotScene(cameras[:1])
