@@ -14,10 +14,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-import mujoco
 import numpy as np
 import torch
 
+from robots.floor import base_height_on_floor
 from robots.spec import RobotSpec
 from smsl_train.env.backend import PhysicsBackend
 from smsl_train.env.config import SKILLS, ResetConfig
@@ -108,21 +108,6 @@ def skill_index(skill: int | str, where: str) -> int:
     return int(skill)
 
 
-def lowest_foot_heights(robot: RobotSpec, joint_pos: np.ndarray, quat_wxyz: np.ndarray) -> np.ndarray:
-    """Base height (T,) m at which the lowest foot sphere just touches a flat floor at z = 0."""
-    model = robot.mujoco_model(visual=False)
-    data = mujoco.MjData(model)
-    sites = [model.site(f).id for f in robot.foot_frames]
-    out = np.empty(len(joint_pos))
-    for t in range(len(joint_pos)):
-        data.qpos[:3] = 0.0
-        data.qpos[3:7] = quat_wxyz[t]
-        data.qpos[7:] = joint_pos[t]
-        mujoco.mj_kinematics(model, data)
-        out[t] = robot.foot_radius - data.site_xpos[sites, 2].min()
-    return out
-
-
 class ExpertResetSource:
     """Start states drawn uniformly from the frames of the expert clips of the commanded skill.
 
@@ -167,7 +152,7 @@ class ExpertResetSource:
             w = torch.empty(len(qw), 3, dtype=torch.float64)
             w[0], w[-1] = w_fwd[0], w_fwd[-1]
             w[1:-1] = 0.5 * (w_fwd[:-1] + w_fwd[1:])
-            height = lowest_foot_heights(robot, q, qw.numpy())
+            height = base_height_on_floor(robot, q, qw.numpy())
             vz = np.gradient(height, dt)
             pos.append(torch.as_tensor(q))
             quat.append(qw)
