@@ -80,6 +80,7 @@ import numpy as np
 
 from dataset_tools.clips.clip import Clip, source_provenance
 from dataset_tools.files import InputError
+from dataset_tools.rotations import quat_to_matrix
 
 FORMAT = "smsl-keyframes"
 CONVERTER = "smsl-dataset keyframes"
@@ -461,18 +462,6 @@ def _base_track(src: KeyframeSource, phase: np.ndarray) -> dict[str, np.ndarray]
 # ---------------------------------------------------------------- synthesis and check
 
 
-def _rotation_matrices(quat_xyzw: np.ndarray) -> np.ndarray:
-    x, y, z, w = (quat_xyzw[:, i] for i in range(4))
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
-
-
 def synthesize(src: KeyframeSource, robot=None, config: KeyframeCheckConfig | None = None) -> KeyframeMotion:
     """Interpolate, solve the legs and check the motion; InputError (naming the file) on a failed check."""
     import robots as robots_pkg
@@ -488,7 +477,7 @@ def synthesize(src: KeyframeSource, robot=None, config: KeyframeCheckConfig | No
     rpy = np.stack([np.radians(base["roll_deg"]), np.radians(base["pitch_deg"]), np.zeros(T)], axis=-1)
     quat = quat_from_rpy(rpy)
     quat = np.round(quat / np.linalg.norm(quat, axis=1, keepdims=True), ROUND_DECIMALS)
-    R = _rotation_matrices(quat / np.linalg.norm(quat, axis=1, keepdims=True))
+    R = quat_to_matrix(quat)  # normalises first
     height = base["height_m"]
     base_pos = np.stack([np.zeros(T), np.zeros(T), height], axis=-1)
 

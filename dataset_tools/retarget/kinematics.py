@@ -10,31 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from dataset_tools.retarget.keypoints import KeypointSeq
+from dataset_tools.rotations import matrix_to_quat, quat_to_matrix
 
-
-def quat_to_matrix(quat_xyzw: np.ndarray) -> np.ndarray:
-    """(T, 4) x y z w -> (T, 3, 3) rotation matrices (normalised first)."""
-    q = np.asarray(quat_xyzw, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
-def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) -> (T, 4) x y z w, w >= 0 on the first frame and sign-continuous after it."""
-    import pinocchio as pin
-
-    out = np.array([pin.Quaternion(np.asarray(r)).coeffs() for r in rot])  # coeffs: x y z w
-    if out[0, 3] < 0:
-        out[0] = -out[0]
-    for k in range(1, len(out)):
-        if out[k] @ out[k - 1] < 0:
-            out[k] = -out[k]
-    return out
+__all__ = ["RobotKinematics", "matrix_to_quat", "quat_to_matrix"]
 
 
 class RobotKinematics:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from dataset_tools.files import write_atomic
+from dataset_tools.rotations import matrix_to_quat
 from dataset_tools.vision.boards import Board, aruco_dictionary
 from dataset_tools.vision.cameras import CameraModel
 
@@ -65,11 +66,9 @@ def look_at(
 
 
 def _quat_wxyz(rot: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=float).ravel())
-    return q
+    """MuJoCo's w x y z quaternion of a 3 x 3 rotation."""
+    x, y, z, w = matrix_to_quat(np.asarray(rot, dtype=float)[None])[0]
+    return np.array([w, x, y, z])
 
 
 def add_camera(spec, cam: CameraModel) -> None:

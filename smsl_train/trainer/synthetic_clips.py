@@ -13,11 +13,12 @@ import numpy as np
 
 import robots
 from dataset_tools import Clip, save_clip
+from dataset_tools.rotations import quat_from_rpy
 
 
 def _quat_about_y(angle: np.ndarray) -> np.ndarray:
     """(T, 4) xyzw rotation about y by angle (rad); negative = nose up."""
-    return np.stack([np.zeros_like(angle), np.sin(angle / 2), np.zeros_like(angle), np.cos(angle / 2)], axis=-1)
+    return quat_from_rpy(np.stack([np.zeros_like(angle), angle, np.zeros_like(angle)], axis=-1))
 
 
 def _clip(q: np.ndarray, quat: np.ndarray, fps: float, skill: str, name: str) -> Clip:
