@@ -9,7 +9,7 @@ resets (expert / state sampler / random), vec_env (the VecEnv), render (MP4).
 """
 
 from smsl_train.env.commands import FixedSkillSampler, SkillSampler, UniformSkillSampler
-from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig, preset
+from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetStates, StateSampler
 from smsl_train.env.vec_env import SkillEnv
 
@@ -26,5 +26,4 @@ __all__ = [
     "SkillSampler",
     "StateSampler",
     "UniformSkillSampler",
-    "preset",
 ]

@@ -215,28 +215,3 @@ class EnvConfig:
     # must infer it from joint velocities.
     policy_base_ang_vel: bool = False
 
-
-def preset(name: str, **changes) -> EnvConfig:
-    """Named configurations. ``flat`` and ``rough`` are the paper's setups; ``*_robust`` add
-    domain randomisation and observation noise (not in the paper: for sim-to-real work)."""
-    robust = dict(
-        randomization=DomainRandomization(
-            friction_range=(0.5, 1.25),
-            added_base_mass_range=(-0.2, 0.5),
-            kp_scale_range=(0.9, 1.1),
-            kd_scale_range=(0.9, 1.1),
-            push_interval=8.0,
-        ),
-        noise=ObservationNoise(base_quat=0.02, base_height=0.01, joint_pos=0.02, joint_vel=0.5),
-    )
-    presets = {
-        "flat": dict(terrain="flat"),
-        "rough": dict(terrain="rough"),
-        "flat_robust": dict(terrain="flat", **robust),
-        "rough_robust": dict(terrain="rough", **robust),
-        # Section 5.1's robustness test: joint position / velocity noise of +-0.3 / +-0.5.
-        "eval_noise": dict(terrain="rough", noise=ObservationNoise(joint_pos=0.3, joint_vel=0.5)),
-    }
-    if name not in presets:
-        raise ValueError(f"unknown env preset '{name}' (known: {', '.join(presets)})")
-    return EnvConfig(**{**presets[name], **changes})
