@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
-from dataset_tools.logs.convert import convert_log
+from dataset_tools.logs.log_to_clips import convert_log
 from dataset_tools.logs.raw_mcap import write_raw_log
 from dataset_tools.logs.rosbag import read_rosbag
 

@@ -33,8 +33,8 @@ DEFAULT_BVH = SHARED / "data" / "labrador_mocap" / "dog_quad_walkrun_007_first24
 
 
 def convert(bvh: Path, out: Path):
-    """Retarget the BVH to ``out``; returns the ``retarget.convert.MotionResult``."""
-    from dataset_tools.retarget.convert import MotionOptions, convert_motion
+    """Retarget the BVH to ``out``; returns the ``retarget.motion_to_clip.MotionResult``."""
+    from dataset_tools.retarget.motion_to_clip import MotionOptions, convert_motion
 
     opts = MotionOptions(
         mapping=HERE / "labrador_solo8.toml",

@@ -2,8 +2,8 @@
 
 Each entry says what it reads, how to recognise its input (suffix, folder, or a sniff of the
 first bytes) and the reader. ``kind`` says which converter takes the source: "log" (joint logs:
-``logs.convert.convert_log``), "keyframes" (``keyframes.convert_keyframes``) or "motion" (keypoints
-and motion capture: ``retarget.convert.convert_motion``, ``read`` returns None there).
+``logs.log_to_clips.convert_log``), "keyframes" (``keyframes.convert_keyframes``) or "motion" (keypoints
+and motion capture: ``retarget.motion_to_clip.convert_motion``, ``read`` returns None there).
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ def _cut(seq, seg, path):
 def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | None = None, fmt: str | None = None) -> MotionResult:
     import robots
     from dataset_tools.clips.mcap_io import _version
-    from dataset_tools.logs.convert import output_paths
+    from dataset_tools.logs.log_to_clips import output_paths
     from dataset_tools.retarget.kinematics import RobotKinematics
 
     opts = options or MotionOptions()

@@ -141,8 +141,8 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
     from dataclasses import replace
 
     from dataset_tools.logs.processing import Segment
-    from dataset_tools.retarget.convert import MotionOptions, convert_motion, load_thresholds
     from dataset_tools.retarget.metrics import QualityThresholds, format_metrics
+    from dataset_tools.retarget.motion_to_clip import MotionOptions, convert_motion, load_thresholds
     from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig
 
     cfg = RetargetConfig(
@@ -173,7 +173,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
 
 def _run_log(args: argparse.Namespace) -> int:
     from dataset_tools.clips.validate import ERROR, WARNING
-    from dataset_tools.logs.convert import ConvertOptions, convert_log
+    from dataset_tools.logs.log_to_clips import ConvertOptions, convert_log
     from dataset_tools.logs.processing import ProcessingConfig, Segment
 
     if args.lowpass_order < 1:

@@ -13,11 +13,10 @@ from dataset_tools.files import InputError
 from dataset_tools.keyframes import (
     KeyframeCheckConfig,
     convert_keyframes,
-    frame_phases,
     keyframes_to_clip,
     load_keyframes,
-    periodic_pchip,
 )
+from dataset_tools.keyframes.synthesis import frame_phases, periodic_pchip
 
 TROT = REPO / "motions" / "sources" / "trot_forward.toml"
 BIPED = REPO / "motions" / "sources" / "biped_walk.toml"

@@ -13,7 +13,7 @@ from log_fixtures import SOLO8, T0_NS, q_true, quat_true, write_bag, write_csv
 from dataset_tools import load_clip
 from dataset_tools.cli import main
 from dataset_tools.files import InputError
-from dataset_tools.logs.convert import ConvertOptions, convert_log
+from dataset_tools.logs.log_to_clips import ConvertOptions, convert_log
 from dataset_tools.logs.processing import ProcessingConfig, Segment
 
 NO_TRIM = ProcessingConfig(trim_still=False)

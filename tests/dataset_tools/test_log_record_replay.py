@@ -19,8 +19,8 @@ from log_fixtures import SOLO8, q_true, quat_true
 from dataset_tools import load_clip
 from dataset_tools.clips.mcap_scan import scan
 from dataset_tools.files import InputError
-from dataset_tools.logs.convert import convert_log
 from dataset_tools.logs.joint_log import JointLog
+from dataset_tools.logs.log_to_clips import convert_log
 from dataset_tools.logs.record import record
 from dataset_tools.logs.replay import replay, replay_samples
 from dataset_tools.logs.rosbag import read_rosbag
