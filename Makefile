@@ -42,11 +42,11 @@ lint: $(STAMP)
 motions: $(STAMP)
 	$(PY) -m dataset_tools.cli keyframes motions/sources/*.toml --out-dir motions --plot-dir motions/plots
 
-# The README's pictures of the motions (MuJoCo offscreen on the CPU; not byte-stable across machines).
+# The pictures of the motions in docs/ and the README (MuJoCo offscreen on the CPU; not byte-stable across machines).
 .PHONY: motion-pictures
 motion-pictures: $(STAMP)
 	@for clip in motions/*.mcap; do \
-	  $(PY) -m dataset_tools.cli preview $$clip -o motions/pictures/$$(basename $$clip .mcap).png \
+	  $(PY) -m dataset_tools.cli preview $$clip -o docs/figures/motions/$$(basename $$clip .mcap).png \
 	    --width 200 --height 150 --times 0 0.15 0.3 0.45 || exit 1; done
 
 clean:
