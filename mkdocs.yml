@@ -1,0 +1,95 @@
+# The user documentation: `make docs` builds it (mkdocs build --strict, into site/);
+# tests/test_docs.py runs the same strict build, so a broken link or a warning fails `make test`.
+site_name: smsl
+site_description: Multi-skill legged locomotion from joint-position-only expert clips (SMSL)
+docs_dir: docs
+site_dir: site
+strict: true
+# Only Markdown pages and the figures they show belong to the site.
+exclude_docs: |
+  gen_pages.py
+  api/modules.toml
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.suggest
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+plugins:
+  - search
+  - gen-files:
+      scripts:
+        - docs/gen_pages.py
+  - literate-nav
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            show_submodules: false
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: info
+    unrecognized_links: warn
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Project layout: project-layout.md
+  # Pages that other work adds go into these sections at merge:
+  #   Guides: cli.md (CLI overview), gpu.md, distributed.md; Robot: hardware.md, deploy.md.
+  - Clips:
+      - The clip format: clips.md
+      - The shipped motions: motions.md
+  - Dataset tools:
+      - Robot logs: dataset/robot-logs.md
+      - Video keypoints: dataset/video.md
+      - Motion capture and retargeting: dataset/retargeting.md
+      - Keyframes: dataset/keyframes.md
+  - Training:
+      - The training environment: training-env.md
+      - The trainer: trainer.md
+      - Evaluation: evaluation.md
+      - Decisions on the paper's ambiguities: decisions.md
+  - Robot:
+      - Robots: robots.md
+      - The hardware bridge: hardware-bridge.md
+  - CLI verbs: verbs/
+  - API reference: api/
+  - Experiment record:
+      - experiments/index.md
+      - The paper's rules: experiments/paper-rules.md
+      - The bipedal stance (A-E): experiments/biped-stance.md
+      - Contact grace (F, H): experiments/contact-grace.md
+      - Grace penalty (K): experiments/grace-penalty.md
+      - Preset seeds (L): experiments/preset-seeds.md
+      - Style weight (I, J, M, N, Q): experiments/style-weight.md
+      - Gait ramp, epochs (P, R): experiments/gait-ramp-and-epochs.md
+      - ReLU (T): experiments/relu.md
+      - Entropy coefficient: experiments/entropy.md
+      - The demo run: experiments/demo-runs.md
+  - Benchmarks: benchmarks.md
+  - Changelog: changelog.md
