@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed-stamp
 TORCH_SPEC ?= torch==2.13.0
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test test-all bench lint setup clean
+.PHONY: demo test test-all bench docs lint setup clean
 
 setup: $(STAMP)
 
@@ -30,8 +30,17 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(PY) -m pytest tests
 
+# Each script's figure lines also go to runs/bench/, and from there, with the machine and the
+# date, into the table at the top of docs/benchmarks.md (bench/write_docs_table.py).
 bench: $(STAMP)
-	@for script in bench/bench_*.py; do echo "== $$script"; $(PY) $$script || exit 1; done
+	@mkdir -p runs/bench
+	@for script in bench/bench_*.py; do echo "== $$script"; out=runs/bench/$$(basename $$script .py).txt; \
+	  $(PY) $$script > $$out || exit 1; cat $$out; done
+	$(PY) bench/write_docs_table.py runs/bench docs/benchmarks.md
+
+# The user documentation (mkdocs.yml, docs/) into site/; --strict: a warning or broken link fails.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 DISABLE_MKDOCS_2_WARNING=true $(VENV)/bin/mkdocs build --strict
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -48,3 +48,31 @@ def test_convert_benchmark_reports_its_figure():
 def test_retarget_benchmark_runs_small():
     names = run_bench("bench_retarget.py", "--frames", "2000", "--body-frames", "100", "--reference-frames", "20")
     assert names == ["retarget_analytic_ik", "retarget_body_ik"]
+
+
+def test_bench_output_goes_into_the_docs_table(tmp_path):
+    """make bench's last step: a real benchmark's figure lines become rows of docs/benchmarks.md's table."""
+    out = subprocess.run([sys.executable, str(REPO / "bench" / "bench_physics.py"), "--nsim", "16", "--steps", "10"],
+                         capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    (tmp_path / "bench_physics.txt").write_text("a setup line\n" + out.stdout)
+    page = tmp_path / "benchmarks.md"
+    page.write_text((REPO / "docs" / "benchmarks.md").read_text())
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / "write_docs_table.py"), str(tmp_path), str(page)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    text = page.read_text()
+    table = text.split("<!-- bench-table:start -->")[1].split("<!-- bench-table:end -->")[0]
+    names = [line.split(":")[0] for line in out.stdout.splitlines()]
+    rows = [line for line in table.splitlines() if line.startswith("| `bench_physics.py`")]
+    assert len(rows) == len(names) and all(f"`{name}`" in row for name, row in zip(names, rows, strict=True))
+    assert "logical CPUs" in table and "mujoco" in table
+    # The hand-kept record below the table is untouched.
+    assert text.split("<!-- bench-table:end -->")[1] == (REPO / "docs" / "benchmarks.md").read_text().split(
+        "<!-- bench-table:end -->")[1]
+    # A page without the markers is refused in one line, and left as it was.
+    bare = tmp_path / "bare.md"
+    bare.write_text("# no table\n")
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / "write_docs_table.py"), str(tmp_path), str(bare)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and bare.read_text() == "# no table\n"
