@@ -25,9 +25,9 @@ os.environ["COLUMNS"] = "100"
 # The guide page that explains each verb (relative to docs/); verbs not listed get no link.
 GUIDES = {
     "smsl-dataset robot": "robots.md",
-    "smsl-dataset validate": "clips.md#smsl-dataset-validate-info-plot",
-    "smsl-dataset info": "clips.md#smsl-dataset-validate-info-plot",
-    "smsl-dataset plot": "clips.md#smsl-dataset-validate-info-plot",
+    "smsl-dataset validate": "clips.md#checking-a-clip-smsl-dataset-validate-info-plot",
+    "smsl-dataset info": "clips.md#checking-a-clip-smsl-dataset-validate-info-plot",
+    "smsl-dataset plot": "clips.md#checking-a-clip-smsl-dataset-validate-info-plot",
     "smsl-dataset calibrate": "dataset/video.md",
     "smsl-dataset track": "dataset/video.md",
     "smsl-dataset triangulate": "dataset/video.md",
