@@ -25,6 +25,10 @@ markdown_extensions:
       permalink: true
   - pymdownx.highlight
   - pymdownx.superfences
+  # getting-started.md includes the README's tour (one copy, the one the tour test runs).
+  - pymdownx.snippets:
+      base_path: [.]
+      check_paths: true
 
 plugins:
   - search

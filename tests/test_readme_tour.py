@@ -74,17 +74,20 @@ def shell_words(command: str) -> list[str]:
 def test_readme_tour_runs_on_a_tiny_run(tmp_path, monkeypatch):
     (tmp_path / "motions").symlink_to(REPO / "motions")
     monkeypatch.chdir(tmp_path)
+    printed = {}
     for command in tour_commands():
         tool, *argv = shell_words(tiny(command))
         out, err = io.StringIO(), io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             rc = entry_point(tool)(argv)
         assert rc == 0, f"{command}\n{out.getvalue()[-2000:]}\n{err.getvalue()[-3000:]}"
+        printed[" ".join(command.split()[:2])] = out.getvalue()
 
     tour = tmp_path / "tour"
     # What the README says the tour gives.
     for clip in sorted((REPO / "motions").glob("*.mcap")):
         assert (tour / "motions" / clip.name).read_bytes() == clip.read_bytes()
+    assert printed["smsl-dataset validate"].count("clean (0 errors, 0 warnings") == 3
     assert (tour / "trot_forward.png").stat().st_size > 0
     assert (tour / "run" / "config.json").is_file() and list((tour / "run").glob("model_*.pt"))
     report = json.loads((tour / "eval" / "report.json").read_text())
