@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -61,6 +62,15 @@ class ClipPiece:
     time_range_s: tuple[float, float]  # first and last frame, seconds from the log's first sample
     skill: str | None
     steps: list[dict] = field(default_factory=list)
+
+
+class _PieceFrames(NamedTuple):
+    """One gap-free piece on the clip-rate grid, before the segments are cut."""
+
+    grid_abs: np.ndarray  # (G,) float ns from the log's first sample
+    q: np.ndarray  # (G, n) rad
+    quat: np.ndarray  # (G, 4) x y z w
+    steps: list[dict]  # the piece's own provenance steps
 
 
 def _refuse_nonfinite(log: JointLog) -> None:
@@ -219,21 +229,57 @@ def _s(t_ns: int | float, t0: int) -> float:
 
 
 def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[ClipPiece], list[str]]:
-    """Clip pieces from a mapped log (robot joints, rad), and notes for the user."""
+    """Clip pieces from a mapped log (robot joints, rad), and notes for the user.
+
+    The stages run in the module docstring's order; each gives its provenance step(s), which
+    every clip carries in that order (the log-wide ones first, then its piece's), and adds its
+    notes for the user.
+    """
     cfg = cfg or ProcessingConfig()
+    _check_config(cfg)
+    if log.num_samples == 0:
+        raise InputError("log has no samples", log.path)
+    notes: list[str] = []
+    steps: list[dict] = []
+    t, q, t0 = _clean(log, steps, notes)
+    steps.append(_stale_step(t, q, t0, cfg.stale_s, notes))
+    split, gaps = _gaps(t, t0, cfg.max_gap_s)
+    steps.append(gaps)
+    base, orientation = _base_orientation(log)
+    steps.append(orientation)
+    bounds = np.r_[0, split + 1, t.size]
+    pieces = []
+    for k in range(bounds.size - 1):
+        a, b = int(bounds[k]), int(bounds[k + 1])
+        piece = _process_piece(k, t[a:b], q[a:b], t0, base, log.names, cfg, notes)
+        if piece is not None:
+            pieces.append(piece)
+    if cfg.segments:
+        log_span = f"0-{_s(t[-1], t0):.3f} s{', with gaps' if split.size else ''}"
+        out = _cut_segments(pieces, cfg.segments, steps, log_span, log.path, notes)
+    else:
+        out = [_piece(p.grid_abs, p.q, p.quat, None, steps + p.steps) for p in pieces]
+    if not out:
+        raise InputError("no clip left after processing: " + ("; ".join(notes) or "the log is empty"), log.path)
+    return out, notes
+
+
+def _check_config(cfg: ProcessingConfig) -> None:
+    """Refuse a clip rate that is not positive and a low-pass cut-off outside (0, fps / 2)."""
     if not (np.isfinite(cfg.fps) and cfg.fps > 0):
         raise InputError(f"clip rate must be positive, got {cfg.fps}")
     if cfg.lowpass_hz is not None and not 0 < cfg.lowpass_hz < cfg.fps / 2:
         raise InputError(f"low-pass cut-off {cfg.lowpass_hz} Hz must lie in (0, {cfg.fps / 2}) Hz (half the clip rate)")
-    names = log.names
-    if log.num_samples == 0:
-        raise InputError("log has no samples", log.path)
-    partial = bool(log.details.get("names_vary"))  # messages carry different joint sets: NaN = not carried
+
+
+def _clean(log: JointLog, steps: list[dict], notes: list[str]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sort by stamp, merge duplicate stamps and, when the messages carry different joint sets
+    (NaN = not carried), fill the joints a message lacks. Returns t, q and t0, the first sorted
+    stamp: the origin of every time in the provenance, kept even where filling drops the first
+    samples."""
+    partial = bool(log.details.get("names_vary"))
     if not partial:
         _refuse_nonfinite(log)
-    notes: list[str] = []
-    steps: list[dict] = []
-
     t, (q,), back, dup, conflicting = sort_dedupe(log.t_ns, log.position)
     t0 = int(t[0])
     steps.append({"step": "sort", "by": "header stamp", "samples_out_of_order": back})
@@ -249,173 +295,163 @@ def process(log: JointLog, cfg: ProcessingConfig | None = None) -> tuple[list[Cl
         notes.append(f"{conflicting} duplicate stamps carried other values than the kept sample")
     if partial:
         try:
-            t, q, filled = fill_partial(t, q, names)
+            t, q, filled = fill_partial(t, q, log.names)
         except InputError as exc:
             raise InputError(exc.problem, log.path) from None
         steps.append(
             {"step": "partial_messages", "rule": "joints a message does not carry: linear in time", "filled": filled}
         )
+    return t, q, t0
 
-    runs = stale_runs(t, q, cfg.stale_s)
-    steps.append(
-        {
-            "step": "stale",
-            "rule": f"bit-identical readings for >= {cfg.stale_s} s",
-            "runs_s": [[_s(t[a], t0), _s(t[b], t0)] for a, b in runs],
-        }
-    )
+
+def _stale_step(t: np.ndarray, q: np.ndarray, t0: int, stale_s: float, notes: list[str]) -> dict:
+    """Report the stale runs (a frozen sensor); they are kept in the clips, only named."""
+    runs = stale_runs(t, q, stale_s)
     for a, b in runs:
         notes.append(f"stale readings (identical values) from {_s(t[a], t0):.3f} s to {_s(t[b], t0):.3f} s")
+    return {
+        "step": "stale",
+        "rule": f"bit-identical readings for >= {stale_s} s",
+        "runs_s": [[_s(t[a], t0), _s(t[b], t0)] for a, b in runs],
+    }
 
+
+def _gaps(t: np.ndarray, t0: int, max_gap_s: float) -> tuple[np.ndarray, dict]:
+    """The sample indices after which the log splits (gaps above ``max_gap_s``), and the step
+    that also counts the shorter gaps (over 1.5 source periods) the resampling bridges."""
     dt = np.diff(t)
     median_dt = float(np.median(dt)) if dt.size else 0.0
-    split = np.flatnonzero(dt > cfg.max_gap_s * 1e9)
-    bridged = int(np.count_nonzero((dt > 1.5 * median_dt) & (dt <= cfg.max_gap_s * 1e9))) if dt.size else 0
-    steps.append(
-        {
-            "step": "gaps",
-            "max_gap_s": cfg.max_gap_s,
-            "source_rate_hz": round(1e9 / median_dt, 3) if median_dt else None,
-            "bridged_by_interpolation": bridged,
-            "split_at_s": [[_s(t[i], t0), _s(t[i + 1], t0)] for i in split.tolist()],
+    split = np.flatnonzero(dt > max_gap_s * 1e9)
+    bridged = int(np.count_nonzero((dt > 1.5 * median_dt) & (dt <= max_gap_s * 1e9))) if dt.size else 0
+    step = {
+        "step": "gaps",
+        "max_gap_s": max_gap_s,
+        "source_rate_hz": round(1e9 / median_dt, 3) if median_dt else None,
+        "bridged_by_interpolation": bridged,
+        "split_at_s": [[_s(t[i], t0), _s(t[i + 1], t0)] for i in split.tolist()],
+    }
+    return split, step
+
+
+def _base_orientation(log: JointLog) -> tuple[tuple[np.ndarray, np.ndarray] | None, dict]:
+    """The base orientation's sorted, deduped stamps and sign-continuous quaternions (None when
+    the log has none: the clips hold the base level), and its step. Refuses non-unit quaternions."""
+    if log.base_t_ns is None or not log.base_t_ns.size:
+        return None, {
+            "step": "base_orientation",
+            "source": None,
+            "assumption": "the log has no orientation source: base held level, identity quaternion",
         }
-    )
-    bounds = np.r_[0, split + 1, t.size]
-
-    base = None
-    if log.base_t_ns is not None and log.base_t_ns.size:
-        bq = log.base_quat_xyzw
-        bad = ~np.isfinite(bq).all(axis=1) | (np.linalg.norm(np.nan_to_num(bq), axis=1) < 0.5)
-        if bad.any():
-            raise InputError(
-                f"base orientation ({log.base_source}) is not a unit quaternion at {int(bad.sum())} samples "
-                f"(first: sample {int(np.flatnonzero(bad)[0])})",
-                log.path,
-            )
-        bt, (bq,), _, bdup, _ = sort_dedupe(log.base_t_ns, bq)
-        base = (bt, continuous_quats(bq))
-        steps.append(
-            {
-                "step": "base_orientation",
-                "source": log.base_source,
-                "samples": int(bt.size),
-                "duplicates_dropped": bdup,
-                "resample": "slerp, end values held outside its time range",
-            }
+    bq = log.base_quat_xyzw
+    bad = ~np.isfinite(bq).all(axis=1) | (np.linalg.norm(np.nan_to_num(bq), axis=1) < 0.5)
+    if bad.any():
+        raise InputError(
+            f"base orientation ({log.base_source}) is not a unit quaternion at {int(bad.sum())} samples "
+            f"(first: sample {int(np.flatnonzero(bad)[0])})",
+            log.path,
         )
-    else:
-        steps.append(
-            {
-                "step": "base_orientation",
-                "source": None,
-                "assumption": "the log has no orientation source: base held level, identity quaternion",
-            }
-        )
+    bt, (bq,), _, bdup, _ = sort_dedupe(log.base_t_ns, bq)
+    return (bt, continuous_quats(bq)), {
+        "step": "base_orientation",
+        "source": log.base_source,
+        "samples": int(bt.size),
+        "duplicates_dropped": bdup,
+        "resample": "slerp, end values held outside its time range",
+    }
 
-    pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]] = []
-    step_ns = 1e9 / cfg.fps
-    for k in range(bounds.size - 1):
-        a, b = int(bounds[k]), int(bounds[k + 1])
-        pt, pq = t[a:b], q[a:b]
-        psteps: list[dict] = [{"step": "piece", "index": k, "range_s": [_s(pt[0], t0), _s(pt[-1], t0)]}]
-        if (pt[-1] - pt[0]) < cfg.min_clip_s * 1e9:
-            notes.append(
-                f"piece {k} ({_s(pt[0], t0):.3f}-{_s(pt[-1], t0):.3f} s) is shorter than {cfg.min_clip_s} s: dropped"
-            )
-            continue
-        if cfg.unwrap:
-            wraps = np.any(np.abs(np.diff(pq, axis=0)) > np.pi, axis=0)  # np.unwrap changes only these
-            changed = [names[j] for j in np.flatnonzero(wraps)]
-            if changed:
-                pq = pq.copy()
-                pq[:, wraps] = np.unwrap(pq[:, wraps], axis=0)
-            psteps.append({"step": "unwrap", "period_rad": "2 pi", "joints_changed": changed})
-        rel = (pt - pt[0]).astype(np.float64)
-        G = int(np.floor(rel[-1] / step_ns + 1e-9)) + 1
-        grid_rel = np.round(np.arange(G) * step_ns)
-        gq = resample_linear(rel, pq, grid_rel)
-        grid_abs = grid_rel + float(pt[0] - t0)  # ns from the log's first sample
-        if base is not None:
-            gquat, held = slerp((base[0] - t0).astype(np.float64), base[1], grid_abs)
-            if held:
-                notes.append(
-                    f"piece {k}: base orientation held at its end values for {held} frames outside its time range"
-                )
-        else:
-            gquat, held = np.tile([0.0, 0.0, 0.0, 1.0], (G, 1)), 0
+
+def _process_piece(k, pt, pq, t0, base, names, cfg: ProcessingConfig, notes: list[str]) -> _PieceFrames | None:
+    """Piece ``k`` (stamps pt, joints pq of one gap-free stretch) unwrapped, resampled to the
+    clip rate, low-passed and trimmed as configured; None when it is too short or does not move."""
+    psteps: list[dict] = [{"step": "piece", "index": k, "range_s": [_s(pt[0], t0), _s(pt[-1], t0)]}]
+    if (pt[-1] - pt[0]) < cfg.min_clip_s * 1e9:
+        notes.append(
+            f"piece {k} ({_s(pt[0], t0):.3f}-{_s(pt[-1], t0):.3f} s) is shorter than {cfg.min_clip_s} s: dropped"
+        )
+        return None
+    if cfg.unwrap:
+        pq, step = _unwrap(pq, names)
+        psteps.append(step)
+    grid_abs, gq, gquat, step = _resample(k, pt, pq, t0, base, cfg.fps, notes)
+    psteps.append(step)
+    if cfg.lowpass_hz is not None:
+        gq = lowpass(gq, cfg.fps, cfg.lowpass_hz, cfg.lowpass_order)
         psteps.append(
             {
-                "step": "resample",
-                "fps": cfg.fps,
-                "joints": "linear",
-                "base": "slerp",
-                "frames": G,
-                "base_frames_held": held,
+                "step": "lowpass",
+                "filter": "butterworth, zero-phase (scipy.signal.sosfiltfilt)",
+                "cutoff_hz": cfg.lowpass_hz,
+                "order": cfg.lowpass_order,
             }
         )
-        if cfg.lowpass_hz is not None:
-            gq = lowpass(gq, cfg.fps, cfg.lowpass_hz, cfg.lowpass_order)
-            psteps.append(
-                {
-                    "step": "lowpass",
-                    "filter": "butterworth, zero-phase (scipy.signal.sosfiltfilt)",
-                    "cutoff_hz": cfg.lowpass_hz,
-                    "order": cfg.lowpass_order,
-                }
-            )
-        if cfg.trim_still and not cfg.segments:
-            ka, kb = still_ends(gq, cfg.still_tol_rad)
-            psteps.append(
-                {
-                    "step": "trim_still",
-                    "tol_rad": cfg.still_tol_rad,
-                    "trimmed_start_s": round(ka / cfg.fps, 6),
-                    "trimmed_end_s": round((G - kb) / cfg.fps, 6),
-                }
-            )
-            if kb - ka < 2:
-                notes.append(f"piece {k} does not move (all joints within {cfg.still_tol_rad} rad): dropped")
-                continue
-            gq, gquat, grid_abs = gq[ka:kb], gquat[ka:kb], grid_abs[ka:kb]
-        pieces.append((grid_abs, gq, gquat, psteps))
+    if cfg.trim_still and not cfg.segments:  # segments choose their own ranges
+        ka, kb = still_ends(gq, cfg.still_tol_rad)
+        psteps.append(
+            {
+                "step": "trim_still",
+                "tol_rad": cfg.still_tol_rad,
+                "trimmed_start_s": round(ka / cfg.fps, 6),
+                "trimmed_end_s": round((gq.shape[0] - kb) / cfg.fps, 6),
+            }
+        )
+        if kb - ka < 2:
+            notes.append(f"piece {k} does not move (all joints within {cfg.still_tol_rad} rad): dropped")
+            return None
+        gq, gquat, grid_abs = gq[ka:kb], gquat[ka:kb], grid_abs[ka:kb]
+    return _PieceFrames(grid_abs, gq, gquat, psteps)
 
-    out: list[ClipPiece] = []
-    common = steps
-    if cfg.segments:
-        end_s = _s(t[-1], t0)
-        for seg in cfg.segments:
-            found = 0
-            for grid_abs, gq, gquat, psteps in pieces:
-                sel = (grid_abs >= seg.start_s * 1e9 - 0.5) & (grid_abs <= seg.end_s * 1e9 + 0.5)
-                if np.count_nonzero(sel) < 2:
-                    continue
-                found += 1
-                sl = np.flatnonzero(sel)
-                out.append(
-                    _piece(
-                        grid_abs[sl],
-                        gq[sl],
-                        gquat[sl],
-                        seg.skill,
-                        common
-                        + psteps
-                        + [{"step": "segment", "range_s": [seg.start_s, seg.end_s], "skill": seg.skill}],
-                    )
-                )
-            if not found:
-                raise InputError(
-                    f"segment {seg.start_s}:{seg.end_s} holds no data (the log spans 0-{end_s:.3f} s"
-                    f"{', with gaps' if split.size else ''})",
-                    log.path,
-                )
-            if found > 1:
-                notes.append(f"segment {seg.start_s}:{seg.end_s} spans a gap: {found} clips")
+
+def _unwrap(pq: np.ndarray, names) -> tuple[np.ndarray, dict]:
+    """Undo 2 pi encoder wrap-around on the joints that jump by more than pi (np.unwrap changes only those)."""
+    wraps = np.any(np.abs(np.diff(pq, axis=0)) > np.pi, axis=0)
+    changed = [names[j] for j in np.flatnonzero(wraps)]
+    if changed:
+        pq = pq.copy()
+        pq[:, wraps] = np.unwrap(pq[:, wraps], axis=0)
+    return pq, {"step": "unwrap", "period_rad": "2 pi", "joints_changed": changed}
+
+
+def _resample(k, pt, pq, t0, base, fps: float, notes: list[str]):
+    """Piece ``k`` on a grid at ``fps`` from its first stamp: joints linear, the base orientation
+    by slerp (identity without one). Returns the grid (ns from the log's first sample), joints,
+    quaternions and the step."""
+    step_ns = 1e9 / fps
+    rel = (pt - pt[0]).astype(np.float64)
+    G = int(np.floor(rel[-1] / step_ns + 1e-9)) + 1
+    grid_rel = np.round(np.arange(G) * step_ns)
+    gq = resample_linear(rel, pq, grid_rel)
+    grid_abs = grid_rel + float(pt[0] - t0)
+    if base is not None:
+        gquat, held = slerp((base[0] - t0).astype(np.float64), base[1], grid_abs)
+        if held:
+            notes.append(f"piece {k}: base orientation held at its end values for {held} frames outside its time range")
     else:
-        for grid_abs, gq, gquat, psteps in pieces:
-            out.append(_piece(grid_abs, gq, gquat, None, common + psteps))
-    if not out:
-        raise InputError("no clip left after processing: " + ("; ".join(notes) or "the log is empty"), log.path)
-    return out, notes
+        gquat, held = np.tile([0.0, 0.0, 0.0, 1.0], (G, 1)), 0
+    step = {"step": "resample", "fps": fps, "joints": "linear", "base": "slerp", "frames": G, "base_frames_held": held}
+    return grid_abs, gq, gquat, step
+
+
+def _cut_segments(
+    pieces: list[_PieceFrames], segments, common: list[dict], log_span: str, path, notes: list[str]
+) -> list[ClipPiece]:
+    """One clip per segment and piece it overlaps (at least two frames; a segment across a gap
+    gives several). Refuses a segment that holds no data."""
+    out = []
+    for seg in segments:
+        found = 0
+        for p in pieces:
+            sel = (p.grid_abs >= seg.start_s * 1e9 - 0.5) & (p.grid_abs <= seg.end_s * 1e9 + 0.5)
+            if np.count_nonzero(sel) < 2:
+                continue
+            found += 1
+            sl = np.flatnonzero(sel)
+            segment = {"step": "segment", "range_s": [seg.start_s, seg.end_s], "skill": seg.skill}
+            out.append(_piece(p.grid_abs[sl], p.q[sl], p.quat[sl], seg.skill, common + p.steps + [segment]))
+        if not found:
+            raise InputError(f"segment {seg.start_s}:{seg.end_s} holds no data (the log spans {log_span})", path)
+        if found > 1:
+            notes.append(f"segment {seg.start_s}:{seg.end_s} spans a gap: {found} clips")
+    return out
 
 
 def _piece(grid_abs, q, quat, skill, steps) -> ClipPiece:
