@@ -18,6 +18,7 @@ render rig's markers (``vision.render_rig.solo8_markers``) and <leg>_HIP/_KNEE/_
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -207,40 +208,162 @@ def _initial_pose(m: _Model, uv: np.ndarray, ok: np.ndarray, cam, robot) -> np.n
 
 def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: MonocularConfig = MonocularConfig(),
                   path=None) -> MonocularResult:
-    """kp: Keypoints2D (names of ``points``); cam: vision.cameras.CameraModel."""
-    from dataset_tools.retarget.kinematics import RobotKinematics
-    from dataset_tools.retarget.pipeline import ContactConfig, clamp_limits, detect_contacts
+    """kp: Keypoints2D (names of ``points``); cam: vision.cameras.CameraModel.
 
+    The keypoints that name robot points are kept, every clip frame is fitted in turn
+    (``_fit_frames``), then hidden legs are bridged, the joints clamped and the contacts found
+    (``_monocular_result``)."""
     cfg = config
-    points = points or default_point_map(robot)
-    known = [n for n in kp.names if n in points.names]
-    if len(known) < cfg.min_points:
-        raise InputError(f"monocular fit: keypoints {list(kp.names)} name fewer than {cfg.min_points} robot points "
-                         f"(known: {', '.join(points.names)})", path)
-    sel = [points.names.index(n) for n in known]
-    pm = PointMap(tuple(known), tuple(points.frames[i] for i in sel), points.offsets[sel])
-    kp = kp.select(known)
+    known, pm, kp = _known_points(kp, points or default_point_map(robot), cfg.min_points, path)
     m = _Model(robot, pm)
-    pin, model = m.pin, m.model
     t_src = kp.t - kp.t[0]
     n_out = int(np.floor(t_src[-1] * cfg.fps + 1e-9)) + 1
     t = np.arange(n_out) / cfg.fps
+    fits = _fit_frames(m, kp, t_src, t, cam, robot, cfg, path)
+    return _monocular_result(t, fits, known, cam, robot, cfg)
+
+
+def _known_points(kp, points: PointMap, min_points: int, path):
+    """The keypoint names that are robot points (in the keypoints' order), the point map and the
+    keypoints narrowed to them. Refuses keypoints that name fewer than ``min_points``."""
+    known = [n for n in kp.names if n in points.names]
+    if len(known) < min_points:
+        raise InputError(f"monocular fit: keypoints {list(kp.names)} name fewer than {min_points} robot points "
+                         f"(known: {', '.join(points.names)})", path)
+    sel = [points.names.index(n) for n in known]
+    pm = PointMap(tuple(known), tuple(points.frames[i] for i in sel), points.offsets[sel])
+    return known, pm, kp.select(known)
+
+
+class _FrameCost:
+    """One frame's cost (the module docstring's terms): stacked weighted residuals and their
+    Jacobian at a configuration, and the reprojection error of the fitted one."""
+
+    def __init__(self, m: _Model, cam, robot, cfg: MonocularConfig):
+        self.m, self.robot, self.cfg = m, robot, cfg
+        self.nv, self.nj = m.model.nv, robot.num_joints
+        self.lo, self.hi = robot.validation_limits.lower, robot.validation_limits.upper
+        self.kfe_idx = np.array([robot.joint_names.index(f"{leg}_KFE") for leg in robot.leg_names])
+        self.branch = np.array(robot.knee_branch, dtype=float)
+        self.r_cw, self.t_cw = cam.rotation, cam.tvec
+        self.fx, self.fy, self.cx, self.cy = cam.fx, cam.fy, cam.cx, cam.cy
+        self.prior_w = np.r_[np.full(3, 1 / cfg.smooth_pos_m), np.full(3, 1 / cfg.smooth_rot_rad),
+                             np.full(self.nj, 1 / cfg.smooth_joint_rad)]
+
+    def _pixel(self, pc):
+        """Pinhole projection of a camera-frame point (the keypoints are undistorted)."""
+        return np.array([self.fx * pc[0] / pc[2] + self.cx, self.fy * pc[1] / pc[2] + self.cy])
+
+    def residuals(self, q, ok, uv, conf, pred, use_prior):
+        """Stacked weighted residuals and their Jacobian (rows, nv) at q; None without any row.
+        ok, uv, conf: the frame's usable points, their pixels and confidences; pred: the
+        constant-velocity prediction the smoothness prior pulls towards (when use_prior)."""
+        m = self.m
+        m.update(q, True)
+        rows, res = self._reprojection_rows(ok, uv, conf)
+        if use_prior:
+            rows.append(np.diag(self.prior_w))
+            res.append(self.prior_w * m.pin.difference(m.model, pred, q))
+        self._penalty_rows(q, rows, res)
+        return (np.vstack(rows), np.concatenate(res)) if rows else None
+
+    def _reprojection_rows(self, ok, uv, conf):
+        """Pixel residuals (weighted by sqrt(confidence) / sigma) of the points in front of the camera."""
+        m, cfg, fx, fy = self.m, self.cfg, self.fx, self.fy
+        rows, res = [], []
+        for j in np.flatnonzero(ok):
+            p = m.point(j)
+            pc = self.r_cw @ p + self.t_cw
+            z = pc[2]
+            if z <= 1e-6:
+                continue
+            w = np.sqrt(conf[j]) / cfg.pixel_sigma
+            dproj = np.array([[fx / z, 0, -fx * pc[0] / z**2], [0, fy / z, -fy * pc[1] / z**2]])
+            rows.append(w * dproj @ self.r_cw @ m.point_jacobian(j))
+            res.append(w * (self._pixel(pc) - uv[j]))
+        return rows, res
+
+    def _penalty_rows(self, q, rows, res):
+        """Append the joint-limit, knee-branch and ground (and contact) rows that are active at q."""
+        m, cfg, nj, nv, kfe_idx = self.m, self.cfg, self.nj, self.nv, self.kfe_idx
+        pin = m.pin
+        qj = q[7:]
+        over = np.maximum(qj - self.hi, 0) - np.maximum(self.lo - qj, 0)
+        if np.any(over):
+            jl = np.zeros((nj, nv))
+            jl[:, 6:] = np.diag((over != 0) * cfg.limit_weight)
+            rows.append(jl)
+            res.append(cfg.limit_weight * over)
+        bend = self.branch * q[7 + kfe_idx]
+        if np.any(bend < 0):
+            jb = np.zeros((len(kfe_idx), nv))
+            jb[np.arange(len(kfe_idx)), 6 + kfe_idx] = cfg.branch_weight * self.branch * (bend < 0)
+            rows.append(jb)
+            res.append(cfg.branch_weight * np.minimum(bend, 0.0))
+        for fid in m.foot_ids:
+            h = m.data.oMf[fid].translation[2] - self.robot.foot_radius
+            if h < cfg.contact_height_m:
+                jz = pin.getFrameJacobian(m.model, m.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
+                w = cfg.ground_weight if h < 0 else 1 / cfg.contact_sigma_m
+                rows.append(w * jz[None])
+                res.append(np.array([w * h]))
+
+    def reprojection_rms(self, q, ok, uv) -> float:
+        """RMS pixel error of the usable points at q (NaN without any)."""
+        m = self.m
+        m.update(q, False)
+        err = [np.hypot(*(self._pixel(self.r_cw @ m.point(j) + self.t_cw) - uv[j])) for j in np.flatnonzero(ok)]
+        return float(np.sqrt(np.mean(np.square(err)))) if err else np.nan
+
+
+def _levenberg_marquardt(residuals, m: _Model, q, iterations: int, damping: float):
+    """Up to ``iterations`` damped Gauss-Newton steps from q; a step is kept only when it lowers
+    the cost (plain Gauss-Newton steps diverged on frames where a foot leaves the view: 0.1 px ->
+    270 px in one frame). Returns the last kept q, or None when the cost has no row at q."""
+    lin = residuals(q)
+    if lin is None:
+        return None
+    nv = m.model.nv
+    for _ in range(iterations):
+        J, e = lin
+        dv = -np.linalg.solve(J.T @ J + damping * np.eye(nv), J.T @ e)
+        q_try = m.pin.integrate(m.model, q, dv)
+        lin_try = residuals(q_try)
+        if lin_try is not None and lin_try[1] @ lin_try[1] <= e @ e:
+            q, lin = q_try, lin_try
+            damping = max(damping / 3.0, 1e-9)
+            if dv @ dv < 1e-16:
+                break
+        else:
+            damping *= 10.0
+            if damping > 1e8:
+                break
+    return q
+
+
+@dataclass
+class _FrameFits:
+    q: np.ndarray  # (T, nq) fitted configurations: base position, quaternion x y z w, joints
+    rms: np.ndarray  # (T,) px
+    rejected: np.ndarray  # (T,) bool: too few usable keypoints (or no cost row): the prediction kept
+    observed: np.ndarray  # (T, L) bool: a lower-leg point of the leg was usable
+
+
+def _fit_frames(m: _Model, kp, t_src, t, cam, robot, cfg: MonocularConfig, path) -> _FrameFits:
+    """Fit the clip frames in order, each from the keypoints of the nearest source frame (a
+    keypoint is not interpolated across detections): the first from solvePnP with more steps,
+    the others from the constant-velocity prediction with the smoothness prior."""
+    from tqdm import tqdm
+
+    pin, model = m.pin, m.model
+    n_out = len(t)
     uv_all = cam.undistort_points(kp.xy)
     conf = np.where(np.isfinite(uv_all).all(axis=2), kp.confidence, 0.0)
-    # Nearest source frame for each clip frame (a keypoint is not interpolated across detections).
     src_idx = np.clip(np.searchsorted(t_src, t - 0.5 / max(cfg.fps, 1e-9)), 0, len(t_src) - 1)
-    nv, nj = model.nv, robot.num_joints
-    lo, hi = robot.validation_limits.lower, robot.validation_limits.upper
-    kfe_idx = np.array([robot.joint_names.index(f"{leg}_KFE") for leg in robot.leg_names])
-    branch = np.array(robot.knee_branch, dtype=float)
-    r_cw, t_cw = cam.rotation, cam.tvec
-    fx, fy, cx, cy = cam.fx, cam.fy, cam.cx, cam.cy
-    prior_w = np.r_[np.full(3, 1 / cfg.smooth_pos_m), np.full(3, 1 / cfg.smooth_rot_rad), np.full(nj, 1 / cfg.smooth_joint_rad)]
+    cost = _FrameCost(m, cam, robot, cfg)
     out = np.empty((n_out, model.nq))
     rms = np.full(n_out, np.nan)
     rejected = np.zeros(n_out, bool)
-    from tqdm import tqdm
-
     leg_masks = leg_point_masks(m, robot)
     observed = np.zeros((n_out, len(robot.leg_names)), bool)
     q = q_prev = v_prev = None
@@ -259,74 +382,29 @@ def fit_monocular(kp, cam, robot, points: PointMap | None = None, config: Monocu
             q, its, use_prior = pred.copy(), cfg.iterations, True
         if ok.sum() < cfg.min_points:
             rejected[k] = True
-            its = 0
-        def residuals(q, ok=ok, uv=uv, s=s, pred=pred, use_prior=use_prior):
-            """Stacked weighted residuals and their Jacobian (rows, nv) at q; None without any row."""
-            m.update(q, True)
-            rows, res = [], []
-            for j in np.flatnonzero(ok):
-                p = m.point(j)
-                pc = r_cw @ p + t_cw
-                z = pc[2]
-                if z <= 1e-6:
-                    continue
-                w = np.sqrt(conf[s, j]) / cfg.pixel_sigma
-                dproj = np.array([[fx / z, 0, -fx * pc[0] / z**2], [0, fy / z, -fy * pc[1] / z**2]])
-                rows.append(w * dproj @ r_cw @ m.point_jacobian(j))
-                res.append(w * (np.array([fx * pc[0] / z + cx, fy * pc[1] / z + cy]) - uv[j]))
-            if use_prior:
-                rows.append(np.diag(prior_w))
-                res.append(prior_w * pin.difference(model, pred, q))
-            qj = q[7:]
-            over = np.maximum(qj - hi, 0) - np.maximum(lo - qj, 0)
-            if np.any(over):
-                jl = np.zeros((nj, nv))
-                jl[:, 6:] = np.diag((over != 0) * cfg.limit_weight)
-                rows.append(jl)
-                res.append(cfg.limit_weight * over)
-            bend = branch * q[7 + kfe_idx]
-            if np.any(bend < 0):
-                jb = np.zeros((len(kfe_idx), nv))
-                jb[np.arange(len(kfe_idx)), 6 + kfe_idx] = cfg.branch_weight * branch * (bend < 0)
-                rows.append(jb)
-                res.append(cfg.branch_weight * np.minimum(bend, 0.0))
-            for fid in m.foot_ids:
-                h = m.data.oMf[fid].translation[2] - robot.foot_radius
-                if h < cfg.contact_height_m:
-                    jz = pin.getFrameJacobian(model, m.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[2]
-                    w = cfg.ground_weight if h < 0 else 1 / cfg.contact_sigma_m
-                    rows.append(w * jz[None])
-                    res.append(np.array([w * h]))
-            return (np.vstack(rows), np.concatenate(res)) if rows else None
-
-        # Levenberg-Marquardt: a step is kept only when it lowers the cost (plain Gauss-Newton
-        # steps diverged on frames where a foot leaves the view: 0.1 px -> 270 px in one frame).
-        lin = residuals(q) if its else None
-        if lin is None and its:
-            rejected[k] = True
-        damping = cfg.damping
-        for _ in range(its if lin is not None else 0):
-            J, e = lin
-            dv = -np.linalg.solve(J.T @ J + damping * np.eye(nv), J.T @ e)
-            q_try = pin.integrate(model, q, dv)
-            lin_try = residuals(q_try)
-            if lin_try is not None and lin_try[1] @ lin_try[1] <= e @ e:
-                q, lin = q_try, lin_try
-                damping = max(damping / 3.0, 1e-9)
-                if dv @ dv < 1e-16:
-                    break
+        elif its:
+            residuals = partial(cost.residuals, ok=ok, uv=uv, conf=conf[s], pred=pred, use_prior=use_prior)
+            fitted = _levenberg_marquardt(residuals, m, q, its, cfg.damping)
+            if fitted is None:
+                rejected[k] = True
             else:
-                damping *= 10.0
-                if damping > 1e8:
-                    break
-        m.update(q, False)
-        err = [np.hypot(*(np.array([fx * pc[0] / pc[2] + cx, fy * pc[1] / pc[2] + cy]) - uv[j]))
-               for j in np.flatnonzero(ok) for pc in [r_cw @ m.point(j) + t_cw]]
-        rms[k] = float(np.sqrt(np.mean(np.square(err)))) if err else np.nan
+                q = fitted
+        rms[k] = cost.reprojection_rms(q, ok, uv)
         if q_prev is not None:
             v_prev = pin.difference(model, q_prev, q)
         q_prev = q.copy()
         out[k] = q
+    return _FrameFits(out, rms, rejected, observed)
+
+
+def _monocular_result(t, fits: _FrameFits, known, cam, robot, cfg: MonocularConfig) -> MonocularResult:
+    """Sign-continuous base quaternions, hidden legs bridged (``fill_hidden_legs``), the joints
+    clamped to the validation limits, the fitted feet and their contacts, and the provenance."""
+    from dataset_tools.retarget.kinematics import RobotKinematics
+    from dataset_tools.retarget.pipeline import ContactConfig, clamp_limits, detect_contacts
+
+    out, rms, rejected, observed = fits.q, fits.rms, fits.rejected, fits.observed
+    n_out = len(t)
     quat = out[:, 3:7].copy()
     for k in range(1, n_out):
         if quat[k] @ quat[k - 1] < 0:
