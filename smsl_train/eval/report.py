@@ -154,7 +154,21 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 
 def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
-    cfg = results.config
+    """report.md: the header, then one section per part of the evaluation (each a list of lines)."""
+    md = _header_section(results, info)
+    md += _survival_section(results, figs)
+    md += _velocity_section(results, figs)
+    md += _gait_section(results)
+    md += _dtw_section(results, figs)
+    md += _correspondence_section(results, figs)
+    md += _tsne_section(results)
+    md += _training_section(results, figs)
+    md += _time_section(results)
+    return "\n".join(md)
+
+
+def _header_section(results, info: dict) -> list[str]:
+    """Title, checkpoint, clips, when it was written and how long the evaluation took; the video link."""
     md = ["# SMSL evaluation report", ""]
     md += [f"- checkpoint: `{info.get('checkpoint')}` (preset `{info.get('preset')}`, iteration {info.get('iteration')})",
            f"- clips: {', '.join('`' + Path(c).name + '`' for c in info.get('clips', []))}",
@@ -164,15 +178,21 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
     if info.get("video"):
         md += [f"Video of the policy under the schedule `{info.get('video_schedule')}`: [{info['video']}]({info['video']})",
                ""]
+    return md
 
-    md += ["## Survival over ordered skill pairs (section 5.1, Figure 5)", "",
-           f"{cfg.agents} agents per pair from the same start ({cfg.start}: "
-           + ("frame 0 of the first clip of the first skill" if cfg.start == "expert" else "default pose, at rest")
-           + f"), the skill command switches at step {cfg.switch_step} of {cfg.steps}; c_v uniform in the training "
-           "range per agent and half. An agent dies when its episode terminates (fall); time-outs at the rough "
-           "patch's edge are counted apart (censored) and not as deaths. Upright: the share of each half's living "
-           "steps, outside the settle window, that pass the upright rule of the gait table below (a biped half "
-           "that lives on four feet survives but reads 0 here).", ""]
+
+def _survival_section(results, figs: dict[str, Path]) -> list[str]:
+    """One table per terrain over the ordered skill pairs: survival, deaths per half, time to
+    death, what ended the episodes, censored agents and each half's upright share."""
+    cfg = results.config
+    md = ["## Survival over ordered skill pairs (section 5.1, Figure 5)", "",
+          f"{cfg.agents} agents per pair from the same start ({cfg.start}: "
+          + ("frame 0 of the first clip of the first skill" if cfg.start == "expert" else "default pose, at rest")
+          + f"), the skill command switches at step {cfg.switch_step} of {cfg.steps}; c_v uniform in the training "
+          "range per agent and half. An agent dies when its episode terminates (fall); time-outs at the rough "
+          "patch's edge are counted apart (censored) and not as deaths. Upright: the share of each half's living "
+          "steps, outside the settle window, that pass the upright rule of the gait table below (a biped half "
+          "that lives on four feet survives but reads 0 here).", ""]
     for s in results.survival:
         rows = []
         for a, first in enumerate(s.skills):
@@ -188,10 +208,16 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
                        "median time to death (s)", "ended by", "censored", "upright 1st / 2nd half"], rows), ""]
     if "survival" in figs:
         md += ["![survival](figures/survival.png)", ""]
+    return md
 
-    md += ["## Velocity tracking", "",
-           f"Mean |v - target| over living agents' steps, leaving out {cfg.settle_steps} steps after the start and "
-           "after the switch (target c_v for the quadruped, -|c_v| for the biped, eq. 16).", ""]
+
+def _velocity_section(results, figs: dict[str, Path]) -> list[str]:
+    """Velocity tracking error per skill over the survival runs, and per command on the clean
+    command rollouts."""
+    cfg = results.config
+    md = ["## Velocity tracking", "",
+          f"Mean |v - target| over living agents' steps, leaving out {cfg.settle_steps} steps after the start and "
+          "after the switch (target c_v for the quadruped, -|c_v| for the biped, eq. 16).", ""]
     rows = [[s.terrain, name, _fmt(s.velocity_abs_error[name]), str(s.velocity_samples[name])]
             for s in results.survival for name in s.skills]
     if rows:
@@ -205,13 +231,18 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
            _table(["command", "target (m/s)", "mean v (m/s)", "mean abs error (m/s)", "survived"], rows), ""]
     if "velocity_tracking" in figs:
         md += ["![velocity tracking](figures/velocity_tracking.png)", ""]
+    return md
 
-    md += ["## Gait", "",
-           "Over the survival runs' steps of the velocity table above: upright = nose-up pitch at least "
-           f"{cfg.upright_min_pitch:g} rad and both front feet at least {cfg.upright_min_front_feet:g} m up; duty = "
-           "share of steps a foot touches the ground; touchdowns per second per foot; the share of steps in each of "
-           "the skill's gait patterns (the feet in contact) and the changes between those patterns per second "
-           "(what the gait reward, eq. 9, pays for). A biped that walks alternates HL and HR support.", ""]
+
+def _gait_section(results) -> list[str]:
+    """Gait statistics per terrain and commanded skill (upright share, duty, touchdowns, patterns)."""
+    cfg = results.config
+    md = ["## Gait", "",
+          "Over the survival runs' steps of the velocity table above: upright = nose-up pitch at least "
+          f"{cfg.upright_min_pitch:g} rad and both front feet at least {cfg.upright_min_front_feet:g} m up; duty = "
+          "share of steps a foot touches the ground; touchdowns per second per foot; the share of steps in each of "
+          "the skill's gait patterns (the feet in contact) and the changes between those patterns per second "
+          "(what the gait reward, eq. 9, pays for). A biped that walks alternates HL and HR support.", ""]
     rows = [[s.terrain, g.skill, _fmt(g.upright_fraction, ".2f"), " / ".join(_fmt(v, ".2f") for v in g.duty_factor),
              " / ".join(_fmt(v, ".2f") for v in g.touchdowns_per_s),
              ", ".join(f"{pattern_name(p)} {_fmt(f, '.2f')}" for p, f in zip(g.patterns, g.pattern_fraction,
@@ -220,14 +251,20 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
             for s in results.survival for g in s.gait.values()]
     md += [_table(["terrain", "skill", "upright", "duty FL / FR / HL / HR", "touchdowns/s FL / FR / HL / HR",
                    "gait patterns", "pattern changes/s"], rows), ""]
+    return md
 
+
+def _dtw_section(results, figs: dict[str, Path]) -> list[str]:
+    """DTW of each command's rollouts against its own clip, per noise condition (Tables 3-4)."""
+    cfg = results.config
+    clean = results.rollouts[0]
     own = results.own_clip_dtw()
-    md += ["## DTW against the expert clips, clean and with observation noise (Tables 3-4)", "",
-           f"{cfg.dtw_agents} agents per command from random frames of its skill's clips, the command held for "
-           f"{cfg.dtw_steps} steps on the {cfg.dtw_terrain} terrain; the last {clean.window} steps of every agent "
-           f"that lived through them are compared with the clip's first {clean.window} frames (joint positions, rad; "
-           "DTW = sqrt of the summed squared distances along the best warping path, dtaidistance). Noise is uniform "
-           "and additive on the policy's observation only.", ""]
+    md = ["## DTW against the expert clips, clean and with observation noise (Tables 3-4)", "",
+          f"{cfg.dtw_agents} agents per command from random frames of its skill's clips, the command held for "
+          f"{cfg.dtw_steps} steps on the {cfg.dtw_terrain} terrain; the last {clean.window} steps of every agent "
+          f"that lived through them are compared with the clip's first {clean.window} frames (joint positions, rad; "
+          "DTW = sqrt of the summed squared distances along the best warping path, dtaidistance). Noise is uniform "
+          "and additive on the policy's observation only.", ""]
     header = ["condition"] + [f"{c.name}" for c in results.commands]
     rows = []
     for i, ro in enumerate(results.rollouts):
@@ -236,10 +273,14 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
     md += [_table(header, rows), "", "(in brackets: agents that lived through the window)", ""]
     if "dtw_noise" in figs:
         md += ["![dtw](figures/dtw_noise.png)", ""]
+    return md
 
-    md += ["## Command-to-skill correspondence (Figure 6)", "",
-           "Mean DTW of each command's trajectories (rows) against every clip (columns); each command should be "
-           "closest to its own clip, and each clip closest to one command.", ""]
+
+def _correspondence_section(results, figs: dict[str, Path]) -> list[str]:
+    """Per noise condition: mean DTW of every command against every clip, and whether the match is one-to-one."""
+    md = ["## Command-to-skill correspondence (Figure 6)", "",
+          "Mean DTW of each command's trajectories (rows) against every clip (columns); each command should be "
+          "closest to its own clip, and each clip closest to one command.", ""]
     for ro, corr in zip(results.rollouts, results.correspondence, strict=True):
         rows = [[cmd] + [_fmt(v, ".2f") for v in corr.mean[c]] + [corr.clips[corr.best_clip[c]]
                                                                   if corr.best_clip[c] >= 0 else "n/a"]
@@ -250,32 +291,44 @@ def _markdown(results, info: dict, figs: dict[str, Path]) -> str:
                _table(["command"] + corr.clips + ["closest clip"], rows), ""]
     if "correspondence" in figs:
         md += ["![correspondence](figures/correspondence.png)", ""]
+    return md
 
-    if results.tsne is not None:
-        t = results.tsne
-        counts = {lab: sum(1 for v in t.points.label if v == lab) for lab in sorted(set(t.points.label))}
-        md += ["## t-SNE of joint trajectories (Figure 8b)", "",
-               f"{len(t.points.x)} points: {cfg.tsne_agents} recorded agents per skill pair of the flat survival run "
-               f"(transitions: the first {cfg.transition_steps} steps after a switch to the other skill, drawn as "
-               f"lines) and the expert clips' frames. KL divergence {t.kl_divergence:.3f}. Points per label: "
-               + ", ".join(f"{k} {v}" for k, v in counts.items()), "",
-               "![t-SNE](figures/tsne.png)", ""]
 
-    md += ["## Training (Figures 7 and 8a)", ""]
+def _tsne_section(results) -> list[str]:
+    """The t-SNE embedding's points and KL divergence (no section without an embedding)."""
+    if results.tsne is None:
+        return []
+    cfg = results.config
+    t = results.tsne
+    counts = {lab: sum(1 for v in t.points.label if v == lab) for lab in sorted(set(t.points.label))}
+    return ["## t-SNE of joint trajectories (Figure 8b)", "",
+            f"{len(t.points.x)} points: {cfg.tsne_agents} recorded agents per skill pair of the flat survival run "
+            f"(transitions: the first {cfg.transition_steps} steps after a switch to the other skill, drawn as "
+            f"lines) and the expert clips' frames. KL divergence {t.kl_divergence:.3f}. Points per label: "
+            + ", ".join(f"{k} {v}" for k, v in counts.items()), "",
+            "![t-SNE](figures/tsne.png)", ""]
+
+
+def _training_section(results, figs: dict[str, Path]) -> list[str]:
+    """Last and largest value of the reward and ACSM training logs, and their figures."""
+    md = ["## Training (Figures 7 and 8a)", ""]
     if not results.scalars:
-        md += ["No TensorBoard event files in the run folder: no training curves.", ""]
+        return md + ["No TensorBoard event files in the run folder: no training curves.", ""]
+    last = []
+    for tag in (*REWARD_TAGS, *sorted(t for t in results.scalars if t.startswith("ACSM/"))):
+        if tag in results.scalars:
+            x, y = results.scalars[tag]
+            last.append([f"`{tag}`", str(int(x[-1])), _fmt(y[-1], ".4g"), _fmt(y.max(), ".4g")])
+    md += [_table(["tag", "last iteration", "last value", "max"], last), ""]
+    if "acsm" in figs:
+        md += ["![ACSM](figures/acsm.png)", ""]
     else:
-        last = []
-        for tag in (*REWARD_TAGS, *sorted(t for t in results.scalars if t.startswith("ACSM/"))):
-            if tag in results.scalars:
-                x, y = results.scalars[tag]
-                last.append([f"`{tag}`", str(int(x[-1])), _fmt(y[-1], ".4g"), _fmt(y.max(), ".4g")])
-        md += [_table(["tag", "last iteration", "last value", "max"], last), ""]
-        if "acsm" in figs:
-            md += ["![ACSM](figures/acsm.png)", ""]
-        else:
-            md += ["No ACSM curves logged.", ""]
-        if "training_curves" in figs:
-            md += ["![training curves](figures/training_curves.png)", ""]
-    md += ["## Time", "", _table(["part", "seconds"], [[k, f"{v:.1f}"] for k, v in results.seconds.items()]), ""]
-    return "\n".join(md)
+        md += ["No ACSM curves logged.", ""]
+    if "training_curves" in figs:
+        md += ["![training curves](figures/training_curves.png)", ""]
+    return md
+
+
+def _time_section(results) -> list[str]:
+    """Seconds each part of the evaluation took."""
+    return ["## Time", "", _table(["part", "seconds"], [[k, f"{v:.1f}"] for k, v in results.seconds.items()]), ""]
