@@ -46,7 +46,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 # The shipped expert clips: motions/*.mcap and motions/plots/*.png from motions/sources/*.toml,
-# byte for byte (dataset_tools/keyframes/synthesis.py; docs/motions.md).
+# byte for byte (dataset_tools/keyframes/; docs/motions.md).
 .PHONY: motions
 motions: $(STAMP)
 	$(PY) -m dataset_tools.cli keyframes motions/sources/*.toml --out-dir motions --plot-dir motions/plots

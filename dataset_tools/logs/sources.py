@@ -71,7 +71,7 @@ def _toml_tables(path: Path) -> set[str]:
 
 
 def _is_keyframes(path: Path) -> bool:
-    """A keyframe file (dataset_tools/keyframes/synthesis.py): TOML with [clip], [gait] and [[pose]]."""
+    """A keyframe file (dataset_tools/keyframes/source.py): TOML with [clip], [gait] and [[pose]]."""
     return path.is_file() and path.suffix.lower() == ".toml" and {"clip", "gait", "pose"} <= _toml_tables(path)
 
 

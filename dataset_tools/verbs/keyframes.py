@@ -13,7 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "keyframes",
         help="make clips from keyframe files (TOML: gait timing, key poses, base pose)",
         description="Interpolate keyframe files into clips, Pinocchio-checked (stance feet on the ground, "
-        "no penetration or skate, joint limits). Format: dataset_tools/keyframes/synthesis.py; examples in motions/sources/.",
+        "no penetration or skate, joint limits). Format: dataset_tools/keyframes/source.py; examples in motions/sources/.",
     )
     p.add_argument("files", nargs="+", metavar="FILE", help="keyframe file(s) (.toml)")
     out = p.add_mutually_exclusive_group(required=True)

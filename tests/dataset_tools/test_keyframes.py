@@ -16,7 +16,8 @@ from dataset_tools.keyframes import (
     keyframes_to_clip,
     load_keyframes,
 )
-from dataset_tools.keyframes.synthesis import frame_phases, periodic_pchip
+from dataset_tools.keyframes.interpolation import periodic_pchip
+from dataset_tools.keyframes.synthesis import frame_phases
 
 TROT = REPO / "motions" / "sources" / "trot_forward.toml"
 BIPED = REPO / "motions" / "sources" / "biped_walk.toml"
