@@ -15,6 +15,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from dataset_tools.files import InputError
 from robots.errors import RobotDescriptionError
+from smsl_train.trainer.distributed import PEER_LOST_EXIT, PeerLost
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # what a launcher passes on to its processes
     try:
         return int(args.func(args) or 0)
     except (RobotDescriptionError, ValueError) as exc:
@@ -51,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except PeerLost as exc:  # another rank of a distributed run died: this one ends too, not a bug here
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return PEER_LOST_EXIT
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

@@ -23,6 +23,7 @@ from __future__ import annotations
 import torch
 
 from smsl_train.env.rewards import optimal_goal_rewards  # noqa: F401 (r*_x of eq. 6, re-exported)
+from smsl_train.trainer.distributed import all_reduce_sum
 
 
 def skill_weights(score: torch.Tensor, floor: float) -> torch.Tensor:
@@ -71,7 +72,9 @@ class ACSMSampler:
         self._age += 1
 
     def update(self) -> None:
-        """End of a rollout: eqs. 5-6, the weights and probabilities for the next one."""
+        """End of a rollout: eqs. 5-6, the weights and probabilities for the next one (over all
+        ranks' environments in a distributed run)."""
+        self._reduce_over_ranks()
         have = self.count > 0
         mean = torch.where(have, self.goal_sum / self.count.clamp_min(1), self.mean_goal)
         a = self.smoothing
@@ -87,6 +90,11 @@ class ACSMSampler:
         self.probs = share / share.sum()
         self.goal_sum.zero_()
         self.count.zero_()
+
+    def _reduce_over_ranks(self) -> None:
+        """Sum this rollout's per-skill sums over all ranks (one collective; none for one process)."""
+        sums = all_reduce_sum(torch.stack((self.goal_sum, self.count, self._ended_sum, self._ended_count)))
+        self.goal_sum, self.count, self._ended_sum, self._ended_count = (row.clone() for row in sums)
 
     def _update_lengths(self) -> None:
         """L_x = mean length of this rollout's ended halves, blended into the running estimate."""

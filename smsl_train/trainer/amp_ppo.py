@@ -14,6 +14,12 @@ Per rollout step (``process_env_step``, under ``torch.inference_mode``):
 After the rollout (``compute_returns``): PPO's returns, then STA's eqs. 7-8 on the rollout and
 ACSM's weight update (both before ``update()``, which clears the storage).
 ``update()``: PPO's update, then the discriminator's (own AdamW optimiser, eq. 1).
+
+Data-parallel (torchrun, distributed.py): rsl-rl's PPO averages the actor's and critic's
+gradients over ranks and its EmpiricalNormalization sums batch moments over ranks (the
+observation normalisers and the discriminator's input normaliser); this class broadcasts the
+discriminator from rank 0 with the actor and critic, averages the discriminator's gradients,
+and ACSM and STA reduce their own sums. Each rank keeps its own replay ring and STA buffer.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from collections.abc import Sequence
 
 import torch
 from rsl_rl.algorithms import PPO
+from rsl_rl.utils.utils import reduce_gradients_in_buckets
 from tensordict import TensorDict
 
 from smsl_train.env.config import SKILLS
@@ -147,7 +154,7 @@ class AMPPPO(PPO):
             r = self.rollout_states
             selected, mu, threshold = select_good_states(
                 r.goal, next_values, r.valid, self.sta_cfg.w_sta, self.gamma, self.sta_cfg.k,
-                groups=r.skill if self.sta_cfg.threshold_per_skill else None,
+                groups=r.skill if self.sta_cfg.threshold_per_skill else None, num_groups=len(SKILLS),
             )
             added = self.sta_buffer.add_selected(
                 r, selected, mu, self.sta_cfg.max_insert_per_iteration, self.generator
@@ -232,6 +239,8 @@ class AMPPPO(PPO):
                 loss = loss + a.logit_regularization * disc.logit_regularization()
             self.disc_optimizer.zero_grad()
             loss.backward()
+            if self.is_multi_gpu:  # the mean gradient of all ranks' batches: every rank takes the same step
+                reduce_gradients_in_buckets(disc.parameters(), self.gpu_world_size, self.grad_reduce_bucket_mb)
             self.disc_optimizer.step()
             with torch.no_grad():
                 sums += torch.tensor([
@@ -244,6 +253,12 @@ class AMPPPO(PPO):
             "AMP/lsgan_expert": m[1], "AMP/lsgan_policy": m[2], "AMP/gradient_penalty": m[3],
         })
         return {"discriminator": m[0], "grad_penalty": m[3]}
+
+    def broadcast_parameters(self) -> None:
+        """Rank 0's actor, critic and discriminator (parameters and normaliser buffers) to every rank."""
+        super().broadcast_parameters()
+        for tensor in self.discriminator.state_dict().values():
+            torch.distributed.broadcast(tensor, src=0)
 
     def train_mode(self) -> None:
         super().train_mode()
@@ -275,7 +290,8 @@ class AMPPPO(PPO):
             self.disc_optimizer.load_state_dict(loaded_dict["discriminator_optimizer_state_dict"])
         if want.get("replay") and "replay" in loaded_dict:
             self.replay.load_state_dict(loaded_dict["replay"])
-            self.generator.set_state(loaded_dict["generator_state"])
+            if self.gpu_global_rank == 0:  # the checkpoint holds rank 0's; other ranks keep their seed's
+                self.generator.set_state(loaded_dict["generator_state"])
         if want.get("sta") and self.sta_buffer is not None and "sta_buffer" in loaded_dict:
             self.sta_buffer.load_state_dict(loaded_dict["sta_buffer"])
         if want.get("acsm") and self.acsm is not None and "acsm" in loaded_dict:

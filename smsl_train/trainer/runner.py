@@ -7,6 +7,12 @@
 A run folder holds ``config.json`` (the TrainConfig and the clip paths), TensorBoard event files,
 ``model_<it>.pt`` checkpoints (PPO, discriminator, replay, STA buffer, ACSM state) and
 ``exported/`` (see export.py).
+
+Under torchrun (docs/distributed.md) each process builds the runner for its rank
+(:func:`rank_config`: its share of the environments and threads, seed + rank); rank 0 alone
+writes the run folder; every rank stops at the same iteration (time limit, Ctrl-C or SIGTERM are
+decided together at the end of an iteration), and a rank that loses a peer raises
+:class:`~smsl_train.trainer.distributed.PeerLost`.
 """
 
 from __future__ import annotations
@@ -24,8 +30,9 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
-from dataset_tools.files import InputError, write_text_atomic
+from dataset_tools.files import InputError, write_atomic, write_text_atomic
 from smsl_train.env import SKILLS, ExpertMotion, SkillEnv
+from smsl_train.trainer import distributed
 from smsl_train.trainer.config import TrainConfig, from_dict, to_dict
 
 ALGORITHM = "smsl_train.trainer.amp_ppo:AMPPPO"
@@ -115,6 +122,10 @@ class TimeBudgetReached(Exception):
     """Raised after the iteration that used up train(time_limit_s=...); train() saves and returns."""
 
 
+class StopRequested(Exception):
+    """A distributed run's Ctrl-C or SIGTERM, acted on by all ranks after the same iteration."""
+
+
 class SMSLLogger(Logger):
     """rsl-rl's logger plus the algorithm's per-iteration quantities (AMP, STA, ACSM, timings)."""
 
@@ -125,11 +136,13 @@ class SMSLLogger(Logger):
         self.on_iteration = None
         # time.monotonic() after which the run stops at the end of the iteration (train(time_limit_s=...)).
         self.deadline: float | None = None
+        # Set by a distributed run's signal handler: stop after this iteration (all ranks together).
+        self.stop_requested = False
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
         if self.writer is not None:
             stats = dict(self.alg.iteration_stats)
-            steps = self.cfg["num_steps_per_env"] * self.num_envs
+            steps = self.cfg["num_steps_per_env"] * self.num_envs * self.gpu_world_size
             stats["Perf/policy_steps_per_s"] = steps / max(collect_time + learn_time, 1e-9)
             for key, value in stats.items():
                 self.writer.add_scalar(key, value, it)
@@ -141,7 +154,13 @@ class SMSLLogger(Logger):
                     **kwargs)
         if self.on_iteration is not None:
             self.on_iteration(it, self)
-        if self.deadline is not None and time.monotonic() >= self.deadline:
+        past_deadline = self.deadline is not None and time.monotonic() >= self.deadline
+        if self.gpu_world_size > 1:  # one rank alone must not stop: the others would wait for it
+            interrupt = distributed.any_rank(self.stop_requested)
+            past_deadline = distributed.any_rank(past_deadline)
+            if interrupt:
+                raise StopRequested(it)
+        if past_deadline:
             raise TimeBudgetReached(it)
 
 
@@ -158,6 +177,30 @@ class SMSLRunner(OnPolicyRunner):
             gpu_global_rank=self.gpu_global_rank, device=self.device,
         )
 
+    def _configure_multi_gpu(self) -> None:
+        """rsl-rl's version hard-codes NCCL and one GPU per rank; this one takes the backend from the
+        device (gloo for CPU processes) and sets the same attributes and ``cfg["multi_gpu"]``."""
+        info = distributed.rank_info()
+        self.gpu_world_size = info.world_size
+        self.is_distributed = info.distributed
+        self.gpu_local_rank = info.local_rank
+        self.gpu_global_rank = info.rank
+        if not info.distributed:
+            self.cfg["multi_gpu"] = None
+            return
+        self.cfg["multi_gpu"] = {"global_rank": info.rank, "local_rank": info.local_rank,
+                                 "world_size": info.world_size}
+        distributed.init_process_group(self.device, info)
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """The checkpoint, written to a temporary beside ``path`` and renamed onto it (a process
+        killed while saving leaves the previous checkpoints whole and no half file)."""
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        saved["infos"] = infos
+        write_atomic(path, lambda tmp: torch.save(saved, tmp))
+        self.logger.save_model(path, self.current_learning_iteration)
+
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
         infos = super().load(path, load_cfg, strict, map_location)
         self.current_learning_iteration += 1  # the checkpoint's iteration is done: continue with the next
@@ -167,18 +210,45 @@ class SMSLRunner(OnPolicyRunner):
 def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str | Path | None = None,
                  motion_paths: Sequence[str | Path] = (), parent_checkpoint: str | Path | None = None) -> SMSLRunner:
     """Seed, set torch threads, make the env and the runner; write config.json into log_dir
-    (with the checkpoint a new stage starts from, when given)."""
+    (with the checkpoint a new stage starts from, when given). Under torchrun: this rank's part
+    (:func:`rank_config`); only rank 0 writes into log_dir."""
     cfg = with_native_precision(cfg)
+    info = distributed.rank_info()
+    if log_dir is not None and info.is_main:
+        log_dir = Path(log_dir)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        write_run_config(log_dir, cfg, motion_paths, parent_checkpoint, world_size=info.world_size)
+    if not info.is_main:
+        log_dir = None
+    cfg = rank_config(cfg, info)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
     env = SkillEnv(env_cfg, expert=motions)
-    if log_dir is not None:
-        log_dir = Path(log_dir)
-        log_dir.mkdir(parents=True, exist_ok=True)
-        write_run_config(log_dir, cfg, motion_paths, parent_checkpoint)
     return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
                       device=cfg.device)
+
+
+def rank_config(cfg: TrainConfig, info: distributed.RankInfo) -> TrainConfig:
+    """The part of a run one rank trains: the config's environments divided by the world size,
+    seed + rank (its own environments, exploration and samples), its GPU; on the CPU its share of
+    the machine's cores for torch and physics threads (the config's figures are for one process
+    on the whole machine). One process: ``cfg`` itself."""
+    if not info.distributed:
+        return cfg
+    env = _replace(cfg.env, num_envs=distributed.envs_per_rank(cfg.env.num_envs, info.world_size, "WORLD_SIZE"),
+                   seed=cfg.seed + info.rank)
+    changes = {"seed": cfg.seed + info.rank, "device": distributed.rank_device(cfg.device, info)}
+    if not cfg.device.startswith("cuda"):
+        import os
+
+        cores = os.cpu_count() or 1
+        if env.nthread == 0:  # 0: all cores, now shared by the machine's ranks
+            env = _replace(env, nthread=distributed.threads_per_rank(cores, info))
+        changes["rollout_threads"] = distributed.threads_per_rank(cfg.rollout_threads, info)
+        if cfg.update_threads:
+            changes["update_threads"] = distributed.threads_per_rank(cfg.update_threads, info)
+    return _replace(cfg, env=env, **changes)
 
 
 def bf16_is_native(device: str) -> bool:
@@ -206,9 +276,10 @@ def _replace(obj, **changes):
 
 
 def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path],
-                     parent_checkpoint: str | Path | None = None) -> Path:
+                     parent_checkpoint: str | Path | None = None, world_size: int = 1) -> Path:
     path = log_dir / "config.json"
-    data = {"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]}
+    data = {"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths],
+            "world_size": world_size}
     if parent_checkpoint is not None:
         data["parent_checkpoint"] = str(Path(parent_checkpoint).resolve())
     return write_text_atomic(path, json.dumps(data, indent=1))
@@ -220,6 +291,11 @@ def read_run_config(run_dir: str | Path) -> tuple[TrainConfig, list[Path]]:
         raise InputError("not a training run folder (no config.json)", run_dir)
     data = json.loads(path.read_text())
     return from_dict(data["train"]), [Path(p) for p in data["motions"]]
+
+
+def read_run_world_size(run_dir: str | Path) -> int:
+    """The number of processes a run was trained with (1 for runs from before data-parallel training)."""
+    return int(json.loads((Path(run_dir) / "config.json").read_text()).get("world_size", 1))
 
 
 _CHECKPOINT = re.compile(r"^model_(\d+)(_interrupted)?\.pt$")  # as train() names them
@@ -260,10 +336,15 @@ def train(runner: SMSLRunner, iterations: int, progress: bool = False,
 
     ``progress``: a progress bar on stderr (iteration, mean reward and episode length of finished
     episodes) instead of rsl-rl's per-iteration console block, which then goes to
-    ``<run>/train.log`` (needs a log folder)."""
+    ``<run>/train.log`` (needs a log folder).
+
+    Distributed (torchrun): Ctrl-C and SIGTERM stop every rank after the iteration that is
+    running and rank 0 saves ``model_<it>.pt`` of that complete iteration (torchrun forwards the
+    signals; its shutdown timeout kills what does not end); a lost peer raises
+    :class:`~smsl_train.trainer.distributed.PeerLost` and saves nothing."""
     log_dir = runner.logger.log_dir
     runner.logger.deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
-    restore_sigterm = _raise_interrupt_on_sigterm()
+    restore_sigterm = _defer_interrupts(runner.logger) if runner.is_distributed else _raise_interrupt_on_sigterm()
     try:
         if progress and log_dir is not None:
             _learn_with_progress(runner, iterations, Path(log_dir) / "train.log")
@@ -275,11 +356,22 @@ def train(runner: SMSLRunner, iterations: int, progress: bool = False,
         if log_dir is not None:
             runner.save(str(Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"))
             print(f"smsl-train: time limit reached after iteration {runner.current_learning_iteration}")
-    except KeyboardInterrupt:
+    except StopRequested:
+        _flush_writer(runner)
         if log_dir is not None:
+            path = Path(log_dir) / f"model_{runner.current_learning_iteration}.pt"
+            runner.save(str(path))
+            print(f"smsl-train: interrupted after iteration {runner.current_learning_iteration}, saved {path}")
+        raise KeyboardInterrupt from None
+    except KeyboardInterrupt:
+        if log_dir is not None and not runner.is_distributed:
             path = Path(log_dir) / f"model_{runner.current_learning_iteration}_interrupted.pt"
             runner.save(str(path))
             print(f"smsl-train: interrupted, saved {path}")
+        raise
+    except Exception as exc:
+        if runner.is_distributed and distributed.is_peer_failure(exc):
+            raise distributed.PeerLost(_peer_lost_message(runner, exc)) from None
         raise
     finally:
         runner.logger.deadline = None
@@ -301,6 +393,44 @@ def _raise_interrupt_on_sigterm():
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
+
+
+def _defer_interrupts(logger: SMSLLogger):
+    """A distributed run's SIGINT and SIGTERM ask every rank to stop after this iteration
+    (SMSLLogger.log decides it together). Ranks get each signal more than once (the terminal's,
+    torchrun's forwarded copy), so a repeat does not mean "now"; torchrun's shutdown timeout ends a
+    rank that does not stop. Returns a function that puts the previous handlers back."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def request_stop(signum, frame):
+        logger.stop_requested = True
+
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in previous:
+        signal.signal(sig, request_stop)
+
+    def restore():
+        logger.stop_requested = False
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+
+    return restore
+
+
+def _peer_lost_message(runner: SMSLRunner, exc: BaseException) -> str:
+    """One line: which rank noticed, the backend's reason (its first sentence, without the source
+    path), and the last checkpoint that is whole (rank 0 writes them)."""
+    reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    reason = re.sub(r"^\[[^\]]*\]\s*", "", reason).split(". ")[0]
+    text = f"rank {runner.gpu_global_rank} of {runner.gpu_world_size}: another rank stopped ({reason})"
+    log_dir = runner.logger.log_dir
+    if log_dir is not None:
+        try:
+            text += f"; last complete checkpoint: {latest_checkpoint(log_dir)}"
+        except InputError:
+            text += "; no checkpoint was written yet"
+    return text
 
 
 def _flush_writer(runner: SMSLRunner) -> None:

@@ -17,6 +17,9 @@ A state s_{t+1} enters B_STA when mu_{t+1} > threshold_{t+1}. Decisions:
   draws the position and yaw itself).
 - Eviction: first in, first out; each iteration adds at most ``max_insert`` of its selected
   states (a uniform random subset), so one iteration cannot replace the whole buffer.
+- Data-parallel training (distributed.py): eq. 8's mean runs over all ranks' environments (the
+  sums and counts of each step are summed over ranks); each rank keeps its own B_STA of its own
+  environments' states and draws its resets from it.
 """
 
 from __future__ import annotations
@@ -24,28 +27,34 @@ from __future__ import annotations
 import torch
 
 from smsl_train.env.resets import ResetStates
+from smsl_train.trainer.distributed import all_reduce_sum
 
 FIELDS = ("base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel", "base_ang_vel")
 
 
 def select_good_states(
     goal: torch.Tensor, next_values: torch.Tensor, valid: torch.Tensor, w_sta: float, gamma: float, k: float,
-    groups: torch.Tensor | None = None,
+    groups: torch.Tensor | None = None, num_groups: int | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Eqs. 7-8 over a rollout. goal, next_values, valid: (T, N) (valid: the transition did not end
     the episode). Returns (selected (T, N) bool, mu (T, N), threshold (T,)). With ``groups`` (T, N)
     long (the commanded skill, StaConfig.threshold_per_skill) eq. 8's mean runs over the
-    environments of the same group at each step, and the threshold is returned per element (T, N)."""
+    environments of the same group at each step, and the threshold is returned per element (T, N);
+    ``num_groups`` (default: the largest group + 1) must be the same on every rank.
+    In a distributed run the mean is over all ranks' environments."""
     mu = goal + w_sta * gamma * next_values
     if groups is None:
         validf = valid.float()
-        threshold = k * (mu * validf).sum(-1) / validf.sum(-1).clamp_min(1.0)
+        sums = all_reduce_sum(torch.stack(((mu * validf).sum(-1), validf.sum(-1))))
+        threshold = k * sums[0] / sums[1].clamp_min(1.0)
         return valid & (mu > threshold[:, None]), mu, threshold
+    n = int(groups.max()) + 1 if num_groups is None else num_groups
+    members = [groups == g for g in range(n)]
+    inside = [(valid & member).float() for member in members]
+    sums = all_reduce_sum(torch.stack([torch.stack(((mu * i).sum(-1), i.sum(-1))) for i in inside]))  # (G, 2, T)
     threshold = torch.zeros_like(mu)
-    for g in torch.unique(groups).tolist():
-        member = groups == g
-        inside = (valid & member).float()
-        mean = (mu * inside).sum(-1) / inside.sum(-1).clamp_min(1.0)
+    for member, (total, count) in zip(members, sums, strict=True):
+        mean = total / count.clamp_min(1.0)
         threshold = torch.where(member, k * mean[:, None], threshold)
     return valid & (mu > threshold), mu, threshold
 

@@ -27,10 +27,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                    help="change one config value by its dotted path, e.g. env.rewards.w_biped_velocity=4 "
                         "(repeatable; the run's config.json records the result)")
+    p.add_argument("--nproc", type=int, default=1,
+                   help="data-parallel processes on this machine (torchrun; the environments are divided among "
+                        "them; docs/distributed.md)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from smsl_train.trainer import distributed
     from smsl_train.trainer.runner import build_runner, find_motions, load_motions, train
 
     cfg = preset(args.preset, args.size, seed=args.seed)
@@ -42,10 +46,22 @@ def run(args: argparse.Namespace) -> int:
     if args.update_threads is not None:
         cfg = dataclasses.replace(cfg, update_threads=args.update_threads)
     paths = find_motions(args.motions)
-    motions = load_motions(paths)
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
+    info = distributed.rank_info()
+    if args.nproc != 1 or info.distributed:
+        distributed.envs_per_rank(cfg.env.num_envs, info.world_size if info.distributed else args.nproc)
+    if args.nproc > 1 and not info.distributed:  # the launcher: start the ranks, each runs this verb
+        from smsl_train.trainer.launch import launch_local
+
+        return launch_local(args.nproc, [*args.argv, *([] if args.out else ["--out", str(out)])])
+    if info.distributed and args.nproc not in (1, info.world_size):
+        raise ValueError(f"--nproc {args.nproc} under torchrun, which started {info.world_size} processes "
+                         "(leave --nproc out there)")
+    motions = load_motions(paths)
     runner = build_runner(cfg, motions, log_dir=out, motion_paths=paths)
     minutes = cfg.time_limit_min if args.time_limit is None else (args.time_limit or None)
     last = train(runner, args.iterations or cfg.max_iterations, time_limit_s=None if minutes is None else 60.0 * minutes)
-    print(f"train: wrote {last} (run folder {out})")
+    distributed.destroy_process_group()
+    if info.is_main:
+        print(f"train: wrote {last} (run folder {out})")
     return 0
