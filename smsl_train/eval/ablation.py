@@ -6,6 +6,10 @@ Layout of the output folder:
   <preset>/seed_<s>/eval/       its evaluation report (report.md, report.json, figures/)
   ablation.md, ablation.json    the comparison: mean, std (sample, n - 1), min, max and n per metric
   figures/                      training curves (mean +- std over seeds) and survival per preset
+  logs/                         each job's console output, when the jobs ran in parallel processes
+
+The preset x seed jobs are independent: they run one after the other, in parallel process slots
+or on Slurm (fanout.py); a job that fails is listed by name in the comparison, the others go on.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numpy as np
 
 from dataset_tools.files import write_text_atomic
 from smsl_train.eval.config import EvalConfig
+from smsl_train.eval.fanout import Job, JobFailed, Launcher, run_jobs
 
 # A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).
 ABLATION_EVAL = EvalConfig(agents=32, dtw_agents=16, tsne_agents=0)
@@ -90,43 +95,77 @@ class AblationPaths:
     json: Path
     figures: dict[str, Path]
     runs: dict[str, list[Path]]
+    failed: dict[str, str] = field(default_factory=dict)  # job name -> why it failed (one line)
 
 
 def run_ablation(cfg: AblationConfig, motion_paths: Sequence[str | Path], out_dir: str | Path,
-                 progress: bool = True) -> AblationPaths:
-    """Train and evaluate every preset x seed, then write the comparison."""
+                 progress: bool = True, launcher: Launcher | None = None) -> AblationPaths:
+    """Train and evaluate every preset x seed (with ``launcher``: in parallel or on Slurm), then
+    write the comparison of the jobs that finished."""
+    from smsl_train.trainer.runner import load_motions
+
+    launcher = launcher or Launcher()
+    out = Path(out_dir)
+    load_motions(motion_paths)  # unreadable clips: one line before any job starts
+    in_process = launcher.kind == "local" and launcher.parallel == 1
+    jobs = [Job(job_name(name, seed), train_and_evaluate,
+                (cfg, name, seed, [str(p) for p in motion_paths], str(out), progress and in_process))
+            for name in cfg.presets for seed in cfg.seeds]
+    total = len(jobs)
+    finished = []
+    t_start = time.perf_counter()
+
+    def on_done(name: str, result: object) -> None:
+        finished.append(name)
+        k = len(finished)
+        elapsed = time.perf_counter() - t_start
+        state = f"failed: {result.reason}" if isinstance(result, JobFailed) else "done"
+        print(f"ablation [{k}/{total}] {name}: {state}, {elapsed:.0f} s elapsed, about "
+              f"{elapsed / k * (total - k) / (1 if in_process else launcher.parallel):.0f} s left", flush=True)
+
+    if not in_process:
+        print(f"ablation: {total} jobs, {launcher.parallel} at a time ({launcher.kind}"
+              f"{'' if launcher.kind == 'local' else ', ' + launcher.cluster})", flush=True)
+    results = run_jobs(jobs, launcher, out, on_done)
+    runs: dict[str, list[Path]] = {}
+    reports: dict[str, list[dict]] = {}
+    failed: dict[str, str] = {}
+    for name in cfg.presets:
+        for seed in cfg.seeds:
+            result = results[job_name(name, seed)]
+            if isinstance(result, JobFailed):
+                failed[result.name] = result.reason
+                continue
+            runs.setdefault(name, []).append(out / name / f"seed_{seed}")
+            reports.setdefault(name, []).append(result)
+    return write_comparison(cfg, reports, runs, out, failed)
+
+
+def job_name(preset_name: str, seed: int) -> str:
+    return f"{preset_name} seed {seed}"
+
+
+def train_and_evaluate(cfg: AblationConfig, name: str, seed: int, motion_paths: Sequence[str], out_dir: str,
+                       progress: bool = False) -> dict:
+    """One job: train preset ``name`` with ``seed`` into ``<out>/<name>/seed_<seed>``, evaluate
+    it; returns the evaluation's report.json contents."""
     from smsl_train.eval.evaluate import evaluate_checkpoint
     from smsl_train.trainer.config import preset
     from smsl_train.trainer.runner import build_runner, load_motions, train
 
-    out = Path(out_dir)
-    motions = load_motions(motion_paths)
-    runs: dict[str, list[Path]] = {}
-    reports: dict[str, list[dict]] = {}
-    total = len(cfg.presets) * len(cfg.seeds)
-    k = 0
-    t_start = time.perf_counter()
-    for name in cfg.presets:
-        for seed in cfg.seeds:
-            k += 1
-            run_dir = out / name / f"seed_{seed}"
-            if run_dir.exists():
-                shutil.rmtree(run_dir)  # a run of an earlier ablation in this folder: start it anew
-            print(f"ablation [{k}/{total}] {name} seed {seed}: train {cfg.iterations} iterations "
-                  f"({cfg.num_envs} envs) -> {run_dir}", flush=True)
-            train_cfg = preset(name, cfg.size, seed=seed)
-            train_cfg = dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, num_envs=cfg.num_envs),
-                                            save_interval=max(cfg.iterations, 1))
-            runner = build_runner(train_cfg, motions, log_dir=run_dir, motion_paths=motion_paths)
-            train(runner, cfg.iterations, progress=progress)
-            print(f"ablation [{k}/{total}] {name} seed {seed}: evaluate", flush=True)
-            paths = evaluate_checkpoint(run_dir, run_dir / "eval", cfg.eval, progress=progress)
-            runs.setdefault(name, []).append(run_dir)
-            reports.setdefault(name, []).append(json.loads(paths.json.read_text()))
-            elapsed = time.perf_counter() - t_start
-            print(f"ablation [{k}/{total}] done, {elapsed:.0f} s elapsed, about {elapsed / k * (total - k):.0f} s left",
-                  flush=True)
-    return write_comparison(cfg, reports, runs, out)
+    run_dir = Path(out_dir) / name / f"seed_{seed}"
+    if run_dir.exists():
+        shutil.rmtree(run_dir)  # a run of an earlier ablation in this folder: start it anew
+    print(f"ablation {job_name(name, seed)}: train {cfg.iterations} iterations ({cfg.num_envs} envs) -> {run_dir}",
+          flush=True)
+    train_cfg = preset(name, cfg.size, seed=seed)
+    train_cfg = dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, num_envs=cfg.num_envs),
+                                    save_interval=max(cfg.iterations, 1))
+    runner = build_runner(train_cfg, load_motions(motion_paths), log_dir=run_dir, motion_paths=motion_paths)
+    train(runner, cfg.iterations, progress=progress)
+    print(f"ablation {job_name(name, seed)}: evaluate", flush=True)
+    paths = evaluate_checkpoint(run_dir, run_dir / "eval", cfg.eval, progress=progress)
+    return json.loads(paths.json.read_text())
 
 
 def _curves(reports: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -143,7 +182,7 @@ def _curves(reports: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: dict[str, list[Path]],
-                     out: Path) -> AblationPaths:
+                     out: Path, failed: dict[str, str] | None = None) -> AblationPaths:
     from smsl_train.eval import figures
 
     metrics: dict[str, dict[str, dict[str, float]]] = {}  # metric -> preset -> aggregate
@@ -177,13 +216,14 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
         "metrics": metrics,
         "per_run": per_run,
         "figures": {k: f"figures/{p.name}" for k, p in figs.items()},
+        "failed": dict(failed or {}),
     }
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "ablation.json"
     write_text_atomic(json_path, json.dumps(data, indent=1))
     md_path = out / "ablation.md"
-    write_text_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out))
-    return AblationPaths(out, md_path, json_path, figs, runs)
+    write_text_atomic(md_path, _markdown(cfg, metrics, list(reports), runs, figs, out, failed or {}))
+    return AblationPaths(out, md_path, json_path, figs, runs, dict(failed or {}))
 
 
 def _survival_bars(metrics, keys, presets, path: Path) -> Path:
@@ -205,7 +245,7 @@ def _survival_bars(metrics, keys, presets, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path) -> str:
+def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path, failed: dict[str, str]) -> str:
     md = ["# SMSL ablation", "",
           f"Presets {', '.join(presets)}; seeds {list(cfg.seeds)}; {cfg.iterations} iterations of "
           f"{cfg.num_envs} environments each (`{cfg.size}` size); each run evaluated with {cfg.eval.agents} agents per "
@@ -233,4 +273,8 @@ def _markdown(cfg: AblationConfig, metrics, presets, runs, figs, out: Path) -> s
         md += [f"- {name}: " + ", ".join(f"[{d.name}]({os.path.relpath(d / 'eval' / 'report.md', out)})"
                                         for d in dirs)]
     md += [""]
+    if failed:
+        md += ["## Failed jobs", "", "Left out of the comparison above:", ""]
+        md += [f"- {name}: {reason}" for name, reason in failed.items()]
+        md += [""]
     return "\n".join(md)

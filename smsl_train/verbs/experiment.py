@@ -1,10 +1,13 @@
 """``smsl-train experiment ablation``: train smsl, no-sta, no-acsm and amp over seeds, evaluate,
-compare (paper section 5.3). The CPU default is short; --iterations and --seeds scale it up."""
+compare (paper section 5.3). The CPU default is short; --iterations and --seeds scale it up.
+Its preset x seed jobs run one after the other, in ``--jobs N`` parallel processes, or on Slurm
+(``--launcher slurm``, submitit); docs/distributed.md."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 
 from smsl_train.eval.ablation import AblationConfig
@@ -27,11 +30,37 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--agents", type=int, default=_DEFAULTS.eval.agents, help="evaluation agents per skill pair")
     a.add_argument("--dtw-agents", type=int, default=_DEFAULTS.eval.dtw_agents, help="evaluation agents per command")
     a.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.eval.terrains))
+    a.add_argument("--jobs", type=int, default=1,
+                   help="preset x seed jobs at once (local: processes on this machine; slurm: the array's "
+                        "parallelism); default 1: one after the other in this process")
+    a.add_argument("--launcher", choices=("local", "slurm"), default="local",
+                   help="local: this machine; slurm: one Slurm job per preset x seed through submitit "
+                        "(pip install 'smsl[slurm]')")
+    a.add_argument("--slurm", action="append", default=[], metavar="KEY=VALUE",
+                   help="a submitit parameter of the Slurm jobs, e.g. slurm_partition=gpu timeout_min=600 "
+                        "gpus_per_node=1 cpus_per_task=8 (repeatable)")
+    a.add_argument("--submitit-cluster", choices=("slurm", "local"), default="slurm",
+                   help="submitit's executor for --launcher slurm; local runs the same jobs as local processes "
+                        "through submitit (to try a setup without a cluster)")
     a.set_defaults(func=run)
+
+
+def slurm_parameters(items: list[str]) -> dict:
+    """--slurm KEY=VALUE items as submitit parameters (integers where the value is one)."""
+    from dataset_tools.files import InputError
+
+    params = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InputError(f"expected KEY=VALUE, got {item!r}", "--slurm")
+        params[key] = int(value) if value.lstrip("-").isdigit() else value
+    return params
 
 
 def run(args: argparse.Namespace) -> int:
     from smsl_train.eval.ablation import run_ablation
+    from smsl_train.eval.fanout import Launcher
     from smsl_train.trainer.config import PRESETS
     from smsl_train.trainer.runner import find_motions
 
@@ -44,7 +73,11 @@ def run(args: argparse.Namespace) -> int:
                          num_envs=args.num_envs, size=args.size,
                          eval=dataclasses.replace(_DEFAULTS.eval, agents=args.agents, dtw_agents=args.dtw_agents,
                                                   terrains=tuple(args.terrains)))
+    launcher = Launcher(args.launcher, parallel=args.jobs, cluster=args.submitit_cluster,
+                        slurm=slurm_parameters(args.slurm))
     out = args.out or f"runs/ablation-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
-    paths = run_ablation(cfg, find_motions(args.motions), out)
+    paths = run_ablation(cfg, find_motions(args.motions), out, launcher=launcher)
     print(f"experiment ablation: wrote {paths.markdown} and {paths.json}")
-    return 0
+    for name, reason in paths.failed.items():
+        print(f"experiment ablation: job {name} failed: {reason}", file=sys.stderr)
+    return 1 if paths.failed else 0

@@ -26,8 +26,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dataset_tools.files import InputError
-    from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer import distributed
+    from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer.runner import (
         build_runner,
         load_motions,
