@@ -18,6 +18,7 @@ decided together at the end of an iteration), and a rank that loses a peer raise
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
 import sys
@@ -212,19 +213,19 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
     """Seed, set torch threads, make the env and the runner; write config.json into log_dir
     (with the checkpoint a new stage starts from, when given). Under torchrun: this rank's part
     (:func:`rank_config`); only rank 0 writes into log_dir."""
-    cfg = with_native_precision(cfg)
+    run_cfg = with_native_precision(cfg)  # the whole run's: config.json records it
     info = distributed.rank_info()
-    if log_dir is not None and info.is_main:
-        log_dir = Path(log_dir)
-        log_dir.mkdir(parents=True, exist_ok=True)
-        write_run_config(log_dir, cfg, motion_paths, parent_checkpoint, world_size=info.world_size)
-    if not info.is_main:
-        log_dir = None
-    cfg = rank_config(cfg, info)
+    cfg = rank_config(run_cfg, info)
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
     env = SkillEnv(env_cfg, expert=motions)
+    if not info.is_main:
+        log_dir = None
+    if log_dir is not None:
+        log_dir = Path(log_dir)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        write_run_config(log_dir, run_cfg, motion_paths, parent_checkpoint, world_size=info.world_size)
     return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
                       device=cfg.device)
 
@@ -240,8 +241,6 @@ def rank_config(cfg: TrainConfig, info: distributed.RankInfo) -> TrainConfig:
                    seed=cfg.seed + info.rank)
     changes = {"seed": cfg.seed + info.rank, "device": distributed.rank_device(cfg.device, info)}
     if not cfg.device.startswith("cuda"):
-        import os
-
         cores = os.cpu_count() or 1
         if env.nthread == 0:  # 0: all cores, now shared by the machine's ranks
             env = _replace(env, nthread=distributed.threads_per_rank(cores, info))
