@@ -10,7 +10,7 @@ Perf/learning_time). Prints `name: value unit (reference: value unit, ratio R)`:
   distributed_steps_per_s_<P>proc_<N>envs   policy steps per second with P processes;
                                             reference: 1 process, same envs
 
-    python bench/bench_distributed.py [--envs 1024] [--iterations 6] [--warmup 2] [--nproc 2]
+    python bench/bench_distributed.py [--envs 1024] [--iterations 6] [--warmup 2] [--nproc 2] [--set device=cuda]
 """
 
 from __future__ import annotations
@@ -36,10 +36,10 @@ def rate(run: Path, warmup: int, steps_per_iteration: int) -> float:
     return steps_per_iteration * len(collect) / float(np.sum(collect + learn))
 
 
-def train(nproc: int, envs: int, iterations: int, motions: Path, out: Path) -> None:
+def train(nproc: int, envs: int, iterations: int, motions: Path, out: Path, extra: list[str]) -> None:
     cmd = [sys.executable, "-m", "smsl_train.cli", "train", "--motions", str(motions), "--num-envs", str(envs),
            "--iterations", str(iterations), "--save-interval", "100000", "--time-limit", "0", "--out", str(out),
-           "--nproc", str(nproc)]
+           "--nproc", str(nproc), *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     if proc.returncode != 0:
         sys.exit(f"bench_distributed: {' '.join(cmd)} failed:\n{proc.stderr[-2000:]}")
@@ -51,6 +51,8 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=6)
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--nproc", type=int, default=2)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                        help="passed to smsl-train train, e.g. device=cuda (one GPU per rank)")
     args = parser.parse_args()
     if args.iterations <= args.warmup:
         sys.exit("bench_distributed: --iterations must exceed --warmup")
@@ -68,7 +70,8 @@ def main() -> None:
             write_synthetic_clips(motions)
         rates = {}
         for nproc in (1, args.nproc):
-            train(nproc, args.envs, args.iterations, motions, tmp / f"run{nproc}")
+            train(nproc, args.envs, args.iterations, motions, tmp / f"run{nproc}",
+                  [a for o in args.overrides for a in ("--set", o)])
             rates[nproc] = rate(tmp / f"run{nproc}", args.warmup, steps)
     one, many = rates[1], rates[args.nproc]
     print(f"distributed_steps_per_s_{args.nproc}proc_{args.envs}envs: {many:,.0f} steps/s "
