@@ -55,9 +55,11 @@ def launch_local(nproc: int, argv: list[str]) -> int:
 
 
 def first_cause(failures: dict) -> tuple[int, object]:
-    """The failed rank that caused the others to stop: one that did not end with PEER_LOST_EXIT
-    (it lost a peer), else the lowest rank."""
-    causes = {r: f for r, f in failures.items() if f.exitcode != PEER_LOST_EXIT} or failures
+    """The failed rank that caused the others to stop: the lowest rank that neither ended with
+    PEER_LOST_EXIT (it lost a peer) nor by SIGTERM (torchrun stops the remaining ranks with it; a
+    SIGTERM sent to a rank by anyone else stops the run cleanly), else the lowest rank."""
+    followers = (PEER_LOST_EXIT, -signal.SIGTERM)
+    causes = {r: f for r, f in failures.items() if f.exitcode not in followers} or failures
     rank = min(causes)
     return rank, causes[rank]
 

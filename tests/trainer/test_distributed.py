@@ -1,5 +1,6 @@
 """Data-parallel training on the CPU with gloo: two ranks stay bitwise equal, ACSM and STA reduce
-over all ranks' environments, a killed rank ends the run with one line, bad --nproc is one line."""
+over all ranks' environments, a signal to one rank stops all, a killed rank ends the run with
+one line, bad --nproc is one line."""
 
 from __future__ import annotations
 
@@ -100,8 +101,8 @@ def small_cfg(num_envs=16, steps=8, episode=40):
 
 
 def _rank(rank, world, port, clips, out):
-    """One rank: the fixed-data ACSM and STA reductions, then 3 training iterations (the runner
-    joins the group itself, from torchrun's variables, as under torchrun)."""
+    """One rank: the fixed-data ACSM and STA reductions, 3 training iterations, then a run that a
+    signal to rank 1 stops (the runners find the group from torchrun's variables)."""
     import contextlib
     import io
 
@@ -115,7 +116,18 @@ def _rank(rank, world, port, clips, out):
         runner = build_runner(small_cfg(), load_motions(paths), log_dir=f"{out}/run", motion_paths=paths)
         train(runner, 3)
     alg = runner.alg
-    torch.save({"actor": alg.actor.state_dict(), "critic": alg.critic.state_dict(),
+    # A second run in the same group: SIGTERM reaches rank 1 alone during its first iteration;
+    # both ranks stop after that iteration, rank 0 saves it.
+    with contextlib.redirect_stdout(io.StringIO()):
+        stopping = build_runner(small_cfg(), load_motions(paths), log_dir=f"{out}/stopped", motion_paths=paths)
+        if rank == 1:
+            stopping.logger.on_iteration = lambda it, logger: os.kill(os.getpid(), signal.SIGTERM)
+        try:
+            train(stopping, 5)
+            stopped_after = None
+        except KeyboardInterrupt:
+            stopped_after = stopping.current_learning_iteration
+    torch.save({"stopped_after": stopped_after, "actor": alg.actor.state_dict(), "critic": alg.critic.state_dict(),
                 "discriminator": alg.discriminator.state_dict(), "acsm_weights": alg.acsm.weights,
                 "threshold": alg.iteration_stats["STA/mean_threshold"], "num_envs": runner.env.num_envs,
                 "replay": alg.replay.states[: alg.replay.size].clone(), "log_dir": runner.logger.log_dir,
@@ -193,8 +205,8 @@ def test_a_killed_rank_ends_the_other_with_one_line_and_the_checkpoints_stay_who
     assert "Traceback" not in text, text
     # the survivor's one line and the launcher's one line naming the killed rank
     assert len(errors) == 2, text
-    assert any("rank 0 of 2: another rank stopped" in line and "last complete checkpoint" in line for line in errors)
-    assert any("rank 1 of 2 was killed by SIGKILL" in line for line in errors)
+    assert any("rank 0 of 2: another rank stopped" in line and "last complete checkpoint" in line for line in errors), text
+    assert any("rank 1 of 2 was killed by SIGKILL" in line for line in errors), text
     assert not list(run.glob(".*.partial"))
     from smsl_train.trainer.runner import latest_checkpoint
 
@@ -208,3 +220,25 @@ def test_nproc_that_does_not_divide_the_environments_is_one_line(tmp_path, clip_
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--nproc" in err[0] and "16" in err[0]
     assert not (tmp_path / "run").exists()
+
+
+def test_the_launcher_names_the_rank_that_failed_first():
+    from types import SimpleNamespace
+
+    from smsl_train.trainer.launch import first_cause
+
+    def failed(**codes):
+        return {int(r[1:]): SimpleNamespace(exitcode=c) for r, c in codes.items()}
+
+    # rank 1 was killed; rank 0 lost its peer (status 3) or torchrun stopped it (SIGTERM) first
+    assert first_cause(failed(r0=3, r1=-signal.SIGKILL))[0] == 1
+    assert first_cause(failed(r0=-signal.SIGTERM, r1=-signal.SIGKILL))[0] == 1
+    assert first_cause(failed(r0=3, r1=3, r2=1))[0] == 2  # rank 2 raised
+    assert first_cause(failed(r0=3, r1=3))[0] == 0  # nothing else known: the lowest rank
+
+
+def test_a_signal_to_one_rank_stops_all_after_the_same_iteration_and_saves_it(two_ranks):
+    r0, r1 = (torch.load(two_ranks / f"rank{r}.pt") for r in range(2))
+    assert r0["stopped_after"] == r1["stopped_after"] == 0  # rank 0 got no signal and stopped with rank 1
+    data = torch.load(two_ranks / "stopped" / "model_0.pt", weights_only=False)
+    assert data["iter"] == 0 and not (two_ranks / "stopped" / "model_1.pt").exists()
