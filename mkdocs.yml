@@ -78,6 +78,8 @@ nav:
       - The trainer: trainer.md
       - Evaluation: evaluation.md
       - Decisions on the paper's ambiguities: decisions.md
+  - Guides:
+      - Processes, GPUs, machines, Slurm: distributed.md
   - Robot:
       - Robots: robots.md
       - The hardware bridge: hardware-bridge.md
