@@ -9,7 +9,8 @@ result or the one line saying why it failed; a failed job never stops the others
 Local, ``parallel`` 1: the jobs run in this process, in order (the behaviour before fan-out).
 Local, ``parallel`` > 1: each job runs in its own fresh process (spawn), at most ``parallel`` at a
 time, its console output in ``<folder>/logs/<job>.log``; a process that dies (a crash, a kill)
-fails its job only. Slurm: one submitit job per experiment job (an array, at most ``parallel``
+fails its job only. On a machine with GPUs each slot sees one of them (CUDA_VISIBLE_DEVICES,
+slot k the k-th GPU modulo their number), so N slots on N GPUs train one job per GPU. Slurm: one submitit job per experiment job (an array, at most ``parallel``
 running at once); submitit is imported only here and only then (``pip install smsl[slurm]``).
 """
 
@@ -96,8 +97,11 @@ def log_name(name: str) -> str:
 
 # --- local processes ---
 
-def _child(job: Job, result_path: str, log_path: str) -> None:
-    """A job's process: output to its log file (the C libraries' too), result pickled to a file."""
+def _child(job: Job, result_path: str, log_path: str, gpu: str | None = None) -> None:
+    """A job's process: output to its log file (the C libraries' too), result pickled to a file;
+    ``gpu``: the one GPU it sees."""
+    if gpu is not None:
+        os.environ["CUDA_VISIBLE_DEVICES"] = gpu
     with open(log_path, "ab", buffering=0) as log:
         os.dup2(log.fileno(), 1)
         os.dup2(log.fileno(), 2)
@@ -123,15 +127,20 @@ def _run_processes(jobs: Sequence[Job], parallel: int, folder: Path, done) -> di
     pending = list(jobs)
     running: dict[str, tuple] = {}
     results: dict[str, object] = {}
+    gpus = visible_gpus()
+    slot_of: dict[str, int] = {}
     try:
         while pending or running:
             while pending and len(running) < parallel:
                 job = pending.pop(0)
+                slot = min(set(range(parallel)) - set(slot_of.values()))
+                slot_of[job.name] = slot
                 result_path = logs / (log_name(job.name)[:-4] + ".result")
                 result_path.unlink(missing_ok=True)
                 log_path = logs / log_name(job.name)
                 log_path.unlink(missing_ok=True)
-                proc = ctx.Process(target=_child, args=(job, str(result_path), str(log_path)), name=job.name)
+                gpu = gpus[slot % len(gpus)] if gpus else None
+                proc = ctx.Process(target=_child, args=(job, str(result_path), str(log_path), gpu), name=job.name)
                 proc.start()
                 running[job.name] = (proc, result_path, log_path)
             for name, (proc, result_path, log_path) in list(running.items()):
@@ -147,6 +156,7 @@ def _run_processes(jobs: Sequence[Job], parallel: int, folder: Path, done) -> di
                            else f"exit status {proc.exitcode}")
                     results[name] = JobFailed(name, f"its process ended without a result ({how}; log: {log_path})")
                 del running[name]
+                del slot_of[name]
                 done(name, results[name])
             time.sleep(0.1)
     finally:
@@ -154,6 +164,16 @@ def _run_processes(jobs: Sequence[Job], parallel: int, folder: Path, done) -> di
             proc.terminate()
             proc.join()
     return results
+
+
+def visible_gpus() -> list[str]:
+    """The GPUs this process may hand to job slots (CUDA_VISIBLE_DEVICES' entries, or 0..n-1)."""
+    listed = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if listed is not None:
+        return [g for g in listed.split(",") if g.strip()]
+    import torch
+
+    return [str(i) for i in range(torch.cuda.device_count())] if torch.cuda.is_available() else []
 
 
 # --- Slurm (submitit) ---

@@ -73,3 +73,10 @@ def test_experiment_options_are_checked_in_one_line(capsys):
         assert cli_main(["experiment", "ablation", "--motions", str(MOTIONS), *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and option in err[0]
+
+
+def test_parallel_job_slots_each_see_one_gpu(tmp_path, monkeypatch):
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "3,5")  # two GPUs to hand out (none needed: the jobs read it)
+    jobs = [Job(f"job {k}", os.getenv, ("CUDA_VISIBLE_DEVICES",)) for k in range(3)]
+    results = run_jobs(jobs, Launcher("local", parallel=2), tmp_path)
+    assert results["job 0"] == "3" and results["job 1"] == "5" and results["job 2"] in ("3", "5")
