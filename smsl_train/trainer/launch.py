@@ -42,8 +42,8 @@ def launch_local(nproc: int, argv: list[str]) -> int:
         elastic_launch(config=config, entrypoint=command)(*command_args, *argv)
     except ChildFailedError as exc:
         rank, failure = first_cause(exc.failures)
-        if failure.exitcode == 2:  # bad input: the rank has said which in one line
-            return 2
+        if failure.exitcode in (2, 130):  # bad input, or interrupted: the ranks have said so in one line
+            return failure.exitcode
         how = (f"was killed by {failure.signal_name()}" if failure.exitcode < 0
                else f"exited with status {failure.exitcode}")
         print(f"smsl-train: error: rank {rank} of {nproc} {how}; the other ranks were stopped", file=sys.stderr)
