@@ -15,8 +15,7 @@ import sys
 # Before mujoco loads: offscreen rendering (preview, render rig) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.files import InputError
-from robots.errors import RobotDescriptionError
+import traceback
 
 # Verb modules, in the order `--help` lists them.
 VERB_MODULES: list[str] = [
@@ -37,25 +36,47 @@ VERB_MODULES: list[str] = [
 PROG = "smsl-dataset"
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with a bad option reported on one line (``PROG VERB: error: ...``), exit code 2,
+    instead of the usage block and the error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="Expert clips for smsl: convert, check and inspect.")
+    parser = Parser(prog=PROG, description="Expert clips for smsl: convert, check and inspect.")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for name in VERB_MODULES:
         importlib.import_module(name).add_parser(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def run_verb(args: argparse.Namespace, prog: str) -> int:
+    """Call the parsed verb: unusable input (InputError, a robot description error) becomes one
+    line on stderr and exit code 2; any other exception is a bug: its traceback, one line saying
+    so, exit code 1."""
+    # Here, not at module level, so that `--help` does not load them.
+    from dataset_tools.files import InputError
+    from robots.errors import RobotDescriptionError
+
     try:
         return int(args.func(args) or 0)
     except (InputError, RobotDescriptionError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except Exception:  # a bug, not the user's input: keep the traceback
+        traceback.print_exc()
+        print(f"{prog}: internal error (a bug in {prog}, not a problem with the input); please report it with "
+              "the traceback above", file=sys.stderr)
+        return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_verb(build_parser().parse_args(argv), PROG)
 
 
 if __name__ == "__main__":

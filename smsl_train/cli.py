@@ -13,8 +13,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.files import InputError
-from robots.errors import RobotDescriptionError
+from dataset_tools.cli import Parser, run_verb
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
@@ -32,8 +31,12 @@ VERB_MODULES: list[str] = [
 PROG = "smsl-train"
 
 
+# The verb modules hold only their parsers at module level: torch, MuJoCo, rsl-rl and the rest are
+# imported inside each verb's run function, so that `--help` answers at once.
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="Train, evaluate and export SMSL policies.")
+    parser = Parser(prog=PROG, description="Train, evaluate and export SMSL policies.")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for name in VERB_MODULES:
         importlib.import_module(name).add_parser(sub)
@@ -41,19 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except (RobotDescriptionError, ValueError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except InputError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    return run_verb(build_parser().parse_args(argv), PROG)
 
 
 if __name__ == "__main__":

@@ -76,3 +76,8 @@ def test_bench_output_goes_into_the_docs_table(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "bench" / "write_docs_table.py"), str(tmp_path), str(bare)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and bare.read_text() == "# no table\n"
+
+
+def test_cli_help_benchmark_reports_both_clis_against_a_bare_interpreter():
+    names = run_bench("bench_cli_help.py", "--repeat", "1", "--verbs", "train", "convert")
+    assert names == ["help_smsl_train", "help_smsl_train_train", "help_smsl_dataset", "help_smsl_dataset_convert"]

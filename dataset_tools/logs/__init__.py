@@ -5,6 +5,14 @@ log's own names and units; ``mapping`` turns it into the robot's joints in rad; 
 cleans, splits, resamples and cuts it into clip pieces; ``log_to_clips`` validates and writes clips.
 """
 
-from dataset_tools.logs.joint_log import JointLog
+
+def __getattr__(name: str):
+    # JointLog on first use (PEP 562): the package's light modules (processing_config) load without numpy.
+    if name == "JointLog":
+        from dataset_tools.logs.joint_log import JointLog
+
+        return JointLog
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["JointLog"]

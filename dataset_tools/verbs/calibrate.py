@@ -18,7 +18,8 @@ from dataset_tools.verbs._vision_args import grid, named_paths
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="calibrate cameras from checkerboard/ChArUco videos or image folders")
     p.add_argument("sources", nargs="+", metavar="CAM=PATH", help="a video or image folder per camera (NAME=PATH or PATH)")
-    p.add_argument("--board", choices=("checkerboard", "charuco"), default="checkerboard")
+    p.add_argument("--board", choices=("checkerboard", "charuco"), default="checkerboard",
+                   help="calibration target (default checkerboard)")
     p.add_argument("--squares", default="10x7", help="squares on the board, COLUMNSxROWS (default 10x7)")
     p.add_argument("--square", type=float, default=0.05, help="square side, m (default 0.05)")
     p.add_argument("--marker", type=float, default=0.0375, help="ChArUco marker side, m (default 0.0375)")

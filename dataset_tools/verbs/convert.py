@@ -10,112 +10,167 @@ import sys
 
 from dataset_tools.files import InputError
 
+# The input kinds of the source table (dataset_tools.logs.sources), by converter.
+LOG_KINDS = ("rosbag", "csv", "npz")
+MOTION_3D_KINDS = ("bvh", "points-csv", "keypoints3d")
+MOTION_KINDS = (*MOTION_3D_KINDS, "keypoints2d")
+KINDS = ("keyframes", *LOG_KINDS, *MOTION_KINDS)
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from dataset_tools.logs.processing import ProcessingConfig
+    from dataset_tools.logs.processing_config import ProcessingConfig
 
     d = ProcessingConfig()
     p = sub.add_parser(
         "convert",
         help="convert a robot log, keyframe file, motion capture or keypoints into validated clips",
+        description="Convert one input into validated clips. The input's kind comes from its suffix and first "
+        f"bytes (or --format): {', '.join(KINDS)}. Options are grouped by the kinds they apply to; an option "
+        "given for an input kind it does not apply to is refused.",
     )
-    p.add_argument(
+    # Kind-specific options default to SUPPRESS: an option left out is absent from the parsed
+    # arguments, so that run() can tell a given option from a default and refuse one that does
+    # not apply; OPTION_DEFAULTS fills in the rest.
+    S = argparse.SUPPRESS
+    g = p.add_argument_group("all input kinds")
+    g.add_argument(
         "log",
         metavar="INPUT",
         help="bag folder, .mcap, .db3, log .csv/.npz; keyframes .toml; .bvh; 3D-point .csv; keypoint .npz/.csv/.h5",
     )
-    p.add_argument(
+    g.add_argument(
         "-o",
         "--output",
         required=True,
         metavar="OUT",
         help="clip file (.mcap) for one clip, else OUT_01.mcap ...; a folder when OUT has no .mcap suffix",
     )
-    p.add_argument("--robot", default="solo8", help="robot name (default solo8)")
-    p.add_argument(
+    g.add_argument("--format", choices=KINDS, help="input kind, when the suffix and first bytes do not tell")
+
+    g = _group(p, "every kind but keyframes (a keyframe file sets these itself)", (*LOG_KINDS, *MOTION_KINDS))
+    g.add_argument("--robot", default=S, help="robot name (default solo8)")
+    g.add_argument(
         "--mapping",
         metavar="TOML",
+        default=S,
         help="logs: joint mapping (source names, sign, offset, deg/rad); motion capture and 3D keypoints: "
         "skeleton map (roles, units, up axis); 2D keypoints: point map (optional)",
     )
-    p.add_argument(
-        "--format",
-        help="input format, when the suffix does not tell (rosbag, csv, npz, keyframes, bvh, points-csv, "
-        "keypoints3d, keypoints2d)",
-    )
-    p.add_argument("--topic", help="sensor_msgs/JointState topic of a bag (needed when it has several)")
-    p.add_argument(
-        "--orientation",
-        default="auto",
-        help="base orientation: auto (the Imu topic, else /tf to base_link), none, or a topic",
-    )
-    p.add_argument("--fps", type=float, dest="fps_in", metavar="HZ", help="sample rate of a log without a time column")
-    p.add_argument("--time-column", help="name of the CSV time column (default: time, t, timestamp, stamp, *_ns)")
-    p.add_argument("--rate", type=float, default=d.fps, metavar="HZ", help=f"clip rate (default {d.fps:g} Hz)")
-    p.add_argument(
-        "--max-gap",
-        type=float,
-        default=d.max_gap_s,
-        metavar="S",
-        help=f"split the log at gaps longer than this (default {d.max_gap_s} s)",
-    )
-    p.add_argument(
-        "--stale",
-        type=float,
-        default=d.stale_s,
-        metavar="S",
-        help=f"report identical readings for this long as stale (default {d.stale_s} s)",
-    )
-    p.add_argument("--no-unwrap", action="store_true", help="do not undo 2 pi wrap-around")
-    p.add_argument(
-        "--lowpass", type=float, metavar="HZ", help="zero-phase Butterworth low-pass cut-off (default: none)"
-    )
-    p.add_argument(
-        "--lowpass-order", type=int, default=d.lowpass_order, help=f"filter order (default {d.lowpass_order})"
-    )
-    p.add_argument("--no-trim", action="store_true", help="keep still stretches at the ends")
-    p.add_argument(
-        "--still-tol",
-        type=float,
-        default=d.still_tol_rad,
-        metavar="RAD",
-        help=f"still = every joint within this of the end frame (default {d.still_tol_rad} rad)",
-    )
-    p.add_argument(
-        "--min-clip",
-        type=float,
-        default=d.min_clip_s,
-        metavar="S",
-        help=f"drop pieces shorter than this (default {d.min_clip_s} s)",
-    )
-    p.add_argument(
+    g.add_argument("--rate", type=float, default=S, metavar="HZ", help=f"clip rate (default {d.fps:g} Hz)")
+    g.add_argument(
         "--segment",
         action="append",
-        default=[],
+        default=S,
         metavar="A:B=SKILL",
-        help="cut a clip from A to B s (from the log's first sample), labelled SKILL; repeatable",
+        help="cut a clip from A to B s (from the input's first sample), labelled SKILL; repeatable",
     )
-    p.add_argument("--skill", help="skill label of clips that no --segment labels")
-    p.add_argument("--licence", help="licence of the data, stored in the clips")
-    p.add_argument("--force", action="store_true", help="write clips even when validation or quality checks fail")
-    g = p.add_argument_group("retargeting (motion capture, keypoints)")
-    g.add_argument("--camera", metavar="CAL.toml[:NAME]", help="2D keypoints: the calibrated camera (monocular fit)")
-    g.add_argument("--ik", choices=("auto", "analytic", "body"), default="auto",
+    g.add_argument("--skill", default=S, help="skill label of clips that no --segment labels")
+    g.add_argument("--licence", default=S, help="licence of the data, stored in the clips")
+    g.add_argument("--force", action="store_true", default=S,
+                   help="write clips even when validation or quality checks fail")
+
+    g = _group(p, "inputs without times (csv and npz logs, points-csv, 2D keypoint CSV)",
+               ("csv", "npz", "points-csv", "keypoints2d"))
+    g.add_argument("--fps", type=float, dest="fps_in", metavar="HZ", default=S,
+                   help="sample rate of an input without a time column")
+
+    g = _group(p, "ROS 2 bags", ("rosbag",))
+    g.add_argument("--topic", default=S, help="sensor_msgs/JointState topic (needed when the bag has several)")
+    g.add_argument("--orientation", default=S,
+                   help="base orientation: auto (default: the Imu topic, else /tf to base_link), none, or a topic")
+
+    g = _group(p, "CSV logs", ("csv",))
+    g.add_argument("--time-column", default=S,
+                   help="name of the time column (default: time, t, timestamp, stamp, *_ns)")
+
+    g = _group(p, "robot logs: processing", LOG_KINDS)
+    g.add_argument("--max-gap", type=float, default=S, metavar="S",
+                   help=f"split the log at gaps longer than this (default {d.max_gap_s} s)")
+    g.add_argument("--stale", type=float, default=S, metavar="S",
+                   help=f"report identical readings for this long as stale (default {d.stale_s} s)")
+    g.add_argument("--no-unwrap", action="store_true", default=S, help="do not undo 2 pi wrap-around")
+    g.add_argument("--lowpass", type=float, metavar="HZ", default=S,
+                   help="zero-phase Butterworth low-pass cut-off (default: none)")
+    g.add_argument("--lowpass-order", type=int, default=S, help=f"filter order (default {d.lowpass_order})")
+    g.add_argument("--no-trim", action="store_true", default=S, help="keep still stretches at the ends")
+    g.add_argument("--still-tol", type=float, default=S, metavar="RAD",
+                   help=f"still = every joint within this of the end frame (default {d.still_tol_rad} rad)")
+    g.add_argument("--min-clip", type=float, default=S, metavar="S",
+                   help=f"drop pieces shorter than this (default {d.min_clip_s} s)")
+
+    g = _group(p, "3D motion retargeting (motion capture, 3D keypoints)", MOTION_3D_KINDS)
+    g.add_argument("--ik", choices=("auto", "analytic", "body"), default=S,
                    help="analytic planar-leg IK or Pinocchio whole-body damped least squares; auto (default): "
                         "body when stance feet are locked, else analytic")
-    g.add_argument("--lateral", choices=("auto", "relative", "plane", "absolute"), default="auto",
+    g.add_argument("--lateral", choices=("auto", "relative", "plane", "absolute"), default=S,
                    help="sideways foot offsets: keep their variation (relative), drop them (plane), keep them "
                         "(absolute); auto (default): plane for legs without a sideways joint (Solo8), else relative")
-    g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default="savgol", help="point smoothing")
-    g.add_argument("--no-lock", action="store_true", help="do not lock stance feet to the ground")
-    g.add_argument("--quality", metavar="TOML", help="quality thresholds (retarget.metrics.QualityThresholds fields)")
+    g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default=S,
+                   help="point smoothing (default savgol)")
+    g.add_argument("--no-lock", action="store_true", default=S, help="do not lock stance feet to the ground")
+
+    g = _group(p, "retargeted clips' quality (motion capture, keypoints)", MOTION_KINDS)
+    g.add_argument("--quality", metavar="TOML", default=S,
+                   help="quality thresholds (retarget.metrics.QualityThresholds fields)")
+
+    g = _group(p, "2D keypoints (monocular fit)", ("keypoints2d",))
+    g.add_argument("--camera", metavar="CAL.toml[:NAME]", default=S, help="the calibrated camera")
     p.set_defaults(func=run)
+
+
+# Option (argparse dest) -> (its flag, the input kinds it applies to); filled by _group from the
+# help groups, so that the help and the check cannot disagree.
+APPLIES_TO: dict[str, tuple[str, tuple[str, ...]]] = {}
+# Values of the options left out (the processing defaults come from ProcessingConfig in run()).
+OPTION_DEFAULTS = {
+    "robot": "solo8", "mapping": None, "segment": [], "skill": None, "licence": None, "force": False,
+    "fps_in": None, "topic": None, "orientation": "auto", "time_column": None, "no_unwrap": False,
+    "lowpass": None, "no_trim": False, "ik": "auto", "lateral": "auto", "smooth": "savgol", "no_lock": False,
+    "quality": None, "camera": None,
+}
+
+
+class _KindGroup:
+    """An argparse argument group whose options are recorded in APPLIES_TO with its kinds."""
+
+    def __init__(self, group, kinds: tuple[str, ...]):
+        self.group, self.kinds = group, kinds
+
+    def add_argument(self, *names, **kwargs):
+        action = self.group.add_argument(*names, **kwargs)
+        APPLIES_TO[action.dest] = (action.option_strings[-1], self.kinds)
+        return action
+
+
+def _group(p: argparse.ArgumentParser, title: str, kinds: tuple[str, ...]) -> _KindGroup:
+    return _KindGroup(p.add_argument_group(f"{title} [{', '.join(kinds)}]"), kinds)
+
+
+def check_options_apply(args: argparse.Namespace, kind: str) -> None:
+    """Refuse (InputError) the options given on the command line that do not apply to ``kind``."""
+    given = [dest for dest in APPLIES_TO if dest in vars(args)]
+    wrong = [dest for dest in given if kind not in APPLIES_TO[dest][1]]
+    if wrong:
+        names = ", ".join(APPLIES_TO[dest][0] for dest in wrong)
+        raise InputError(f"{names} do{'es' if len(wrong) == 1 else ''} not apply to a {kind} input "
+                         f"(see smsl-dataset convert --help for the options of each kind)", args.log)
+
+
+def _with_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    from dataset_tools.logs.processing_config import ProcessingConfig
+
+    d = ProcessingConfig()
+    values = {**OPTION_DEFAULTS, "rate": d.fps, "max_gap": d.max_gap_s, "stale": d.stale_s,
+              "lowpass_order": d.lowpass_order, "still_tol": d.still_tol_rad, "min_clip": d.min_clip_s}
+    return argparse.Namespace(**(values | vars(args)))
 
 
 def run(args: argparse.Namespace) -> int:
     from dataset_tools.logs.sources import find_reader
 
     reader = find_reader(args.log, args.format)
+    check_options_apply(args, reader.name)
+    args = _with_defaults(args)
     if reader.kind == "keyframes":
         return _run_keyframes(args)
     if reader.kind == "motion":

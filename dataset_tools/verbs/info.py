@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from dataset_tools.clips.mcap_io import load_clip
-from dataset_tools.clips.summary import clip_summary, format_summary
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="summarise a clip (robot, length, skill, provenance, quality)")
@@ -17,6 +14,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools import load_clip
+    from dataset_tools.clips.summary import clip_summary, format_summary
+
     summary = clip_summary(load_clip(args.file))
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary, args.file))
     return 0

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from dataset_tools.clips.mcap_io import load_clip
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="plot a clip's joint angles and base roll/pitch to an image")
@@ -15,6 +13,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools import load_clip
     from dataset_tools.render.plot import plot_clip  # matplotlib is imported only here
 
     out = plot_clip(load_clip(args.file), args.output)

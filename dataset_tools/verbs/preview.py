@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from dataset_tools.clips.mcap_io import load_clip
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -28,6 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools import load_clip
     from dataset_tools.files import InputError
     from dataset_tools.render.preview import PreviewConfig, render_clip
 

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-import robots
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("robot", help="show a robot's description (joints, limits, gains)")
@@ -14,12 +12,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import robots
+
     spec = robots.load(args.name)
     print(describe(spec))
     return 0
 
 
-def describe(spec: robots.RobotSpec) -> str:
+def describe(spec) -> str:
+    """The facts of a robots.RobotSpec, one per line."""
     lines = [
         f"robot        {spec.name}  ({spec.description_file.name})",
         f"urdf         {spec.urdf_path}",

@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from dataset_tools.files import InputError
 
 
@@ -26,6 +24,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from dataset_tools.vision.keypoint_files import write_plain_csv
     from dataset_tools.vision.markers import MarkerMap, track_video
 

@@ -10,8 +10,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from dataset_tools.files import InputError
 from dataset_tools.verbs._vision_args import named_paths
 
@@ -31,6 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from dataset_tools.vision.cameras import read_calibration
     from dataset_tools.vision.keypoint_files import read_keypoints
     from dataset_tools.vision.triangulation import TriangulationConfig, jump_filter, median_filter, triangulate

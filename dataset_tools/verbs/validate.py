@@ -6,10 +6,6 @@ import argparse
 import json
 import sys
 
-from tqdm import tqdm
-
-from dataset_tools.clips.validate import exit_code, format_report, validate_file
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="check clip files (container, layout, metadata, data plausibility)")
@@ -20,6 +16,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from dataset_tools.clips.validate import exit_code, format_report, validate_file
+
     quiet = len(args.files) < 2 or not sys.stderr.isatty()
     reports = [validate_file(path) for path in tqdm(args.files, desc="validate", unit="file", disable=quiet)]
     if args.strict:

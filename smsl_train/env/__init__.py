@@ -8,10 +8,38 @@ state (derived quantities), commands, rewards (eqs. 9-18), observations, termina
 resets (expert / state sampler / random), vec_env (the VecEnv), render (MP4).
 """
 
-from smsl_train.env.commands import FixedSkillSampler, SkillSampler, UniformSkillSampler
-from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
-from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetStates, StateSampler
-from smsl_train.env.vec_env import SkillEnv
+import importlib
+
+# Names -> the submodule that defines them, imported on first use (PEP 562) so that reading the
+# config (smsl_train.env.config: the CLIs' --help, presets) does not import torch and MuJoCo.
+_EXPORTS = {
+    "FixedSkillSampler": "commands",
+    "SkillSampler": "commands",
+    "UniformSkillSampler": "commands",
+    "BIPED": "config",
+    "QUADRUPED": "config",
+    "SKILLS": "config",
+    "EnvConfig": "config",
+    "ExpertMotion": "resets",
+    "ExpertResetSource": "resets",
+    "ResetStates": "resets",
+    "StateSampler": "resets",
+    "SkillEnv": "vec_env",
+}
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     "BIPED",

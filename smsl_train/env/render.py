@@ -17,6 +17,8 @@ import mujoco
 import numpy as np
 import torch
 
+from dataset_tools.files import InputError
+
 CAMERA_DISTANCE = 1.3  # m from the base
 CAMERA_AZIMUTH = 135.0  # deg: front-left three-quarter view
 CAMERA_ELEVATION = -15.0  # deg
@@ -40,7 +42,7 @@ class VideoRecorder:
         self.env = env
         self.ids = [int(i) for i in env_ids]
         if not self.ids or any(not 0 <= i < env.num_envs for i in self.ids):
-            raise ValueError(f"env_ids {list(env_ids)} must be a non-empty subset of 0..{env.num_envs - 1}")
+            raise InputError(f"env_ids {list(env_ids)} must be a non-empty subset of 0..{env.num_envs - 1}")
         self.path = Path(path)
         self.model = env.robot.mujoco_model(terrain=env.cfg.terrain, visual=True)
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.commands import FixedSkillSampler
 from smsl_train.env.config import SKILLS, EnvConfig
 from smsl_train.env.resets import ExpertMotion
@@ -71,11 +72,11 @@ def expert_reset_hold(
     """Start ``num_envs`` environments (commanded ``skill``) from the clips' frames, apply the
     ``mode`` action and measure how long each stays up (see the module docstring)."""
     if mode not in MODES:
-        raise ValueError(f"unknown mode '{mode}' (known: {', '.join(MODES)})")
+        raise InputError(f"unknown mode '{mode}' (known: {', '.join(MODES)})")
     if skill not in SKILLS:
-        raise ValueError(f"unknown skill '{skill}' (known: {', '.join(SKILLS)})")
+        raise InputError(f"unknown skill '{skill}' (known: {', '.join(SKILLS)})")
     if num_envs < 1 or not duration_s > 0:
-        raise ValueError(f"need num_envs >= 1 and duration_s > 0, got {num_envs} and {duration_s}")
+        raise InputError(f"need num_envs >= 1 and duration_s > 0, got {num_envs} and {duration_s}")
     cfg = replace(cfg or EnvConfig(nthread=1), num_envs=num_envs, seed=seed)
     env = SkillEnv(cfg, expert=list(motions), skill_sampler=FixedSkillSampler(SKILLS.index(skill)))
     state = env.robot_state()

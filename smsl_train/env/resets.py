@@ -17,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from dataset_tools.files import InputError
 from robots.floor import base_height_on_floor
 from robots.spec import RobotSpec
 from smsl_train.env.backend import PhysicsBackend
@@ -127,7 +128,7 @@ class ExpertResetSource:
             q = np.asarray(m.q, dtype=np.float64)
             qx = np.asarray(m.base_quat_xyzw, dtype=np.float64)
             if m.joint_names is not None and tuple(m.joint_names) != robot.joint_names:
-                raise ValueError(
+                raise InputError(  # a clip of another robot or joint order: the user's file
                     f"{where}: joint order {list(m.joint_names)} differs from the robot's {list(robot.joint_names)}"
                 )
             if q.ndim != 2 or q.shape[1] != n:

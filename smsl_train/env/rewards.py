@@ -38,6 +38,7 @@ import math
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, GoalRewardConfig
 from smsl_train.env.state import RobotState
 
@@ -161,7 +162,7 @@ class GoalRewards:
 
     def __init__(self, num_envs: int, cfg: GoalRewardConfig, dt: float, device: torch.device):
         if len(cfg.gait_ramp) != len(SKILLS):
-            raise ValueError(f"gait_ramp needs one entry per skill ({len(SKILLS)})")
+            raise InputError(f"gait_ramp needs one entry per skill ({len(SKILLS)})")
         self.cfg = cfg
         # What the agent is paid per unit of r^G, per skill: 1, or 1 / r*_x (scale_to_optimum).
         self.paid_scale = (

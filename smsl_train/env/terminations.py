@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.config import TerminationConfig
 from smsl_train.env.state import RobotState
 
@@ -71,12 +72,12 @@ class TerminationRule:
     ):
         num_links = sum(len(v) for v in link_contact_groups.values())
         if len(cfg.terminating_links) != num_skills or len(cfg.orientation) != num_skills:
-            raise ValueError(f"termination config needs one entry per skill ({num_skills})")
+            raise InputError(f"termination config needs one entry per skill ({num_skills})")
         self.link_mask = torch.stack(
             [_group_mask(groups, link_contact_groups, num_links) for groups in cfg.terminating_links]
         ).to(device)  # (skills, k)
         if len(cfg.contact_grace_s) != num_skills:
-            raise ValueError(f"contact_grace_s needs one entry per skill ({num_skills})")
+            raise InputError(f"contact_grace_s needs one entry per skill ({num_skills})")
         self.grace_mask = _group_mask(cfg.contact_grace_links, link_contact_groups, num_links).to(device)  # (k,)
         self.grace_steps = torch.tensor([round(g / policy_dt) for g in cfg.contact_grace_s], device=device)
         self.half_steps = torch.zeros(num_envs, dtype=torch.long, device=device)  # steps into this half

@@ -18,11 +18,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from dataset_tools.files import write_text_atomic
 from smsl_train.eval.config import EvalConfig
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).
 ABLATION_EVAL = EvalConfig(agents=32, dtw_agents=16, tsne_agents=0)
@@ -43,6 +45,8 @@ CURVE_TAGS = ("Train/mean_reward", "Train/mean_episode_length", "/reward/style",
 
 def summary_metrics(report: dict) -> dict[str, float]:
     """The comparable numbers of one run's report.json (None/NaN entries left out)."""
+    import numpy as np
+
     m: dict[str, float] = {}
     for s in report["survival"]:
         m[f"survival/{s['terrain']}/mean"] = s["mean_rate"]
@@ -78,6 +82,8 @@ def summary_metrics(report: dict) -> dict[str, float]:
 
 
 def aggregate(values: Sequence[float]) -> dict[str, float]:
+    import numpy as np
+
     v = np.asarray(values, dtype=np.float64)
     return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "min": float(v.min()),
             "max": float(v.max()), "n": int(len(v))}
@@ -131,6 +137,8 @@ def run_ablation(cfg: AblationConfig, motion_paths: Sequence[str | Path], out_di
 
 def _curves(reports: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Iterations common to every seed's log of ``tag``; mean and std over seeds there."""
+    import numpy as np
+
     series = [r["training_logs"].get(tag) for r in reports]
     if any(s is None or not s["iterations"] for s in series):
         return None
@@ -187,6 +195,8 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
 
 
 def _survival_bars(metrics, keys, presets, path: Path) -> Path:
+    import numpy as np
+
     from smsl_train.eval.figures import _plt, _save
 
     plt = _plt()

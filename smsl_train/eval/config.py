@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dataset_tools.files import InputError
+
 
 @dataclass(frozen=True)
 class NoiseCondition:
@@ -61,10 +63,10 @@ class EvalConfig:
 
     def __post_init__(self):
         if self.agents < 1 or self.dtw_agents < 1:
-            raise ValueError("evaluation needs at least one agent")
+            raise InputError("evaluation needs at least one agent")
         if not 0 < self.switch_step < self.steps:
-            raise ValueError(f"switch step {self.switch_step} must lie inside the {self.steps} steps")
+            raise InputError(f"switch step {self.switch_step} must lie inside the {self.steps} steps")
         if self.start not in ("expert", "stand"):
-            raise ValueError(f"unknown start '{self.start}' (known: expert, stand)")
+            raise InputError(f"unknown start '{self.start}' (known: expert, stand)")
         if self.dtw_steps < 2:
-            raise ValueError("dtw_steps must be at least 2")
+            raise InputError("dtw_steps must be at least 2")

@@ -123,7 +123,7 @@ def evaluate_checkpoint(target: str | Path, out_dir: str | Path | None = None, c
 
     cfg = cfg or EvalConfig()
     run_dir, checkpoint = resolve_eval_target(target)
-    train_cfg, paths = read_run_config(run_dir)
+    train_cfg, paths = read_run_config(run_dir, need_clips=motion_paths is None)
     if motion_paths is not None:
         paths = [Path(p) for p in motion_paths]
     missing = [p for p in paths if not Path(p).is_file()]
@@ -170,8 +170,7 @@ DEMO_SCHEDULE = "quadruped:0.3:3,biped:0.2:4,quadruped:-0.2:3"
 
 
 def _checkpoint_iteration(path: Path) -> int | None:
-    try:
-        return int(torch.load(path, map_location="cpu", weights_only=False)["iter"])
-    except (KeyError, OSError, RuntimeError, ValueError, TypeError):
-        return None
+    from smsl_train.trainer.checkpoint_file import read_checkpoint
+
+    return int(read_checkpoint(path)["iter"])
 

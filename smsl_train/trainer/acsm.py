@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.rewards import optimal_goal_rewards  # noqa: F401 (r*_x of eq. 6, re-exported)
 
 
@@ -36,7 +37,7 @@ class ACSMSampler:
     def __init__(self, optimal: torch.Tensor, floor: float = 0.5, smoothing: float = 1.0,
                  step_share: bool = False, length_smoothing: float = 0.1):
         if not 0.0 <= floor <= 1.0:
-            raise ValueError(f"ACSM weight floor must be in [0, 1], is {floor}")
+            raise InputError(f"ACSM weight floor must be in [0, 1], is {floor}")
         if (optimal <= 0).any():
             raise ValueError(f"ACSM optimal goal rewards must be positive, are {optimal.tolist()}")
         self.optimal = optimal.float()

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
+import typing
 from dataclasses import dataclass, field
 
+from dataset_tools.files import InputError
 from smsl_train.env.config import EnvConfig, GoalRewardConfig, ResetConfig, TerminationConfig
 
 
@@ -122,7 +125,8 @@ class TrainConfig:
     acsm: AcsmConfig = field(default_factory=AcsmConfig)
     max_iterations: int = 5000  # Cassi: 5000 iterations x 4096 envs x 24 steps
     # Wall-clock budget of `smsl-train train`, minutes (None: none): the run stops after the
-    # iteration that passes it, whichever of the two limits comes first.
+    # iteration that passes it, whichever of the two limits comes first. No preset sets one, so
+    # that a command and a seed give the same policy on any machine; a user may (--time-limit).
     time_limit_min: float | None = None
     save_interval: int = 50  # iterations between checkpoints
     seed: int = 0
@@ -136,6 +140,21 @@ class TrainConfig:
 
 PRESETS = ("smsl", "no-sta", "no-acsm", "amp")
 SIZES = ("cpu", "paper")
+# One line per preset and size, for `smsl-train train --help`.
+PRESET_HELP = {
+    "smsl": "the paper's method: AMP style reward, STA resets, ACSM skill commands",
+    "no-sta": "smsl without STA (ablation, paper section 5)",
+    "no-acsm": "smsl without ACSM: skills commanded uniformly (ablation)",
+    "amp": "plain AMP baseline: no STA, no ACSM, resets 85% expert / 15% random (as Cassi)",
+}
+# The cpu size's iteration count: what the 1-hour 2-core runs reached (run T, the preset's
+# settings: 1,704 iterations in 59 min 45 s; runs Q and L were compared at 1,700).
+CPU_ITERATIONS = 1700
+SIZE_HELP = {
+    "cpu": f"1,024 envs, {CPU_ITERATIONS:,} iterations (about 1 hour on 2 cores); extra env options, smaller "
+           "networks and a raised style weight (cpu_env_recipe, preset)",
+    "paper": "4,096 envs, 5,000 iterations, the paper's values throughout (for a large machine)",
+}
 
 
 def cpu_env_recipe() -> EnvConfig:
@@ -163,20 +182,20 @@ def cpu_env_recipe() -> EnvConfig:
 def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
     resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
-    ``cpu`` size (2 cores, 1 hour: the paper's method with run K's environment options, see
+    ``cpu`` size (1,700 iterations, about 1 hour on 2 cores: the paper's method with run K's environment options, see
     :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
     ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a
     size share one environment, so the ablations compare the method alone."""
     if name not in PRESETS:
-        raise ValueError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
+        raise InputError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
     if size not in SIZES:
-        raise ValueError(f"unknown preset size '{size}' (known: {', '.join(SIZES)})")
+        raise InputError(f"unknown preset size '{size}' (known: {', '.join(SIZES)})")
     if size == "paper":
         env = EnvConfig(num_envs=4096)
         ppo = PpoConfig()
         amp = AmpConfig()
         sta = StaConfig(capacity=200_000, max_insert_per_iteration=20_000)
-        iterations, time_limit = 5000, None
+        iterations = 5000
     else:
         # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
         # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
@@ -203,9 +222,10 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
                         w_style_raised=0.2)
         sta = StaConfig()
-        # Issue 9's budget: a CPU run of at most 1 hour on 2 cores (~2,200-2,500 iterations at
-        # 1.4-1.6 s each); the iteration count is only a ceiling.
-        iterations, time_limit = 5000, 60.0
+        # A CPU run of about 1 hour on 2 cores, stopped by its iteration count (not by the clock,
+        # which would give a slower machine a shorter, different policy). Every schedule of this
+        # size counts iterations: w_style_raised's patience, save_interval (1,700 = 34 x 50).
+        iterations = CPU_ITERATIONS
     # Not in the paper: each skill's share of simulated steps, not of draws (run E onwards).
     acsm = AcsmConfig(step_share=size == "cpu")
     if name in ("no-sta", "amp"):
@@ -214,35 +234,98 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         acsm = dataclasses.replace(acsm, enabled=False)
     if name == "amp":
         env = dataclasses.replace(env, resets=ResetConfig(p_state_sampler=0.0, p_random=0.15))
-    cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations,
-                      time_limit_min=time_limit)
+    cfg = TrainConfig(name=name, env=env, ppo=ppo, amp=amp, sta=sta, acsm=acsm, max_iterations=iterations)
     return dataclasses.replace(cfg, **changes)
 
 
 def with_overrides(cfg: TrainConfig, assignments: list[str]) -> TrainConfig:
     """``cfg`` with dotted-path assignments applied, e.g. ``env.rewards.w_biped_velocity=4`` or
-    ``ppo.actor_hidden_dims=[256,256]``. Values are read as JSON (numbers, true/false, null, lists),
-    anything else as a string. Raises ValueError naming the assignment that does not fit."""
+    ``ppo.actor_hidden_dims=[256,256]``. Values are read as JSON (numbers, true/false, null, lists)
+    and checked against the field's type (an int is a float; a string field takes the text as it
+    is). Raises InputError naming the assignment, the expected type and the value that does not fit."""
     data = to_dict(cfg)
     for item in assignments:
         key, sep, text = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"override '{item}' is not KEY=VALUE")
+            raise InputError(f"--set '{item}' is not KEY=VALUE")
+        node, cls, parts = data, TrainConfig, key.split(".")
+        for part in parts[:-1]:
+            hints = typing.get_type_hints(cls)
+            if part not in hints or not dataclasses.is_dataclass(hints[part]):
+                raise InputError(f"--set {item}: '{part}' is not a config section (sections here: "
+                                 f"{', '.join(k for k, t in hints.items() if dataclasses.is_dataclass(t))})")
+            node, cls = node[part], hints[part]
+        hints = typing.get_type_hints(cls)
+        name = parts[-1]
+        if name not in hints:
+            raise InputError(f"--set {item}: unknown key '{name}' in {'.'.join(parts[:-1]) or 'the top level'} "
+                             f"(known: {', '.join(hints)})")
+        if dataclasses.is_dataclass(hints[name]):
+            raise InputError(f"--set {item}: '{name}' is a section, set one of its keys")
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
             value = text
-        node, parts = data, key.split(".")
-        for part in parts[:-1]:
-            if not isinstance(node.get(part), dict):
-                raise ValueError(f"override '{item}': '{part}' is not a config section")
-            node = node[part]
-        if parts[-1] not in node:
-            raise ValueError(f"override '{item}': unknown key '{parts[-1]}'")
-        if isinstance(node[parts[-1]], dict):
-            raise ValueError(f"override '{item}': '{parts[-1]}' is a section, set one of its keys")
-        node[parts[-1]] = value
+        try:
+            node[name] = _checked(hints[name], value, text)
+        except _Mismatch:
+            raise InputError(f"--set {item}: {key} expects {_type_name(hints[name])}, got {text!r}") from None
     return from_dict(data)
+
+
+class _Mismatch(Exception):
+    """A --set value that does not fit its field's type."""
+
+
+def _checked(tp, value, text: str | None = None):
+    """``value`` (parsed JSON) as the JSON form of a field of type ``tp`` (lists for tuples, dicts
+    for dataclasses); raises _Mismatch. ``text``: the value as typed, which a string field takes."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (types.UnionType, typing.Union):
+        if value is None and type(None) in args:
+            return None
+        for option in (a for a in args if a is not type(None)):
+            try:
+                return _checked(option, value, text)
+            except _Mismatch:
+                pass
+        raise _Mismatch
+    if tp is bool and isinstance(value, bool):
+        return value
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        if text is not None and not isinstance(value, (list, dict)):
+            return text  # e.g. name=123: the text as typed
+    if origin is tuple and isinstance(value, list):
+        if len(args) == 2 and args[1] is Ellipsis:
+            return [_checked(args[0], v) for v in value]
+        if len(value) == len(args):
+            return [_checked(a, v) for a, v in zip(args, value, strict=True)]
+    if dataclasses.is_dataclass(tp) and isinstance(value, dict):
+        hints = typing.get_type_hints(tp)
+        if set(value) - set(hints):
+            raise _Mismatch
+        return {k: _checked(hints[k], v) for k, v in value.items()}
+    raise _Mismatch
+
+
+def _type_name(tp) -> str:
+    """A field type as a user reads it: 'a number or null', 'a list of 2 numbers', ..."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (types.UnionType, typing.Union):
+        return " or ".join("null" if a is type(None) else _type_name(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"a list of {len(args)} {_type_name(args[0]).removeprefix('a ').removeprefix('an ')}s"
+    if dataclasses.is_dataclass(tp):
+        return f"an object ({tp.__name__}: {', '.join(f.name for f in dataclasses.fields(tp))})"
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(tp, str(tp))
 
 
 def to_dict(cfg) -> dict:
@@ -260,7 +343,7 @@ def _build(cls, data):
     hints = {f.name: f for f in dataclasses.fields(cls)}
     for key, value in data.items():
         if key not in hints:
-            raise ValueError(f"config: unknown key '{key}' for {cls.__name__}")
+            raise InputError(f"unknown config key '{key}' for {cls.__name__}")
         default = getattr(cls(), key) if _has_defaults(cls) else None
         if dataclasses.is_dataclass(default):
             kwargs[key] = _build(type(default), value)

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.resets import ExpertMotion, skill_index
 
 
@@ -22,7 +23,7 @@ class ExpertTransitions:
         if not motions:
             raise ValueError("expert transitions: no clips")
         if weights is not None and len(weights) != len(motions):
-            raise ValueError(f"expert transitions: {len(weights)} clip weights for {len(motions)} clips")
+            raise InputError(f"expert transitions: {len(weights)} clip weights for {len(motions)} clips")
         self.dt = dt
         self.q: list[torch.Tensor] = []  # per clip (T, n) rad
         self.fps: list[float] = []
@@ -40,7 +41,7 @@ class ExpertTransitions:
         self.durations = torch.tensor(durations)
         w = torch.ones(len(motions)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
         if (w < 0).any() or w.sum() <= 0:
-            raise ValueError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
+            raise InputError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
         self.weights = w / w.sum()
         self.state_dim = self.q[0].shape[1]
         self.skills = torch.tensor([skill_index(m.skill, m.name or f"clip {k}") for k, m in enumerate(motions)])

@@ -118,7 +118,7 @@ def export_run(run_dir: str | Path, checkpoint: str | Path | None = None, out_di
     from smsl_train.env import SkillEnv
     from smsl_train.trainer.runner import load_actor, read_run_config, resolve_checkpoint
 
-    cfg, _ = read_run_config(run_dir)
+    cfg, _ = read_run_config(run_dir, need_clips=False)
     checkpoint = resolve_checkpoint(run_dir, checkpoint)
     env = SkillEnv(dataclasses.replace(cfg.env, num_envs=64))
     actor = load_actor(checkpoint, cfg, env)

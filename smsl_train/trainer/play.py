@@ -13,6 +13,7 @@ from pathlib import Path
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env import SKILLS, FixedSkillSampler, SkillEnv
 from smsl_train.env.config import CommandConfig, EnvConfig
 from smsl_train.env.render import record
@@ -30,19 +31,19 @@ def parse_schedule(text: str) -> list[Segment]:
     for part in text.split(","):
         fields = part.strip().split(":")
         if len(fields) != 3:
-            raise ValueError(f"schedule segment '{part}' is not skill:velocity:seconds")
+            raise InputError(f"schedule segment '{part}' is not skill:velocity:seconds")
         name, v, s = fields
         if name not in SKILLS:
-            raise ValueError(f"schedule segment '{part}': unknown skill '{name}' (known: {', '.join(SKILLS)})")
+            raise InputError(f"schedule segment '{part}': unknown skill '{name}' (known: {', '.join(SKILLS)})")
         try:
             velocity, seconds = float(v), float(s)
         except ValueError:
-            raise ValueError(f"schedule segment '{part}': velocity and seconds must be numbers") from None
+            raise InputError(f"schedule segment '{part}': velocity and seconds must be numbers") from None
         if seconds <= 0:
-            raise ValueError(f"schedule segment '{part}': seconds must be positive")
+            raise InputError(f"schedule segment '{part}': seconds must be positive")
         segments.append(Segment(SKILLS.index(name), velocity, seconds))
     if not segments:
-        raise ValueError("empty schedule")
+        raise InputError("empty schedule")
     return segments
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from dataset_tools.files import InputError
+
 
 class TransitionReplay:
     """Keeps the last ``capacity`` transitions; the oldest are overwritten first (ring).
@@ -14,7 +16,7 @@ class TransitionReplay:
 
     def __init__(self, capacity: int, state_dim: int, device: str | torch.device = "cpu"):
         if capacity < 1:
-            raise ValueError(f"replay capacity must be positive, is {capacity}")
+            raise InputError(f"replay capacity must be positive, is {capacity}")
         self.capacity = capacity
         self.states = torch.zeros(capacity, state_dim, device=device)
         self.next_states = torch.zeros(capacity, state_dim, device=device)

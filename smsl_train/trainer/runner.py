@@ -11,7 +11,6 @@ A run folder holds ``config.json`` (the TrainConfig and the clip paths), TensorB
 
 from __future__ import annotations
 
-import json
 import re
 import signal
 import sys
@@ -24,9 +23,11 @@ import torch
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
-from dataset_tools.files import InputError, write_text_atomic
+from dataset_tools.files import InputError
 from smsl_train.env import SKILLS, ExpertMotion, SkillEnv
-from smsl_train.trainer.config import TrainConfig, from_dict, to_dict
+from smsl_train.trainer.checkpoint_file import read_checkpoint
+from smsl_train.trainer.config import TrainConfig, to_dict
+from smsl_train.trainer.run_folder import read_run_config, write_run_config  # noqa: F401 (API)
 
 ALGORITHM = "smsl_train.trainer.amp_ppo:AMPPPO"
 
@@ -125,8 +126,13 @@ class SMSLLogger(Logger):
         self.on_iteration = None
         # time.monotonic() after which the run stops at the end of the iteration (train(time_limit_s=...)).
         self.deadline: float | None = None
+        # (iteration, time.monotonic()) at the end of this learn() call's first iteration: the
+        # estimate of the time to the end counts from there (the first iteration includes set-up).
+        self._first: tuple[int, float] | None = None
 
     def log(self, it: int, start_it: int, total_it: int, collect_time: float, learn_time: float, **kwargs) -> None:
+        if it == start_it:
+            self._first = None
         if self.writer is not None:
             stats = dict(self.alg.iteration_stats)
             steps = self.cfg["num_steps_per_env"] * self.num_envs
@@ -136,13 +142,39 @@ class SMSLLogger(Logger):
             keys = ("AMP/d_expert", "AMP/d_policy", "Reward/style_mean", "Reward/goal_mean", "STA/buffer_size",
                     "STA/reset_share", *(f"ACSM/probability_{s}" for s in SKILLS))
             line = "  ".join(f"{k.split('/')[1]}={stats[k]:.3g}" for k in keys if k in stats)
-            print(f"[smsl it {it}] {line}")
+            eta = self.time_to_end(it, start_it, total_it)
+            print(f"[smsl it {it}/{total_it - 1}{'' if eta is None else ', ' + _clock(eta) + ' to go'}] {line}")
         super().log(it=it, start_it=start_it, total_it=total_it, collect_time=collect_time, learn_time=learn_time,
                     **kwargs)
         if self.on_iteration is not None:
             self.on_iteration(it, self)
+        eta = self.time_to_end(it, start_it, total_it)
+        if eta is not None and it == self._first[0] + ETA_AFTER:
+            per = (time.monotonic() - self._first[1]) / ETA_AFTER
+            print(f"smsl-train: {per:.2f} s per iteration: about {_clock(eta)} to the end (iteration "
+                  f"{total_it - 1})", file=sys.stderr, flush=True)
         if self.deadline is not None and time.monotonic() >= self.deadline:
             raise TimeBudgetReached(it)
+
+
+    def time_to_end(self, it: int, start_it: int, total_it: int) -> float | None:
+        """Seconds to the end of iteration ``total_it - 1`` at the mean pace since this learn()
+        call's first iteration; None until ETA_AFTER iterations have been timed."""
+        if self._first is None or self._first[0] < start_it:  # a new learn() call
+            self._first = (it, time.monotonic())
+        done = it - self._first[0]
+        if done < ETA_AFTER:
+            return None
+        return (time.monotonic() - self._first[1]) / done * (total_it - 1 - it)
+
+
+# Iterations timed before the time to the end is estimated (the pace settles after the first few).
+ETA_AFTER = 3
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
 class SMSLRunner(OnPolicyRunner):
@@ -159,9 +191,13 @@ class SMSLRunner(OnPolicyRunner):
         )
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
-        infos = super().load(path, load_cfg, strict, map_location)
+        """OnPolicyRunner.load's steps with the checkpoint read by read_checkpoint (weights_only=True:
+        rsl-rl's own load unpickles anything)."""
+        loaded = read_checkpoint(path, map_location=map_location)
+        if self.alg.load(loaded, load_cfg, strict):
+            self.current_learning_iteration = loaded["iter"]
         self.current_learning_iteration += 1  # the checkpoint's iteration is done: continue with the next
-        return infos
+        return loaded.get("infos")
 
 
 def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str | Path | None = None,
@@ -205,23 +241,6 @@ def _replace(obj, **changes):
     return dataclasses.replace(obj, **changes)
 
 
-def write_run_config(log_dir: Path, cfg: TrainConfig, motion_paths: Sequence[str | Path],
-                     parent_checkpoint: str | Path | None = None) -> Path:
-    path = log_dir / "config.json"
-    data = {"train": to_dict(cfg), "motions": [str(Path(p).resolve()) for p in motion_paths]}
-    if parent_checkpoint is not None:
-        data["parent_checkpoint"] = str(Path(parent_checkpoint).resolve())
-    return write_text_atomic(path, json.dumps(data, indent=1))
-
-
-def read_run_config(run_dir: str | Path) -> tuple[TrainConfig, list[Path]]:
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise InputError("not a training run folder (no config.json)", run_dir)
-    data = json.loads(path.read_text())
-    return from_dict(data["train"]), [Path(p) for p in data["motions"]]
-
-
 _CHECKPOINT = re.compile(r"^model_(\d+)(_interrupted)?\.pt$")  # as train() names them
 
 
@@ -230,7 +249,7 @@ def newest_checkpoints(run_dir: str | Path, n: int) -> list[Path]:
     iteration is read from the name (``model_<it>.pt``, ``model_<it>_interrupted.pt``), not from
     the file time, which a copy changes."""
     if n < 1:
-        raise ValueError(f"--last must be at least 1, got {n}")  # the CLI's option
+        raise InputError(f"--last must be at least 1, got {n}")  # the CLI's option
     found = []
     for path in Path(run_dir).glob("model_*.pt"):
         match = _CHECKPOINT.match(path.name)
@@ -342,12 +361,7 @@ def load_actor(checkpoint: str | Path, cfg: TrainConfig, env: SkillEnv):
     from rsl_rl.models import MLPModel
     from rsl_rl.utils import resolve_class
 
-    path = Path(checkpoint)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-        state = data["actor_state_dict"]
-    except (OSError, RuntimeError, KeyError, EOFError) as exc:
-        raise InputError(f"not a readable SMSL checkpoint ({type(exc).__name__}: {exc})", path) from None
+    state = read_checkpoint(checkpoint)["actor_state_dict"]
     train_cfg = rsl_rl_config(cfg)
     actor_class, actor_cfg = resolve_class(train_cfg["actor"])
     actor: MLPModel = actor_class(env.get_observations(), train_cfg["obs_groups"], "actor", env.num_actions,

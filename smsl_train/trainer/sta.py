@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.resets import ResetStates
 
 FIELDS = ("base_pos", "base_quat", "joint_pos", "joint_vel", "base_lin_vel", "base_ang_vel")
@@ -82,7 +83,7 @@ class STABuffer:
 
     def __init__(self, capacity: int, num_joints: int, match_skill: bool = False, device: str | torch.device = "cpu"):
         if capacity < 1:
-            raise ValueError(f"STA capacity must be positive, is {capacity}")
+            raise InputError(f"STA capacity must be positive, is {capacity}")
         j = num_joints
         dims = {"base_pos": 3, "base_quat": 4, "joint_pos": j, "joint_vel": j, "base_lin_vel": 3, "base_ang_vel": 3}
         self.capacity = capacity

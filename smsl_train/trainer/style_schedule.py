@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.config import SKILLS
 from smsl_train.trainer.config import AmpConfig
 
@@ -20,7 +21,7 @@ from smsl_train.trainer.config import AmpConfig
 class StyleWeightSchedule:
     def __init__(self, cfg: AmpConfig, num_skills: int = len(SKILLS)):
         if len(cfg.style_raise_scores) != num_skills:
-            raise ValueError(f"style_raise_scores needs one entry per skill ({num_skills})")
+            raise InputError(f"style_raise_scores needs one entry per skill ({num_skills})")
         self.cfg = cfg
         self.thresholds = torch.tensor(cfg.style_raise_scores)
         self.streak = 0  # iterations in a row with every score at or above its threshold

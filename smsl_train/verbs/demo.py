@@ -7,12 +7,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from dataset_tools.files import InputError
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     from smsl_train.demo import DEMO_EVAL, DEMO_ITERATIONS
 
     p = sub.add_parser("demo", help="run the demo chain on the embedded default (CPU MuJoCo, local files)")
-    p.add_argument("--robot", default="solo8")
+    p.add_argument("--robot", default="solo8", help="robot of the standing checks (default solo8)")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per standing check")
     p.add_argument("--robot-only", action="store_true", help="only the standing checks (step 1)")
     p.add_argument("--out", default="runs/demo", help="demo folder (replaced by the next demo)")
@@ -33,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
         print("demo: " + ("robot stands: OK" if ok else "robot FELL: check the description"))
         return 0 if ok else 1
     if args.iterations < 1:
-        raise ValueError("--iterations must be at least 1")
+        raise InputError("--iterations must be at least 1")
     eval_cfg = dataclasses.replace(DEMO_EVAL, agents=args.agents, dtw_agents=args.dtw_agents)
     result = run_demo(args.out, args.motions, args.iterations, eval_cfg, robot=args.robot, seconds=args.seconds,
                       num_envs=args.num_envs)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from dataset_tools.files import InputError
 from smsl_train.eval.config import EvalConfig
 
 _DEFAULTS = EvalConfig()
@@ -20,13 +21,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agents", type=int, default=_DEFAULTS.agents, help="agents per skill pair (paper: 500)")
     p.add_argument("--steps", type=int, default=_DEFAULTS.steps, help="steps per survival run (paper: 1,000)")
     p.add_argument("--switch-step", type=int, default=_DEFAULTS.switch_step, help="command switch (paper: 500)")
-    p.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.terrains))
+    p.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.terrains),
+                   help="grounds of the survival runs (default: flat rough)")
     p.add_argument("--start", choices=("expert", "stand"), default=_DEFAULTS.start,
                    help="survival start: frame 0 of the first skill's first clip, or the default pose")
     p.add_argument("--dtw-agents", type=int, default=_DEFAULTS.dtw_agents, help="agents per command for DTW")
     p.add_argument("--dtw-steps", type=int, default=_DEFAULTS.dtw_steps, help="steps per command (paper: 500)")
     p.add_argument("--tsne-agents", type=int, default=_DEFAULTS.tsne_agents, help="recorded agents per pair (0: no t-SNE)")
-    p.add_argument("--seed", type=int, default=_DEFAULTS.seed)
+    p.add_argument("--seed", type=int, default=_DEFAULTS.seed, help=f"seed of the evaluation (default {_DEFAULTS.seed})")
     p.add_argument("--video", action="store_true", help="also render play.mp4 of the policy into the report folder")
     p.add_argument("--video-schedule", default=None,
                    help="the video's skill:c_v:seconds segments (default: trot forward, biped, trot backward)")
@@ -57,7 +59,7 @@ def run_last(args: argparse.Namespace) -> int:
     from smsl_train.eval.checkpoints import evaluate_newest_checkpoints
 
     if args.video:
-        raise ValueError("--video renders one checkpoint; leave it out with --last")
+        raise InputError("--video renders one checkpoint; leave it out with --last")
     out = evaluate_newest_checkpoints(args.checkpoint, args.last, config_from_args(args), args.out,
                                       motion_paths=args.motions)
     print(f"eval: compared {len(out.reports)} checkpoints in {out.markdown} and {out.json}")

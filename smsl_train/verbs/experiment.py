@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import time
 
+from dataset_tools.files import InputError
 from smsl_train.eval.ablation import AblationConfig
 
 _DEFAULTS = AblationConfig()
@@ -14,19 +15,22 @@ _DEFAULTS = AblationConfig()
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="the paper's experiments (ablation)")
-    kinds = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
+    kinds = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT", help="the experiment to run")
     a = kinds.add_parser("ablation", help="train and evaluate smsl, no-sta, no-acsm, amp over seeds; compare")
     a.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
     a.add_argument("--out", default=None, help="output folder (default runs/ablation-<UTC time>)")
-    a.add_argument("--presets", nargs="+", default=list(_DEFAULTS.presets))
-    a.add_argument("--seeds", nargs="+", type=int, default=list(_DEFAULTS.seeds))
+    a.add_argument("--presets", nargs="+", default=list(_DEFAULTS.presets), help="presets compared (default: all four)")
+    a.add_argument("--seeds", nargs="+", type=int, default=list(_DEFAULTS.seeds), help="seeds per preset (default 0 1)")
     a.add_argument("--iterations", type=int, default=_DEFAULTS.iterations,
                    help=f"training iterations per run (default {_DEFAULTS.iterations}: minutes on 2 cores)")
-    a.add_argument("--num-envs", type=int, default=_DEFAULTS.num_envs)
-    a.add_argument("--size", choices=("cpu", "paper"), default=_DEFAULTS.size)
+    a.add_argument("--num-envs", type=int, default=_DEFAULTS.num_envs,
+                   help=f"training environments per run (default {_DEFAULTS.num_envs})")
+    a.add_argument("--size", choices=("cpu", "paper"), default=_DEFAULTS.size,
+                   help="preset size (see smsl-train train --help; default cpu)")
     a.add_argument("--agents", type=int, default=_DEFAULTS.eval.agents, help="evaluation agents per skill pair")
     a.add_argument("--dtw-agents", type=int, default=_DEFAULTS.eval.dtw_agents, help="evaluation agents per command")
-    a.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.eval.terrains))
+    a.add_argument("--terrains", nargs="+", choices=("flat", "rough"), default=list(_DEFAULTS.eval.terrains),
+                   help="grounds of the survival runs")
     a.set_defaults(func=run)
 
 
@@ -37,9 +41,9 @@ def run(args: argparse.Namespace) -> int:
 
     unknown = [p for p in args.presets if p not in PRESETS]
     if unknown:
-        raise ValueError(f"unknown preset(s) {', '.join(unknown)} (known: {', '.join(PRESETS)})")
+        raise InputError(f"unknown preset(s) {', '.join(unknown)} (known: {', '.join(PRESETS)})")
     if args.iterations < 1:
-        raise ValueError("--iterations must be at least 1")
+        raise InputError("--iterations must be at least 1")
     cfg = AblationConfig(presets=tuple(args.presets), seeds=tuple(args.seeds), iterations=args.iterations,
                          num_envs=args.num_envs, size=args.size,
                          eval=dataclasses.replace(_DEFAULTS.eval, agents=args.agents, dtw_agents=args.dtw_agents,

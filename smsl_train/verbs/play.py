@@ -14,10 +14,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output .mp4")
     p.add_argument("--schedule", default=DEFAULT_SCHEDULE,
                    help=f"comma-separated skill:c_v:seconds segments (default {DEFAULT_SCHEDULE})")
-    p.add_argument("--num-envs", type=int, default=2)
+    p.add_argument("--num-envs", type=int, default=2, help="environments simulated (default 2)")
     p.add_argument("--envs", type=int, nargs="+", default=[0], help="environment indices to render, side by side")
-    p.add_argument("--width", type=int, default=480)
-    p.add_argument("--height", type=int, default=360)
+    p.add_argument("--width", type=int, default=480, help="video width per environment, pixels (default 480)")
+    p.add_argument("--height", type=int, default=360, help="video height, pixels (default 360)")
     p.set_defaults(func=run)
 
 
@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from smsl_train.trainer.runner import load_actor, load_motions, read_run_config, resolve_checkpoint
 
     schedule = parse_schedule(args.schedule)
-    cfg, paths = read_run_config(args.run)
+    cfg, paths = read_run_config(args.run, need_clips=False)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
     existing = [p for p in paths if p.is_file()]
     env_cfg = play_env_config(cfg.env, args.num_envs, schedule, 0.02)

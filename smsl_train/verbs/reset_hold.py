@@ -18,9 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("clips", nargs="+", metavar="CLIP", help="expert clip(s) (.mcap)")
     p.add_argument("--skill", choices=SKILLS, default=None, help="commanded skill (default: the first clip's label)")
-    p.add_argument("--num-envs", type=int, default=64)
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--num-envs", type=int, default=64, help="environments (default 64)")
+    p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the reset frames (default 0)")
     p.set_defaults(func=run)
 
 
@@ -33,10 +33,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         clips = [load_clip(path) for path in args.clips]
     except InputError as exc:
-        raise ValueError(str(exc)) from None
+        raise InputError(str(exc)) from None
     skill = args.skill or clips[0].skill
     if skill not in SKILLS:
-        raise ValueError(f"{args.clips[0]}: clip skill {skill!r} is not an env skill; give --skill")
+        raise InputError(f"{args.clips[0]}: clip skill {skill!r} is not an env skill; give --skill")
     motions = [ExpertMotion.from_clip(c) for c in clips]
     for mode in MODES:
         res = expert_reset_hold(motions, skill, mode, args.num_envs, args.seconds, args.seed)

@@ -23,15 +23,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dataset_tools.files import InputError
+    from smsl_train.trainer.checkpoint_file import read_checkpoint
     from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer.runner import build_runner, load_motions, read_run_config, resolve_checkpoint, train
 
     cfg, paths = read_run_config(args.run)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
     if args.overrides and args.out is None:
-        raise ValueError("--set changes the config: give --out for the new stage's run folder "
+        raise InputError("--set changes the config: give --out for the new stage's run folder "
                          "(the run's own config.json describes its checkpoints)")
     cfg = with_overrides(cfg, args.overrides)
+    read_checkpoint(checkpoint)  # refuse an unreadable or unsafe file before the run folder is touched
     runner = build_runner(cfg, load_motions(paths), log_dir=args.out or args.run, motion_paths=paths,
                           parent_checkpoint=checkpoint if args.out else None)
     try:

@@ -4,29 +4,39 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import textwrap
 import time
 from pathlib import Path
 
-from smsl_train.trainer.config import PRESETS, SIZES, preset, with_overrides
+from dataset_tools.files import InputError
+from smsl_train.trainer.config import PRESET_HELP, PRESETS, SIZE_HELP, SIZES, preset, with_overrides
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train a policy (AMP + STA + ACSM on PPO) from expert clips")
-    p.add_argument("--preset", choices=PRESETS, default="smsl")
-    p.add_argument("--size", choices=SIZES, default="cpu", help="cpu: 1,024 envs for 2 cores; paper: 4,096 envs")
+    lines = [textwrap.fill(text, 100, initial_indent=f"  --{flag} {name:{16 - len(flag)}s}", subsequent_indent=" " * 21)
+             for flag, table in (("preset", PRESET_HELP), ("size", SIZE_HELP)) for name, text in table.items()]
+    p = sub.add_parser(
+        "train", help="train a policy (AMP + STA + ACSM on PPO) from expert clips",
+        description=textwrap.fill(
+            "Train a policy from expert clips. A run stops at its preset's iteration count, so the same command "
+            "and seed give the same policy on any machine (up to floating-point differences between CPUs); after "
+            "the first iterations it prints the estimated time to the end.", 100),
+        epilog="presets and sizes:\n" + "\n".join(lines), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--preset", choices=PRESETS, default="smsl", help="what is trained (see below; default smsl)")
+    p.add_argument("--size", choices=SIZES, default="cpu", help="how large (see below; default cpu)")
     p.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
     p.add_argument("--out", default=None, help="run folder (default runs/<preset>-<UTC time>)")
-    p.add_argument("--iterations", type=int, default=None, help="default: the preset's")
-    p.add_argument("--num-envs", type=int, default=None)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--iterations", type=int, default=None, help="iterations to train (default: the preset's)")
+    p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: the size's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of torch and of the environments (default 0)")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints")
     p.add_argument("--update-threads", type=int, default=None, help="torch threads of the learning update")
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
-                   help="stop after the iteration that passes this wall-clock budget, saving a checkpoint "
-                        "(default: the preset's: 60 for the cpu size, none for paper; 0: none)")
+                   help="also stop after the iteration that passes this wall-clock budget, saving a checkpoint "
+                        "(default: none; the policy then depends on the machine's speed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
                    help="change one config value by its dotted path, e.g. env.rewards.w_biped_velocity=4 "
-                        "(repeatable; the run's config.json records the result)")
+                        "(repeatable; checked against the field's type; the run's config.json records the result)")
     p.set_defaults(func=run)
 
 
@@ -46,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
     runner = build_runner(cfg, motions, log_dir=out, motion_paths=paths)
     minutes = cfg.time_limit_min if args.time_limit is None else (args.time_limit or None)
+    if args.iterations is not None and args.iterations < 1:
+        raise InputError(f"--iterations must be at least 1, got {args.iterations}")
     last = train(runner, args.iterations or cfg.max_iterations, time_limit_s=None if minutes is None else 60.0 * minutes)
     print(f"train: wrote {last} (run folder {out})")
     return 0

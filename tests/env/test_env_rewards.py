@@ -8,6 +8,7 @@ import pytest
 import torch
 from env_helpers import constructed_state
 
+from dataset_tools.files import InputError
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig, SkillEnv
 from smsl_train.env.config import GoalRewardConfig
 from smsl_train.env.rewards import GaitPhaseTracker, GoalRewards, pitch_factor
@@ -114,7 +115,7 @@ def test_gait_ramp_pays_phases_of_t_star_best(phase_steps):
 
 
 def test_gait_ramp_needs_one_entry_per_skill():
-    with pytest.raises(ValueError, match="gait_ramp"):
+    with pytest.raises(InputError, match="gait_ramp"):
         GoalRewards(1, GoalRewardConfig(gait_ramp=(True,)), DT, torch.device("cpu"))
 
 
@@ -302,7 +303,7 @@ def test_contact_grace_lets_only_the_base_end_the_first_steps_of_a_half():
     assert step(2) == [True, False]  # an upper leg is in grace too
     assert step(0) == [True, True]  # the base always ends the half
     assert forgiven[5:] == [[False, False], [False, True], [False, False]]  # a terminal contact is not forgiven
-    with pytest.raises(ValueError, match="one entry per skill"):
+    with pytest.raises(InputError, match="one entry per skill"):
         TerminationRule(TerminationConfig(contact_grace_s=(1.0,)), groups, 2, torch.device("cpu"),
                         num_envs=2, biped=BIPED, policy_dt=0.02)
 

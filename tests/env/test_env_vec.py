@@ -9,6 +9,7 @@ import pytest
 import torch
 from env_helpers import biped_motion, trot_motion
 
+from dataset_tools.files import InputError
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig, ExpertMotion, ExpertResetSource, FixedSkillSampler, SkillEnv
 from smsl_train.env.config import CommandConfig, DomainRandomization, ObservationNoise, ResetConfig
 from smsl_train.env.observations import CRITIC_EXTRA_LAYOUT, POLICY_LAYOUT, layout_slices, policy_layout
@@ -318,7 +319,7 @@ def test_expert_motion_from_a_clip_like_object_checks_the_joint_order(solo8):
     assert motion.name == "trot_01" and motion.skill == "quadruped"
     assert ExpertResetSource([motion], solo8).num_frames == len(trot.q)
     Clip.joint_names = tuple(reversed(solo8.joint_names))
-    with pytest.raises(ValueError, match="clip trot_01: joint order"):
+    with pytest.raises(InputError, match="clip trot_01: joint order"):
         ExpertResetSource([ExpertMotion.from_clip(Clip(), skill="quadruped")], solo8)
 
 

@@ -6,6 +6,7 @@ import pytest
 from conftest import REPO
 
 from dataset_tools import load_clip
+from dataset_tools.files import InputError
 from smsl_train.cli import main
 from smsl_train.env import ExpertMotion
 from smsl_train.env.reset_hold import expert_reset_hold
@@ -43,5 +44,5 @@ def test_reset_hold_cli_prints_both_modes_and_rejects_bad_input(tmp_path, capsys
     assert main(["reset-hold", str(tmp_path / "missing.mcap")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("smsl-train: error:") and "missing.mcap" in err and "\n" not in err
-    with pytest.raises(ValueError, match="unknown mode"):
+    with pytest.raises(InputError, match="unknown mode"):
         expert_reset_hold(_motion("biped_walk"), "biped", "wave")

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from dataset_tools.files import InputError
 from smsl_train.env.config import BIPED, QUADRUPED, EnvConfig, GoalRewardConfig
 from smsl_train.env.resets import ExpertMotion
 from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards, skill_weights
@@ -329,7 +330,9 @@ def test_presets_and_config_round_trip(name, size):
     else:
         assert cfg.env.resets.p_state_sampler == 0.3  # Table 2
     assert cfg.amp.w_style == 0.02 and cfg.sta.w_sta == 0.01  # Table 2
-    assert cfg.time_limit_min == (None if size == "paper" else 60.0)  # issue 9: at most 1 hour on 2 cores
+    # presets stop at an iteration count, never on the clock: the same policy on any machine
+    assert cfg.time_limit_min is None and cfg.max_iterations == (5000 if size == "paper" else 1700)
+    assert cfg.max_iterations % cfg.save_interval == 0  # the last iteration is a checkpoint
     # the paper size keeps the paper's values; the cpu size adds run K's options (README)
     env, smsl_env = cfg.env, preset("smsl", size).env
     rewards, ends = env.rewards, env.terminations
@@ -345,7 +348,7 @@ def test_presets_and_config_round_trip(name, size):
     assert (rewards.w_goal, rewards.w_quad_gait, rewards.w_biped_gait, rewards.w_velocity) == (1.0, 5.0, 4.0, 1.0)
     # the four presets of a size share one environment (the amp baseline differs in its resets only)
     assert dataclasses.replace(env, resets=smsl_env.resets) == smsl_env
-    with pytest.raises(ValueError, match="unknown preset"):
+    with pytest.raises(InputError, match="unknown preset"):
         preset("nope")
 
 
@@ -364,7 +367,7 @@ def test_config_overrides_by_dotted_path():
         ("envx.num_envs=3", "'envx' is not a config section"),
         ("seed", "not KEY=VALUE"),
     ]:
-        with pytest.raises(ValueError, match=message):
+        with pytest.raises(InputError, match=message):
             with_overrides(base, [bad])
 
 
@@ -422,5 +425,5 @@ def test_style_weight_is_raised_once_after_the_scores_hold_for_the_patience():
     staged = StyleWeightSchedule(AmpConfig(w_style=0.2))
     staged.load_state_dict(half.state_dict())
     assert staged.weight == 0.2 and staged.streak == 1
-    with pytest.raises(ValueError, match="one entry per skill"):
+    with pytest.raises(InputError, match="one entry per skill"):
         StyleWeightSchedule(AmpConfig(w_style_raised=0.2, style_raise_scores=(0.5,)))

@@ -23,6 +23,7 @@ from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, SKILLS
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
+from smsl_train.trainer.checkpoint_file import read_checkpoint
 from smsl_train.trainer.config import preset
 from smsl_train.trainer.discriminator import style_reward
 from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
@@ -98,7 +99,7 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
         assert cli_main(["resume", str(run), "--iterations", "1", "--set", "seed=1"]) == 2  # --set needs --out
     assert "give --out" in err.getvalue() and len(err.getvalue().strip().splitlines()) == 1
     assert "continuing at iteration 2" in out.getvalue() and (run / "model_2.pt").is_file()
-    assert torch.load(run / "model_2.pt", weights_only=False)["iter"] == 2
+    assert read_checkpoint(run / "model_2.pt")["iter"] == 2  # weights_only=True reads what train() wrote
 
     with contextlib.redirect_stdout(io.StringIO()):
         assert cli_main(["export", str(run), "--out", str(tmp_path / "exp")]) == 0
