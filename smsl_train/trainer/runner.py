@@ -156,7 +156,6 @@ class SMSLLogger(Logger):
         if self.deadline is not None and time.monotonic() >= self.deadline:
             raise TimeBudgetReached(it)
 
-
     def time_to_end(self, it: int, start_it: int, total_it: int) -> float | None:
         """Seconds to the end of iteration ``total_it - 1`` at the mean pace since this learn()
         call's first iteration; None until ETA_AFTER iterations have been timed."""
