@@ -64,7 +64,9 @@ nav:
   - Getting started: getting-started.md
   - Project layout: project-layout.md
   # Pages that other work adds go into these sections at merge:
-  #   Guides: cli.md (CLI overview), gpu.md, distributed.md; Robot: hardware.md, deploy.md.
+  #   Guides: gpu.md, distributed.md; Robot: hardware.md, deploy.md.
+  - Guides:
+      - Using the command-line tools: cli.md
   - Clips:
       - The clip format: clips.md
       - The shipped motions: motions.md

@@ -4,6 +4,7 @@ import re
 import subprocess
 import sys
 
+import pytest
 from conftest import REPO
 
 LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
@@ -36,6 +37,7 @@ def test_triangulation_benchmark_runs_small_and_checks_itself():
     assert "triangulation_4cam_12pt" in names
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_video_pipeline_benchmark_runs_small():
     names = run_bench("bench_video_pipeline.py", "--frames", "3", "--views", "6", timeout=300)
     assert names == ["track_aruco_640x480", "markers_3d_rms_calibrated", "feet_3d_rms_calibrated"]

@@ -148,6 +148,7 @@ def test_training_logs_are_read_back(trained_run):
     np.testing.assert_allclose(p, 1.0, atol=1e-6)
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_example_figure_scripts_run_on_a_trained_run(trained_run, tmp_path):
     """The README's learning-curve and stance figures come from these two scripts."""
     env = {**os.environ, "MUJOCO_GL": "egl"}
@@ -268,6 +269,7 @@ def test_cli_eval_reports_bad_input_in_one_line(tmp_path, capsys):
     assert "at least one agent" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_ablation_compares_presets_over_seeds(tmp_path, clip_paths):
     cfg = AblationConfig(presets=("smsl", "amp"), seeds=(0, 1), iterations=1, num_envs=16,
                          eval=dataclasses.replace(TINY, tsne_agents=0, terrains=("flat",)))

@@ -338,6 +338,7 @@ def test_time_limit_stops_after_the_iteration_that_passes_it_and_saves(tmp_path,
     assert again.current_learning_iteration == 1
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_short_training_run_learns_to_stay_up(tmp_path, motions):
     """PPO + AMP + STA + ACSM from a random policy: episodes (falls end them) get longer."""
     runner = build_runner(small_cfg(num_envs=96, steps=24, episode=200), motions, log_dir=tmp_path)
