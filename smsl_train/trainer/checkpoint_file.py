@@ -22,7 +22,8 @@ from dataset_tools.files import InputError
 # checkpoint later is named here, one by one, never a whole module.
 EXTRA_SAFE_GLOBALS: tuple = ()
 
-_UNSUPPORTED = re.compile(r"Unsupported global: GLOBAL (\S+)|Unsupported operand (\S+)|Trying to (?:call|load) (.+?)(?:\.|$)")
+# How torch's weights-only unpickler names what it refuses (a class or function the file asks for).
+_REFUSED = re.compile(r"Unsupported global: GLOBAL (\S+)|(Trying to \w+ .+?)(?:\.|$)", re.M)
 
 
 def read_checkpoint(path: str | Path, map_location: str | None = "cpu") -> dict:
@@ -38,19 +39,20 @@ def read_checkpoint(path: str | Path, map_location: str | None = "cpu") -> dict:
         with torch.serialization.safe_globals(list(EXTRA_SAFE_GLOBALS)):
             data = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
-        raise InputError(f"refused: it holds {_what_was_refused(exc)}, not only tensors and plain values "
-                         "(loaded with weights_only=True; a checkpoint written by smsl-train never does)",
-                         path) from None
+        refused = _REFUSED.search(str(exc))
+        if refused is None:  # not a pickle at all (a truncated or foreign file)
+            detail = re.search(r"WeightsUnpickler error:\s*(.+)", str(exc))
+            raise InputError(f"not a readable checkpoint ({detail.group(1) if detail else 'not a pickle'})",
+                             path) from None
+        what = f"'{refused.group(1)}'" if refused.group(1) else f"an object ({refused.group(2)})"
+        raise InputError(f"refused: it holds {what}, not only tensors and plain values (loaded with "
+                         "weights_only=True; a checkpoint written by smsl-train never does)", path) from None
     except (OSError, EOFError, RuntimeError, zipfile.BadZipFile, ValueError) as exc:
-        first = (str(exc).strip().splitlines() or [""])[0]
-        raise InputError(f"not a readable checkpoint ({type(exc).__name__}: {first})", path) from None
+        raise InputError(f"not a readable checkpoint ({type(exc).__name__}: {_first_line(exc)})", path) from None
     if not isinstance(data, dict) or "iter" not in data or "actor_state_dict" not in data:
         raise InputError("not an SMSL training checkpoint (no 'iter' and 'actor_state_dict')", path)
     return data
 
 
-def _what_was_refused(exc: Exception) -> str:
-    match = _UNSUPPORTED.search(str(exc))
-    if match:
-        return f"'{next(g for g in match.groups() if g)}'"
-    return "an object torch's weights-only unpickler does not allow"
+def _first_line(exc: Exception) -> str:
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]

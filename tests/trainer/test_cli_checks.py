@@ -244,3 +244,35 @@ def test_a_moved_run_folder_evaluates_resumes_and_plays(trained_run, tmp_path):
         assert rc == 2 and err.count("\n") == 1 and "is not where the run config says" in err
     finally:
         (trained_run.parent / "clips_gone").rename(trained_run.parent / "clips")
+
+
+def test_an_old_config_json_with_absolute_clip_paths_still_reads(tmp_path):
+    """config.json files written before clips were named by relative path and hash: a bare list of
+    absolute paths. Read where they are; after a move, found by name in the run folder."""
+    from smsl_train.trainer.config import preset, to_dict
+
+    write_synthetic_clips(tmp_path / "clips")
+    clips = sorted((tmp_path / "clips").resolve().glob("*.mcap"))
+    run = tmp_path / "old_run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"train": to_dict(preset()), "motions": [str(p) for p in clips]}))
+    cfg, paths = read_run_config(run)
+    assert cfg == preset() and paths == clips
+    shutil.move(str(tmp_path / "clips"), run / "clips")
+    assert [p.name for p in read_run_config(run)[1]] == [p.name for p in clips]
+    assert all(p.is_file() and p.parent == run / "clips" for p in read_run_config(run)[1])
+
+
+def test_an_unreadable_or_foreign_checkpoint_is_one_input_error(tmp_path):
+    from dataset_tools.files import InputError
+
+    garbage = tmp_path / "model_3.pt"
+    garbage.write_bytes(b"not a zip file at all")
+    with pytest.raises(InputError, match="not a readable checkpoint"):
+        read_checkpoint(garbage)
+    foreign = tmp_path / "weights.pt"
+    torch.save({"weight": torch.zeros(2)}, foreign)  # safe, but not a training checkpoint
+    with pytest.raises(InputError, match="not an SMSL training checkpoint"):
+        read_checkpoint(foreign)
+    with pytest.raises(InputError, match="checkpoint not found"):
+        read_checkpoint(tmp_path / "missing.pt")
