@@ -13,9 +13,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.files import InputError
-from robots.errors import RobotDescriptionError
-from smsl_train.trainer.distributed import PEER_LOST_EXIT, PeerLost
+from dataset_tools.cli import Parser, run_verb
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
@@ -33,8 +31,12 @@ VERB_MODULES: list[str] = [
 PROG = "smsl-train"
 
 
+# The verb modules hold only their parsers at module level: torch, MuJoCo, rsl-rl and the rest are
+# imported inside each verb's run function, so that `--help` answers at once.
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="Train, evaluate and export SMSL policies.")
+    parser = Parser(prog=PROG, description="Train, evaluate and export SMSL policies.")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
     for name in VERB_MODULES:
         importlib.import_module(name).add_parser(sub)
@@ -42,23 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # what a launcher passes on to its processes
-    try:
-        return int(args.func(args) or 0)
-    except (RobotDescriptionError, ValueError) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except InputError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except PeerLost as exc:  # another rank of a distributed run died: this one ends too, not a bug here
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return PEER_LOST_EXIT
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+    return run_verb(args, PROG)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ import re
 import subprocess
 import sys
 
+import pytest
 from conftest import REPO
 
 LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
@@ -36,6 +37,7 @@ def test_triangulation_benchmark_runs_small_and_checks_itself():
     assert "triangulation_4cam_12pt" in names
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_video_pipeline_benchmark_runs_small():
     names = run_bench("bench_video_pipeline.py", "--frames", "3", "--views", "6", timeout=300)
     assert names == ["track_aruco_640x480", "markers_3d_rms_calibrated", "feet_3d_rms_calibrated"]
@@ -76,3 +78,8 @@ def test_bench_output_goes_into_the_docs_table(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "bench" / "write_docs_table.py"), str(tmp_path), str(bare)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and bare.read_text() == "# no table\n"
+
+
+def test_cli_help_benchmark_reports_both_clis_against_a_bare_interpreter():
+    names = run_bench("bench_cli_help.py", "--repeat", "1", "--verbs", "train", "convert")
+    assert names == ["help_smsl_train", "help_smsl_train_train", "help_smsl_dataset", "help_smsl_dataset_convert"]

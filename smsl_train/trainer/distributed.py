@@ -32,7 +32,10 @@ PEER_LOST_EXIT = 3
 
 
 class PeerLost(RuntimeError):
-    """Another rank stopped (died, was killed, lost its connection) during a collective."""
+    """Another rank stopped (died, was killed, lost its connection) during a collective: this rank
+    ends too, with one line and PEER_LOST_EXIT (the CLI reads ``exit_status``), not as a bug."""
+
+    exit_status = PEER_LOST_EXIT
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataset_tools.files import InputError
     from smsl_train.trainer import distributed
+    from smsl_train.trainer.checkpoint_file import read_checkpoint
     from smsl_train.trainer.config import with_overrides
     from smsl_train.trainer.runner import (
         build_runner,
@@ -46,9 +47,10 @@ def run(args: argparse.Namespace) -> int:
                          f"(not {nproc})", args.run)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
     if args.overrides and args.out is None:
-        raise ValueError("--set changes the config: give --out for the new stage's run folder "
+        raise InputError("--set changes the config: give --out for the new stage's run folder "
                          "(the run's own config.json describes its checkpoints)")
     cfg = with_overrides(cfg, args.overrides)
+    read_checkpoint(checkpoint)  # refuse an unreadable or unsafe file before the run folder is touched
     if nproc > 1 and not info.distributed:  # the launcher: start the ranks, each runs this verb
         from smsl_train.trainer.launch import launch_local
 

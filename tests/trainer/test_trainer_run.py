@@ -23,6 +23,7 @@ from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, SKILLS
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
+from smsl_train.trainer.checkpoint_file import read_checkpoint
 from smsl_train.trainer.config import preset
 from smsl_train.trainer.discriminator import style_reward
 from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
@@ -98,7 +99,7 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
         assert cli_main(["resume", str(run), "--iterations", "1", "--set", "seed=1"]) == 2  # --set needs --out
     assert "give --out" in err.getvalue() and len(err.getvalue().strip().splitlines()) == 1
     assert "continuing at iteration 2" in out.getvalue() and (run / "model_2.pt").is_file()
-    assert torch.load(run / "model_2.pt", weights_only=False)["iter"] == 2
+    assert read_checkpoint(run / "model_2.pt")["iter"] == 2  # weights_only=True reads what train() wrote
 
     with contextlib.redirect_stdout(io.StringIO()):
         assert cli_main(["export", str(run), "--out", str(tmp_path / "exp")]) == 0
@@ -337,6 +338,7 @@ def test_time_limit_stops_after_the_iteration_that_passes_it_and_saves(tmp_path,
     assert again.current_learning_iteration == 1
 
 
+@pytest.mark.slow  # minutes of training / rendering; make test-all runs it
 def test_short_training_run_learns_to_stay_up(tmp_path, motions):
     """PPO + AMP + STA + ACSM from a random policy: episodes (falls end them) get longer."""
     runner = build_runner(small_cfg(num_envs=96, steps=24, episode=200), motions, log_dir=tmp_path)
