@@ -57,6 +57,7 @@ class RawLogWriter:
             TOPIC_JOINT_STATES, "cdr", self._js_schema, {"offered_qos_profiles": offered_qos_profiles(10, False)}
         )
         self._imu: int | None = None
+        self._json_channels: dict[str, int] = {}
         self._imu_layout = cdr.imu_layout()
         self._w.add_metadata(RAW_METADATA_NAME, {"source": source, "writer": f"smsl-dataset {_version()}"})
         self.flush_s = flush_s
@@ -89,6 +90,18 @@ class RawLogWriter:
         self.count += 1
         self._pending = True
         self.flush_if_due(time.monotonic())
+
+    def add_json(self, topic: str, t_ns: int, obj: dict) -> None:
+        """A JSON message on a schemaless side channel (e.g. the deploy runtime's per-cycle record
+        beside its sensor readings); ``convert`` reads /joint_states and /imu and ignores it."""
+        import json
+
+        if topic not in self._json_channels:
+            self._json_channels[topic] = self._w.register_channel(topic, "json", 0)
+        data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+        self._w.add_message(self._json_channels[topic], log_time=int(t_ns), data=data, publish_time=int(t_ns),
+                            sequence=self.count)
+        self._pending = True
 
     def flush_if_due(self, now: float) -> None:
         """Flush when samples have waited ``flush_s`` (call it also while no samples arrive)."""

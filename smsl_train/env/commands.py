@@ -73,5 +73,10 @@ class CommandManager:
 
     def as_observation(self) -> torch.Tensor:
         """(N, 1 + num_skills): [c_v, one-hot skill]."""
-        one_hot = torch.nn.functional.one_hot(self.skill, self.num_skills).float()
-        return torch.cat((self.velocity[:, None], one_hot), dim=-1)
+        return command_observation(self.skill, self.velocity, self.num_skills)
+
+
+def command_observation(skill: torch.Tensor, velocity: torch.Tensor, num_skills: int = len(SKILLS)) -> torch.Tensor:
+    """(N, 1 + num_skills) [c_v, one-hot skill] of skill indices (N,) long and c_v (N,) m/s."""
+    one_hot = torch.nn.functional.one_hot(skill, num_skills).float()
+    return torch.cat((velocity[:, None].float(), one_hot), dim=-1)

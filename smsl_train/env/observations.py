@@ -62,6 +62,27 @@ def _uniform(shape: tuple[int, ...], bound: float, generator: torch.Generator, d
     return ((2 * torch.rand(shape, generator=generator) - 1) * bound).to(device)
 
 
+def policy_observation(
+    quat_xyzw: torch.Tensor,
+    base_height: torch.Tensor,
+    joint_pos_rel: torch.Tensor,
+    joint_vel: torch.Tensor,
+    last_action: torch.Tensor,
+    command: torch.Tensor,
+    scales: ObservationScales,
+    base_ang_vel: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """The policy group from its physical parts (N rows each): the one function that both the
+    training env and the deployment runtime (``smsl_train.deploy``) build the policy's input with.
+    ``quat_xyzw`` with w >= 0, ``base_height`` (N, 1) m, ``joint_pos_rel`` rad from the default
+    pose; ``base_ang_vel`` (base frame, rad/s) is appended when given."""
+    parts = [quat_xyzw, base_height * scales.base_height, joint_pos_rel * scales.joint_pos,
+             joint_vel * scales.joint_vel, last_action, command]
+    if base_ang_vel is not None:
+        parts.append(base_ang_vel * scales.base_ang_vel)
+    return torch.cat(parts, dim=-1)
+
+
 def compute_observations(
     state: RobotState,
     last_action: torch.Tensor,
@@ -82,11 +103,8 @@ def compute_observations(
     ang_vel = state.base_ang_vel
 
     def policy_group(quat, height, joint_pos, joint_vel, ang_vel):
-        parts = [quat, height * scales.base_height, joint_pos * scales.joint_pos, joint_vel * scales.joint_vel,
-                 last_action, command]
-        if policy_base_ang_vel:
-            parts.append(ang_vel * scales.base_ang_vel)
-        return torch.cat(parts, dim=-1)
+        return policy_observation(quat, height, joint_pos, joint_vel, last_action, command, scales,
+                                  ang_vel if policy_base_ang_vel else None)
 
     clean = policy_group(quat, height, joint_pos, joint_vel, ang_vel)
     if noise.enabled:

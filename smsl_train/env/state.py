@@ -11,6 +11,23 @@ from smsl_train.env.backend import PhysicsBackend
 from smsl_train.env.rotations import body_axes, quat_rotate_inverse
 
 
+def canonical_quat(quat_wxyz: torch.Tensor) -> torch.Tensor:
+    """Unit quaternion (N, 4) wxyz with the sign chosen so that w >= 0 (what observations see)."""
+    quat = quat_wxyz / quat_wxyz.norm(dim=-1, keepdim=True)
+    return torch.where(quat[:, :1] < 0, -quat, quat)
+
+
+def pitch_from_axes(x_axis: torch.Tensor, z_axis: torch.Tensor) -> torch.Tensor:
+    """Nose-up pitch (N,) rad: atan2(x_b.z, z_b.z), continuous through level (0) and vertical
+    (pi/2), past vertical when the robot tips backwards (> pi/2) and negative nose-down."""
+    return torch.atan2(x_axis[:, 2], z_axis[:, 2])
+
+
+def roll_from_axes(y_axis: torch.Tensor) -> torch.Tensor:
+    """Lateral tilt (N,) rad: asin of the base y axis's world z component."""
+    return torch.asin(y_axis[:, 2].clamp(-1, 1))
+
+
 @dataclass
 class RobotState:
     base_pos: torch.Tensor  # (N, 3) m, world
@@ -37,9 +54,7 @@ class RobotState:
         qpos = pick(backend.qpos).float()
         qvel = pick(backend.qvel).float()
         base_pos = qpos[:, :3]
-        quat = qpos[:, 3:7]
-        quat = quat / quat.norm(dim=-1, keepdim=True)
-        quat = torch.where(quat[:, :1] < 0, -quat, quat)
+        quat = canonical_quat(qpos[:, 3:7])
         lin_world = qvel[:, :3]
         x_axis, y_axis, z_axis = body_axes(quat)
         # Heading (Eq. 16 says "define the frame once"): the horizontal direction perpendicular to
@@ -65,9 +80,7 @@ class RobotState:
             base_height=base_pos[:, 2] - ground_base,
             heading=heading,
             forward_velocity=(lin_world[:, :2] * heading).sum(-1),
-            # atan2(x_b.z, z_b.z): continuous through level (0) and vertical (pi/2), past vertical
-            # when the robot tips backwards (> pi/2) and negative nose-down.
-            pitch=torch.atan2(x_axis[:, 2], z_axis[:, 2]),
-            roll=torch.asin(y_axis[:, 2].clamp(-1, 1)),
+            pitch=pitch_from_axes(x_axis, z_axis),
+            roll=roll_from_axes(y_axis),
             link_contacts=pick(backend.link_contacts) > 0,
         )
