@@ -27,6 +27,9 @@ VERB_MODULES: list[str] = [
     "smsl_train.verbs.reset_hold",
     "smsl_train.verbs.eval",
     "smsl_train.verbs.experiment",
+    "smsl_train.verbs.deploy",
+    "smsl_train.verbs.sim_robot",
+    "smsl_train.verbs.deploy_sweep",
 ]
 
 PROG = "smsl-train"

@@ -20,6 +20,19 @@ relative to where each motor was at power-on until its encoder index is found; t
 file (``tools/solo8_masterboard_mapping.toml``) assigns motors to joints, signs and offsets. The
 orientation is the IMU's attitude (roll, pitch, yaw) as a quaternion. ``--fake`` streams a
 generated motion instead of opening the board, to test the network path without hardware.
+
+Control mode (``--control HOST:PORT``, for ``smsl-train deploy``): the bridge listens there for
+control lines (protocol version CONTROL_VERSION, documented in docs/hardware.md and in
+smsl_train/deploy/protocol.py): "hello" (stream sensor lines to me), "pd" (joint-side position
+targets, kp, kd, torque limit per motor, by motor name), "damp" (torque = -kd x velocity), "off".
+Every board cycle it computes the PD torque from the newest targets and the encoders, clamps it
+to its own torque limit and the line's, converts it to current (torque / (gear x k_t)), clamps
+the current, and sends one sensor line (with velocity, gyro, mode and the last applied seq) to
+the runtime. Its own safety, whatever the runtime sends: targets clamped to +-max_position, a
+measured position beyond it -> damping, and a watchdog: no control line for watchdog_s while in
+"pd" -> damping. Motors are off until the first "pd" or "damp" line.
+CHECK BEFORE USE: the IMU's gyro axes are sent as the board reports them; on a Solo8 they must be
+turned into the base frame (ODRI's solo12 code swaps x and y and flips z).
 """
 
 from __future__ import annotations
@@ -32,9 +45,16 @@ import sys
 import time
 
 PROTOCOL_VERSION = 1
+CONTROL_VERSION = 1
 N_MOTORS = 8  # Solo8: 4 motor drivers x 2 motors
 GEAR_RATIO = 9.0  # Solo8 actuator module gear ratio (ODRI): joint angle = motor angle / 9
 MOTOR_NAMES = tuple(f"m{i}" for i in range(N_MOTORS))
+TORQUE_CONSTANT = 0.025  # N m/A, Solo8 motor (ODRI); joint torque = k_t x gear x current
+MAX_CURRENT = 12.0  # A, the Solo8 drivers' current limit (ODRI)
+MAX_TORQUE = 2.5  # N m joint-side, k_t x gear x 12 A = 2.7 clipped to 2.5 (robots/solo8.toml)
+MAX_POSITION = 2.8  # rad joint-side, the ODRI driver safety limit of the KFE (robots/solo8.toml)
+WATCHDOG_S = 0.05  # s without a control line in "pd" -> damping (2.5 cycles of a 50 Hz runtime)
+DAMPING_KD = 0.2  # N m s/rad joint-side, the bridge's damping
 
 
 # ---------------------------------------------------------------- packet logic (tested without hardware)
@@ -53,8 +73,10 @@ def quat_from_rpy(roll: float, pitch: float, yaw: float) -> list[float]:
     ]
 
 
-def make_line(seq: int, t_ns: int, names, positions, quat_xyzw=None) -> bytes:
-    """One sample of the protocol: a JSON object and a newline (floats in shortest round-trip form)."""
+def make_line(seq: int, t_ns: int, names, positions, quat_xyzw=None, *, velocity=None, gyro=None, mode=None,
+              ack=None) -> bytes:
+    """One sample of the protocol: a JSON object and a newline (floats in shortest round-trip form);
+    the keyword fields are the control mode's (velocity rad/s, gyro rad/s, mode, last applied seq)."""
     if len(names) != len(positions):
         raise ValueError(f"{len(names)} names but {len(positions)} positions")
     values = [float(p) for p in positions]
@@ -63,7 +85,56 @@ def make_line(seq: int, t_ns: int, names, positions, quat_xyzw=None) -> bytes:
     obj = {"v": PROTOCOL_VERSION, "seq": int(seq), "t_ns": int(t_ns), "name": list(names), "position": values}
     if quat_xyzw is not None:
         obj["quat_xyzw"] = [float(q) for q in quat_xyzw]
+    if velocity is not None:
+        obj["velocity"] = [float(v) for v in velocity]
+    if gyro is not None:
+        obj["gyro"] = [float(g) for g in gyro]
+    if mode is not None:
+        obj["mode"] = mode
+    if ack is not None:
+        obj["ack"] = int(ack)
     return (json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n").encode()
+
+
+def _numbers(obj: dict, key: str, n: int):
+    v = obj.get(key)
+    if not isinstance(v, list) or len(v) != n:
+        return None
+    if not all(not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x) for x in v):
+        return None
+    return [float(x) for x in v]
+
+
+def parse_control(line: bytes):
+    """A control line as a dict (cmd, seq and the command's fields), or None when it is not one."""
+    try:
+        obj = json.loads(line)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(obj, dict) or obj.get("v") != CONTROL_VERSION:
+        return None
+    cmd, seq = obj.get("cmd"), obj.get("seq")
+    if cmd not in ("hello", "pd", "damp", "off") or isinstance(seq, bool) or not isinstance(seq, int):
+        return None
+    out = {"cmd": cmd, "seq": seq}
+    if cmd == "pd":
+        names = obj.get("name")
+        if not isinstance(names, list) or sorted(names) != sorted(MOTOR_NAMES):
+            return None  # every motor, by name, or nothing: a partial target is not applied
+        order = [names.index(m) for m in MOTOR_NAMES]
+        fields = {k: _numbers(obj, k, N_MOTORS) for k in ("position", "kp", "kd")}
+        tau = obj.get("tau_max")
+        if any(v is None for v in fields.values()) or isinstance(tau, bool) or not isinstance(tau, int | float):
+            return None
+        if not math.isfinite(tau) or tau < 0 or min(fields["kp"]) < 0 or min(fields["kd"]) < 0:
+            return None
+        out.update({k: [v[i] for i in order] for k, v in fields.items()}, tau_max=float(tau))
+    elif cmd == "damp":
+        kd = obj.get("kd")
+        if isinstance(kd, bool) or not isinstance(kd, int | float) or not math.isfinite(kd) or kd < 0:
+            return None
+        out["kd"] = float(kd)
+    return out
 
 
 def read_sample(board, gear_ratio: float = GEAR_RATIO, n_motors: int = N_MOTORS):
@@ -96,6 +167,101 @@ class Bridge:
         line = make_line(self.seq, self.clock_ns(), MOTOR_NAMES, positions, quat)
         self.sock.sendto(line, self.address)
         self.seq += 1
+        return line
+
+
+class Controller:
+    """The control mode's state: mode, targets, gains; torques -> currents with the bridge's limits."""
+
+    def __init__(self, *, max_position=MAX_POSITION, max_torque=MAX_TORQUE, max_current=MAX_CURRENT,
+                 watchdog_s=WATCHDOG_S, damping_kd=DAMPING_KD, gear_ratio=GEAR_RATIO, torque_constant=TORQUE_CONSTANT):
+        self.max_position, self.max_torque, self.max_current = max_position, max_torque, max_current
+        self.watchdog_s, self.damping_kd = watchdog_s, damping_kd
+        self.gear_ratio, self.torque_constant = gear_ratio, torque_constant
+        self.mode = "off"
+        self.reason = None  # why the bridge itself chose damping
+        self.target = self.kp = self.kd = [0.0] * N_MOTORS
+        self.tau_max = 0.0
+        self.kd_damp = damping_kd
+        self.last_line_s = None
+        self.ack = None
+
+    def apply(self, line: dict, now_s: float) -> None:
+        cmd = line["cmd"]
+        if cmd != "hello":
+            self.last_line_s = now_s
+            self.ack = line["seq"]
+        if cmd == "pd" and self.reason is None:
+            self.target = [min(max(p, -self.max_position), self.max_position) for p in line["position"]]
+            self.kp, self.kd, self.tau_max = line["kp"], line["kd"], min(line["tau_max"], self.max_torque)
+            self.mode = "pd"
+        elif cmd == "damp":
+            self.mode, self.kd_damp = "damp", line["kd"]
+        elif cmd == "off":
+            self.mode = "off"
+
+    def currents(self, positions, velocities, now_s: float) -> list[float]:
+        """Motor currents (A) for joint-side positions (rad) and velocities (rad/s)."""
+        if self.mode == "pd" and self.last_line_s is not None and now_s - self.last_line_s > self.watchdog_s:
+            self.mode, self.kd_damp, self.reason = "damp", self.damping_kd, "watchdog"
+        if self.mode == "pd" and any(abs(p) > self.max_position for p in positions):
+            self.mode, self.kd_damp, self.reason = "damp", self.damping_kd, "position limit"
+        if self.mode == "off":
+            return [0.0] * N_MOTORS
+        if self.mode == "damp":
+            torques = [-self.kd_damp * v for v in velocities]
+            limit = self.max_torque
+        else:
+            torques = [kp * (t - p) - kd * v
+                       for kp, kd, t, p, v in zip(self.kp, self.kd, self.target, positions, velocities)]
+            limit = self.tau_max
+        k = self.gear_ratio * self.torque_constant
+        return [min(max(min(max(tau, -limit), limit) / k, -self.max_current), self.max_current) for tau in torques]
+
+
+class ControlBridge:
+    """One control-mode cycle: read control lines, parse sensors, set currents, send the sample."""
+
+    def __init__(self, board, sock, controller: Controller, *, gear_ratio=GEAR_RATIO, clock_ns=time.time_ns,
+                 monotonic=time.monotonic):
+        self.board, self.sock, self.ctl = board, sock, controller
+        self.gear_ratio, self.clock_ns, self.monotonic = gear_ratio, clock_ns, monotonic
+        self.peer = None
+        self.seq = 0
+        self.sock.setblocking(False)
+
+    def receive(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65507)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                return
+            for raw in data.split(b"\n"):
+                line = parse_control(raw) if raw.strip() else None
+                if line is None:
+                    continue
+                self.peer = None if line["cmd"] == "off" else addr
+                self.ctl.apply(line, self.monotonic())
+
+    def step(self):
+        self.receive()
+        b = self.board
+        b.ParseSensorData()
+        positions, quat, _ = read_sample(b, self.gear_ratio)
+        velocities = [b.GetMotor(i).GetVelocity() / self.gear_ratio for i in range(N_MOTORS)]
+        for i, current in enumerate(self.ctl.currents(positions, velocities, self.monotonic())):
+            b.GetMotor(i).SetCurrentReference(current)
+        b.SendCommand()
+        if self.peer is None:
+            return None
+        gyro = [b.imu_data_gyroscope(i) for i in range(3)]
+        line = make_line(self.seq, self.clock_ns(), MOTOR_NAMES, positions, quat, velocity=velocities, gyro=gyro,
+                         mode=self.ctl.mode, ack=self.ctl.ack)
+        self.seq += 1
+        try:
+            self.sock.sendto(line, self.peer)
+        except OSError:
+            pass
         return line
 
 
@@ -138,6 +304,9 @@ class FakeBoard:
         def GetPosition(self):
             return GEAR_RATIO * 0.3 * math.sin(2 * math.pi * 0.5 * self.board.t + self.i)
 
+        def GetVelocity(self):
+            return GEAR_RATIO * 0.3 * 2 * math.pi * 0.5 * math.cos(2 * math.pi * 0.5 * self.board.t + self.i)
+
         def HasIndexBeenDetected(self):
             return True
 
@@ -159,6 +328,9 @@ class FakeBoard:
 
     def imu_data_attitude(self, axis):
         return (0.05 * math.sin(self.t), 0.1 * math.cos(self.t), 0.0)[axis]
+
+    def imu_data_gyroscope(self, axis):
+        return (0.05 * math.cos(self.t), -0.1 * math.sin(self.t), 0.0)[axis]
 
     def SendCommand(self):
         self.commands += 1
@@ -185,12 +357,31 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--gear-ratio", type=float, default=GEAR_RATIO)
     p.add_argument("--fake", action="store_true", help="no hardware: stream a generated motion")
+    p.add_argument("--control", metavar="HOST:PORT",
+                   help="control mode: listen here for smsl-train deploy's control lines (PD targets)")
+    p.add_argument("--max-position", type=float, default=MAX_POSITION, help="rad, joint-side target limit")
+    p.add_argument("--max-torque", type=float, default=MAX_TORQUE, help="N m, joint-side torque limit")
+    p.add_argument("--max-current", type=float, default=MAX_CURRENT, help="A, motor current limit")
+    p.add_argument("--watchdog-ms", type=float, default=WATCHDOG_S * 1e3, help="ms without a line -> damping")
     args = p.parse_args(argv)
     if not args.fake and not args.interface:
         p.error("--interface is needed (or --fake)")
+    if args.control:
+        control_address = parse_udp(args.control)
     board = FakeBoard() if args.fake else open_board(args.interface)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    bridge = Bridge(board, sock, parse_udp(args.udp), gear_ratio=args.gear_ratio)
+    if args.control:
+        try:
+            sock.bind(control_address)
+        except OSError as exc:
+            board.Stop()
+            raise SystemExit(f"solo8_masterboard_bridge: cannot listen on {args.control} ({exc.strerror})") from None
+        controller = Controller(max_position=args.max_position, max_torque=args.max_torque,
+                                max_current=args.max_current, watchdog_s=args.watchdog_ms / 1e3,
+                                gear_ratio=args.gear_ratio)
+        bridge = ControlBridge(board, sock, controller, gear_ratio=args.gear_ratio)
+    else:
+        bridge = Bridge(board, sock, parse_udp(args.udp), gear_ratio=args.gear_ratio)
     period = 1.0 / args.rate
     start = next_t = time.monotonic()
     try:

@@ -79,14 +79,14 @@ def load_policy(path: str | Path) -> tuple[ExportedPolicy, robots.RobotSpec]:
         session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnx raises several types for a file that is not a model
         raise InputError(f"not a readable ONNX model ({type(exc).__name__})", path) from None
+    robot = robots.load(meta["robot"])
+    if list(meta["joint_names"]) != list(robot.joint_names):
+        raise InputError(f"the policy's joint order {meta['joint_names']} differs from the robot's "
+                         f"{list(robot.joint_names)}", meta_path)
     embedded = {p.key: p.value for p in model.metadata_props}.get("smsl.metadata")
     if embedded is not None and json.loads(embedded) != meta:
         raise InputError("policy.json differs from the metadata inside the ONNX file (from another export?)",
                          meta_path)
-    robot = robots.load(meta["robot"])
-    if list(meta["joint_names"]) != list(robot.joint_names):
-        raise InputError(f"the policy's joint order {meta['joint_names']} differs from the robot's "
-                         f"{list(robot.joint_names)}", path)
     names = [c["name"] for c in meta["observation_layout"]]
     layout = policy_layout("base_ang_vel" in names)
     expected = [(n, s) for n, s in layout]

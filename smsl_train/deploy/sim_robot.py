@@ -20,6 +20,7 @@ import socket
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -116,6 +117,9 @@ class SimRobot:
         self.received = {"hello": 0, "pd": 0, "damp": 0, "off": 0}
         self.first_received = {}  # cmd -> sensor seq at which the first such line arrived
         self.truth = Truth()
+        # Tests: period index -> action on this robot, run in its own thread after that period
+        # (lockstep), e.g. mute it or tilt its base.
+        self.at_period: dict[int, Callable[[SimRobot], None]] = {}
         self.seq = 0
         self.ack: int | None = None
         self._stop = threading.Event()
@@ -298,6 +302,9 @@ class SimRobot:
                 for _ in range(self.substeps):
                     self.physics_step()
                 self.record_truth()
+                action = self.at_period.get(len(self.truth.t) - 1)
+                if action is not None:
+                    action(self)
             self.send_sensors()
 
     def _serve_realtime(self, done) -> None:

@@ -1,0 +1,103 @@
+"""Sim-to-sim sweep: the runtime drives ``sim-robot`` through UDP on loopback (lockstep, simulated
+clock) under a trot -> biped -> trot schedule, for each latency and noise level; survival and
+velocity tracking per setting (``smsl-train deploy-sweep``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+# The runtime, the simulator and torch load in run_one, so that the CLI's parser (which reads the
+# defaults below) stays light.
+
+DEFAULT_SCHEDULE = "quadruped:0.3:7,biped:0.0:6,quadruped:0.3:7"  # 20 s: trot -> biped -> trot
+LATENCIES_MS = (0.0, 10.0, 20.0, 40.0)
+# Sensor noise levels (uniform +-): "robust" as the *_robust training presets (env.config.preset),
+# "paper" the paper's section 5.1 robustness test (joint position 0.3 rad, velocity 0.5 rad/s).
+NOISE_LEVELS = {
+    "none": dict(),
+    "robust": dict(joint_pos_noise=0.02, joint_vel_noise=0.5, imu_bias_rpy=(0.02, 0.02, 0.0)),
+    "paper": dict(joint_pos_noise=0.3, joint_vel_noise=0.5),
+}
+
+
+@dataclass
+class SweepResult:
+    latency_ms: float
+    noise: str
+    survived: bool  # no terminating-link contact and no damping during the schedule
+    alive_s: float  # simulated seconds of the schedule before the first fall or damping
+    tracking_error: dict  # skill name -> mean |v_t - c_v| m/s over the policy cycles of that skill
+    damping_reason: str | None
+    cycles: int
+
+    def row(self) -> str:
+        err = "  ".join(f"{k} {v:.3f}" for k, v in self.tracking_error.items())
+        return (f"{self.latency_ms:5.0f} ms  {self.noise:7s}  {'yes' if self.survived else 'no ':3s}  "
+                f"{self.alive_s:5.1f} s  |v - c_v| {err}")
+
+
+def with_startup(segments: list, startup_s: float) -> list:
+    """The schedule after the start-up ramp: the ramp's time holds the first segment's command."""
+    from smsl_train.trainer.play import Segment
+
+    if startup_s <= 0:
+        return segments
+    return [Segment(segments[0].skill, segments[0].velocity, startup_s), *segments]
+
+
+def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_SCHEDULE,
+            deploy_cfg=None, seed: int = 0) -> SweepResult:
+    from smsl_train.deploy.commands import ScheduleCommands
+    from smsl_train.deploy.link import JointOrder, RobotLink
+    from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
+    from smsl_train.deploy.sim_robot import SimRobotConfig, start_in_thread
+    from smsl_train.env.config import SKILLS
+    from smsl_train.trainer.play import parse_schedule
+
+    deploy_cfg = deploy_cfg or DeployConfig(sim_clock=True)
+
+    policy, robot = load_policy(policy_path)
+    cfg = SimRobotConfig(port=0, lockstep=True, latency_s=latency_ms / 1e3, seed=seed, **NOISE_LEVELS[noise])
+    startup = deploy_cfg.safety.startup_s
+    segments = with_startup(parse_schedule(schedule), startup)
+    sim, thread = start_in_thread(cfg)
+    records = []
+    link = RobotLink(sim.address, JointOrder(robot.joint_names))
+    try:
+        rt = Runtime(policy, robot, link, ScheduleCommands(segments), dataclasses.replace(deploy_cfg, sim_clock=True))
+        rt.on_cycle = lambda k, r: records.append(r)
+        summary = rt.run()
+    finally:
+        link.close()
+        sim.close()
+        thread.join(5)
+    truth = sim.truth
+    n = min(len(records), len(truth.t))
+    policy_rows = [k for k in range(n) if records[k]["mode"] == "policy"]
+    dead = [k for k in range(n) if records[k]["t"] >= startup and (truth.fell[k] or records[k]["mode"] == "damp")
+            and records[k]["reason"] != "command source ended"]
+    end_t = sum(s.seconds for s in segments)
+    alive = (records[dead[0]]["t"] if dead else end_t) - startup
+    errors = {}
+    for skill, name in enumerate(SKILLS):
+        rows = [k for k in policy_rows if records[k]["command"]["skill"] == skill]
+        if rows:
+            errors[name] = float(np.mean([abs(truth.forward_velocity[k] - records[k]["command"]["velocity"])
+                                          for k in rows]))
+    reason = summary.damping_reason
+    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles)
+
+
+def sweep(policy_path, latencies=LATENCIES_MS, noises=tuple(NOISE_LEVELS), schedule: str = DEFAULT_SCHEDULE,
+          report=None) -> list[SweepResult]:
+    out = []
+    for noise in noises:
+        for latency in latencies:
+            r = run_one(policy_path, latency, noise, schedule)
+            out.append(r)
+            if report is not None:
+                report(r)
+    return out

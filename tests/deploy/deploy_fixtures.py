@@ -1,0 +1,59 @@
+"""A policy exported from a short training (one PPO iteration on 16 envs), and helpers to run the
+runtime against a lockstep sim robot in this process, over UDP on 127.0.0.1."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from smsl_train.deploy.commands import ScheduleCommands
+from smsl_train.deploy.link import JointOrder, RobotLink
+from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
+from smsl_train.deploy.safety import SafetyConfig
+from smsl_train.deploy.sim_robot import SimRobotConfig, start_in_thread
+from smsl_train.trainer.play import parse_schedule
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory):
+    """policy.onnx (+ policy.json) of the cpu preset after one training iteration."""
+    from smsl_train.env.config import CommandConfig
+    from smsl_train.trainer.config import preset
+    from smsl_train.trainer.export import export_run
+    from smsl_train.trainer.runner import build_runner, load_motions, train
+    from smsl_train.trainer.synthetic_clips import write_synthetic_clips
+
+    root = tmp_path_factory.mktemp("policy")
+    write_synthetic_clips(root / "clips")
+    paths = sorted((root / "clips").glob("*.mcap"))
+    cfg = preset("smsl", "cpu")
+    env = dataclasses.replace(cfg.env, num_envs=16, commands=CommandConfig(episode_steps=40, switch_step=20))
+    cfg = dataclasses.replace(cfg, env=env, amp=dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096),
+                              ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=8), save_interval=1)
+    train(build_runner(cfg, load_motions(paths), root / "run", paths), 1)
+    out, diffs = export_run(root / "run", out_dir=root / "exported")
+    assert max(diffs.values()) < 1e-5
+    return out / "policy.onnx"
+
+
+def run_against_sim(policy_path, schedule: str, sim_cfg: SimRobotConfig | None = None, *, startup_s: float = 0.0,
+                    at_period=None, log_path=None, **deploy):
+    """Runtime (simulated clock) -> lockstep sim robot; returns (summary, cycle records, sim)."""
+    policy, robot = load_policy(policy_path)
+    sim_cfg = sim_cfg or SimRobotConfig(port=0, lockstep=True)
+    sim, thread = start_in_thread(sim_cfg)
+    sim.at_period.update(at_period or {})
+    records = []
+    link = RobotLink(sim.address, JointOrder(robot.joint_names))
+    try:
+        cfg = DeployConfig(safety=dataclasses.replace(SafetyConfig(), startup_s=startup_s), sim_clock=True, **deploy)
+        rt = Runtime(policy, robot, link, ScheduleCommands(parse_schedule(schedule)), cfg, log_path)
+        rt.on_cycle = lambda k, r: records.append(r)
+        summary = rt.run()
+    finally:
+        link.close()
+        sim.close()
+        thread.join(5)
+    assert not thread.is_alive()
+    return summary, records, sim

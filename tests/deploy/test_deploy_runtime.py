@@ -1,0 +1,353 @@
+"""The deploy runtime against the simulated robot, through UDP on 127.0.0.1: the observation is
+the env's, the loop reproduces an in-process rollout, safety damps when it must, bad input is
+refused before any target is sent, and the log converts into clips."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+from deploy_fixtures import exported, run_against_sim  # noqa: F401  (fixture)
+
+from dataset_tools.cli import main as dataset_main
+from dataset_tools.logs.udp import decode_line
+from smsl_train.cli import main as train_main
+from smsl_train.deploy.commands import KeyboardCommands, ScheduleCommands
+from smsl_train.deploy.link import JointOrder, RobotLink
+from smsl_train.deploy.observation import BaseHeightEstimator, ObservationBuilder
+from smsl_train.deploy.protocol import ControlLine, decode_control, decode_sensor, encode_control, encode_sensor
+from smsl_train.deploy.safety import Safety, SafetyConfig
+from smsl_train.deploy.sim_robot import SimRobot, SimRobotConfig, start_in_thread
+from smsl_train.env import BIPED, QUADRUPED, SkillEnv
+from smsl_train.env.config import EnvConfig
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+def _env(n, **changes):
+    return SkillEnv(EnvConfig(num_envs=n, nthread=1, policy_base_ang_vel=True, **changes))
+
+
+def test_runtime_observation_equals_the_envs_through_the_sensor_line():
+    env = _env(6, seed=3)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(5):  # random states away from the reset pose
+        env.step(0.5 * torch.randn(6, 8, generator=gen))
+    env.set_commands(torch.tensor([BIPED, QUADRUPED] * 3), torch.tensor([0.3, -0.2, 0.0, 0.5, -0.5, 0.1]))
+    expected = env.get_observations()["policy"].numpy()
+    sim = SimRobot(SimRobotConfig(port=0))
+    link = RobotLink(sim.address, JointOrder(env.robot.joint_names))
+    builder = ObservationBuilder(env.robot.default_pose, env.cfg.obs_scales, True, 2)
+    try:
+        for row in range(6):
+            sim.data.qpos[:] = env.backend.qpos[row].numpy()
+            sim.data.qvel[:] = env.backend.qvel[row].numpy()
+            sim.peer = None
+            line = encode_sensor(sim.packet())  # through the wire format
+            reading = link._reading(decode_sensor(line), 0)
+            skill, velocity = int(env.commands.skill[row]), float(env.commands.velocity[row])
+            got = builder(reading.sensors, env.last_action[row].numpy(), skill, velocity)
+            np.testing.assert_allclose(got[0], expected[row], atol=1e-6, rtol=0)
+    finally:
+        link.close()
+        sim.sock.close()
+
+
+def test_base_height_estimate_by_kinematics_matches_the_simulator_on_four_feet():
+    env = _env(1)
+    est = BaseHeightEstimator(env.robot)
+    sim = SimRobot(SimRobotConfig(port=0))
+    sim.sock.close()
+    sim._set_gains(np.full(8, 5.0), np.full(8, 0.1), 2.5)
+    for _ in range(200):  # settle on four feet under PD
+        sim.physics_step()
+    p = sim.packet()
+    h = est(np.asarray(p.sample.quat_xyzw), np.asarray(p.sample.position))
+    assert abs(h - p.base_height) < 2e-3  # feet sink ~1 mm into the soft contact
+
+
+def test_closed_loop_at_zero_latency_reproduces_the_in_process_rollout(exported):
+    schedule = "quadruped:0.3:1,biped:0.0:1"
+    summary, records, sim = run_against_sim(exported, schedule)
+    policy = [r for r in records if r["mode"] == "policy"]
+    assert len(policy) == 100 and summary.missed_cycles == 0 and summary.rate_limited_cycles == 0
+
+    env = _env(1)
+    start = sim.model.key("stand").id
+    qpos = torch.tensor(sim.model.key_qpos[start], dtype=torch.float64)[None]
+    env.backend.set_state(torch.tensor([0]), qpos, torch.zeros(1, 14, dtype=torch.float64))
+    env.backend.forward(torch.tensor([0]))
+    session = ort.InferenceSession(str(exported), providers=["CPUExecutionProvider"])
+    worst = 0.0
+    assert records[100]["mode"] == "damp"  # its observation is of the state the 100 policy cycles reached
+    for rec in records[:101]:
+        env.set_commands(rec["command"]["skill"], rec["command"]["velocity"])
+        obs = env.get_observations()["policy"]
+        worst = max(worst, float(np.abs(obs[0].numpy() - np.asarray(rec["observation"])).max()))
+        action = torch.as_tensor(session.run(None, {"obs": obs.numpy()})[0]).clamp(-10, 10)
+        np.testing.assert_allclose(action[0].numpy(), rec["action_raw"], atol=1e-5)
+        env.last_action = action
+        env.backend.set_targets(env.default_pose + env.action_scale * action)
+        env.backend.step()
+    # the same physics (mj_step on one MjData against mujoco.batch), the same float32 observation code
+    assert worst < 1e-6, worst
+
+
+def test_trot_biped_trot_for_20_s_at_10_ms_latency_runs_at_its_rate(exported):
+    """The short run's policy does not trot or stand: this checks the loop (every cycle answered,
+    simulated time = cycles x 20 ms, no safety trip), not the skills (deploy-sweep with a
+    trained policy measures those)."""
+    from smsl_train.deploy.sweep import run_one
+
+    r = run_one(exported, 10.0, "none")
+    assert r.survived and r.alive_s == pytest.approx(20.0) and r.damping_reason is None
+    assert r.cycles == round((20.0 + 2.0) / 0.02) + 25  # start-up + schedule + stop damping
+
+
+def test_watchdog_damps_within_3_cycles_when_the_robot_stops_sending(exported):
+    def mute(sim):
+        sim.muted = True
+
+    summary, records, sim = run_against_sim(exported, "quadruped:0.0:2", at_period={40: mute}, sim_wait_s=0.02)
+    # the line of cycle 40 is the last one answered; cycles 41, 42, 43 get nothing
+    assert [r["fresh"] for r in records[41:44]] == [False] * 3
+    assert summary.first_damp_cycle == 43 and records[43]["reason"].startswith("watchdog")
+    assert all(r["mode"] == "damp" for r in records[43:]) and all(r["mode"] == "policy" for r in records[:43])
+    assert sim.mode == "damp" and sim.received["damp"] > 0  # the robot got the damping lines
+
+
+def test_tilt_beyond_the_training_limits_damps_in_the_next_cycle(exported):
+    summary, records, sim = run_against_sim(exported, "quadruped:0.0:1", at_period={20: lambda s: s.tilt_base(1.3)})
+    assert summary.first_damp_cycle == 21 and records[21]["reason"].startswith("tilt")
+    assert abs(records[21]["roll"]) > 1.0 and sim.mode == "damp"
+
+
+def _serve(cfg=None):
+    return start_in_thread(cfg or SimRobotConfig(port=0, lockstep=True))
+
+
+def _bad(tmp_path, exported, how):
+    d = tmp_path / how
+    d.mkdir()
+    meta = json.loads((exported.parent / "policy.json").read_text())
+    if how == "obs-size":
+        torch.onnx.export(torch.nn.Linear(30, 8), (torch.zeros(1, 30),), str(d / "policy.onnx"), input_names=["obs"],
+                          output_names=["actions"], dynamo=False)
+        (d / "policy.json").write_text(json.dumps(meta))
+    elif how == "joint-order":
+        shutil.copy(exported, d / "policy.onnx")
+        meta["joint_names"] = meta["joint_names"][2:] + meta["joint_names"][:2]
+        (d / "policy.json").write_text(json.dumps(meta))
+    elif how == "no-metadata":
+        shutil.copy(exported, d / "policy.onnx")
+    return d / "policy.onnx"
+
+
+@pytest.mark.parametrize("how,words", [("obs-size", "size 30"), ("joint-order", "joint order"),
+                                       ("no-metadata", "policy.json is missing"), ("unreachable", "no sensor line")])
+def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, capsys, how, words):
+    sim, thread = _serve()
+    port = sim.address[1]
+    if how == "unreachable":
+        sim.close()
+        thread.join(5)
+        policy = exported
+    else:
+        policy = _bad(tmp_path, exported, how)
+    schedule = tmp_path / "s.txt"
+    schedule.write_text("quadruped:0.0:1\n")
+    try:
+        rc = train_main(["deploy", str(policy), "--robot", f"udp://127.0.0.1:{port}", "--schedule", str(schedule),
+                         "--sim-clock", "--connect-timeout", "0.3"])
+    finally:
+        sim.close()
+        thread.join(5)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and words in err[0], err
+    assert sim.received["pd"] == sim.received["damp"] == 0 and sim.mode == "off"
+
+
+def test_sensor_lines_with_other_joint_names_are_refused_before_any_target(tmp_path, exported):
+    from dataset_tools.errors import InputError
+    from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
+
+    sim, thread = _serve()
+    sim.names = [f"m{i}" for i in range(8)]  # a bridge's motor names without --mapping
+    policy, robot = load_policy(exported)
+    link = RobotLink(sim.address, JointOrder(robot.joint_names))
+    try:
+        with pytest.raises(InputError, match="lack joints"):
+            Runtime(policy, robot, link, ScheduleCommands.from_file(_schedule(tmp_path)), DeployConfig(sim_clock=True)).run()
+    finally:
+        link.close()
+        sim.close()
+        thread.join(5)
+    assert sim.received["pd"] == sim.received["damp"] == 0
+
+
+def _schedule(tmp_path, text="quadruped:0.2:0.6\n# then stand\nbiped:0.0:0.4\n"):
+    p = tmp_path / "schedule.txt"
+    p.write_text(text)
+    return p
+
+
+def test_cli_log_has_every_cycle_and_converts_into_a_clip(tmp_path, exported, capsys):
+    sim, thread = _serve()
+    log = tmp_path / "run.mcap"
+    try:
+        rc = train_main(["deploy", str(exported), "--robot", f"udp://127.0.0.1:{sim.address[1]}", "--schedule",
+                         str(_schedule(tmp_path)), "--sim-clock", "--startup-s", "0.4", "--log", str(log)])
+    finally:
+        sim.close()
+        thread.join(5)
+    assert rc == 0, capsys.readouterr()
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as fh:
+        cycles = [json.loads(m.data) for _, ch, m in make_reader(fh).iter_messages(topics=["/deploy/cycle"])]
+    n = round((0.6 + 0.4) / 0.02) + 25  # schedule + stop damping
+    assert [c["cycle"] for c in cycles] == list(range(n))
+    assert [c["mode"] for c in cycles[:20]] == ["startup"] * 20 and cycles[20]["mode"] == "policy"
+    assert cycles[-1]["mode"] == "damp" and cycles[-1]["reason"] == "command source ended"
+    assert set(cycles[30]) >= {"observation", "action", "command", "timing_ms", "sensor_seq", "target"}
+    assert len(cycles[30]["observation"]) == 35 and cycles[40]["command"] == {"skill": BIPED, "velocity": 0.0}
+    capsys.readouterr()
+    assert dataset_main(["convert", str(log), "-o", str(tmp_path / "clip.mcap"), "--skill", "quadruped",
+                         "--no-trim"]) == 0
+    from dataset_tools import load_clip
+
+    clip = load_clip(tmp_path / "clip.mcap")
+    assert clip.num_frames >= n - 2 and clip.joint_names[0] == "FL_HFE"
+
+
+def test_sigterm_damps_then_stops(tmp_path, exported):
+    sim, thread = _serve()
+    proc = subprocess.Popen([sys.executable, "-m", "smsl_train.cli", "deploy", str(exported), "--robot",
+                             f"udp://127.0.0.1:{sim.address[1]}", "--schedule", str(_schedule(tmp_path, "quadruped:0:600")),
+                             "--sim-clock", "--startup-s", "0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        for _ in range(600):  # bounded: up to 60 s for the process to start and send 30 lines
+            if sim.received["pd"] >= 30 or proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        proc.terminate()
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        sim.close()
+        thread.join(5)
+    assert proc.returncode == 0, err
+    assert sim.received["damp"] == 25 and sim.mode == "damp" and "SIGTERM" not in err
+    assert "damp 25" in out
+
+
+def test_dry_run_sends_no_targets(exported):
+    summary, records, sim = run_against_sim(exported, "quadruped:0.1:0.4", dry_run=True, startup_s=1.0)
+    assert sim.received["pd"] == sim.received["damp"] == 0 and sim.received["hello"] >= 20
+    assert {r["mode"] for r in records} == {"dry-run", "damp"} and all(r["target"] for r in records[:20])
+
+
+def test_safety_rate_limit_joint_clamp_and_startup_ramp(solo8):
+    s = Safety(SafetyConfig(max_target_rate=5.0, startup_s=1.0), solo8.default_pose, solo8.joint_limits.lower,
+               solo8.joint_limits.upper, 0.5, 10.0, 0.02)
+    last = np.zeros(8)
+    a, limited = s.action(np.array([1.0, -1.0, 0.1, np.nan, 50, 0, 0, 0]), last)
+    assert limited and np.allclose(a, [0.2, -0.2, 0.1, 0, 0.2, 0, 0, 0])  # 5 rad/s x 0.02 s / 0.5
+    t = s.target(np.array([100.0, -100.0, 0, 0, 0, 0, 0, 0]))
+    assert t[0] == solo8.joint_limits.upper[0] and t[1] == solo8.joint_limits.lower[1]
+    start = np.zeros(8)
+    assert np.allclose(s.startup_target(start, 0.0), start) and np.allclose(s.startup_target(start, 1.0),
+                                                                            solo8.default_pose)
+    mid = s.startup_target(start, 0.5)
+    assert np.allclose(mid, 0.5 * solo8.default_pose)
+    for _ in range(2):
+        s.sensor_cycle(False)
+    assert not s.damping
+    s.sensor_cycle(True)
+    s.sensor_cycle(False)
+    assert not s.damping  # the count restarts with each line
+    s.check_tilt(1.57, 0.0)  # the bipedal stance is not a tilt
+    assert not s.damping
+    s.check_tilt(0.0, 1.2)
+    assert s.damping and s.damping_reason.startswith("tilt")
+
+
+def test_protocol_lines_round_trip_and_sensor_lines_stay_valid_recording_samples():
+    sim = SimRobot(SimRobotConfig(port=0, joint_pos_noise=0.01, imu_bias_rpy=(0.02, 0.0, 0.0)))
+    sim.sock.close()
+    p = sim.packet()
+    line = encode_sensor(p)
+    back = decode_sensor(line)
+    assert back == p
+    s = decode_line(line)  # what smsl-dataset record reads
+    assert s.position == p.sample.position and s.velocity == p.sample.velocity
+    pd = ControlLine("pd", 7, ["a", "b"], [0.1, 0.2], [5.0, 5.0], [0.1, 0.1], 2.5)
+    assert decode_control(encode_control(pd)) == pd
+    damp = ControlLine("damp", 8, damping=0.3)
+    assert decode_control(encode_control(damp)) == damp
+    from dataset_tools.logs.udp import ProtocolError
+
+    for bad in (b'{"v":2,"cmd":"hello","seq":0}', b'{"v":1,"cmd":"jump","seq":0}',
+                b'{"v":1,"cmd":"damp","seq":0,"kd":-1}', b'{"v":1,"cmd":"pd","seq":0,"name":["a"],"position":[1]}'):
+        with pytest.raises(ProtocolError):
+            decode_control(bad)
+
+
+def test_sim_robot_latency_delays_the_targets_effect():
+    """A PD line acts latency_s of simulated time after it arrives (quantised to 5 ms)."""
+    moved = {}
+    for latency in (0.0, 0.01):
+        sim = SimRobot(SimRobotConfig(port=0, lockstep=True, latency_s=latency))
+        sim.sock.close()
+        sim._queue([ControlLine("pd", 0, sim.names, [0.0] * 8, [5.0] * 8, [0.1] * 8, 2.5)])
+        ctrl = []
+        for _ in range(4):
+            sim.physics_step()
+            ctrl.append(sim.data.ctrl[0])
+        moved[latency] = ctrl
+    assert moved[0.0][0] == 0.0 and moved[0.01][:2] == [0.8, 0.8] and moved[0.01][2] == 0.0
+
+
+def test_schedule_file_and_keyboard_commands(tmp_path):
+    from dataset_tools.errors import InputError
+
+    s = ScheduleCommands.from_file(_schedule(tmp_path))
+    assert s.poll(0.0) == (QUADRUPED, 0.2) and s.poll(0.7) == (BIPED, 0.0) and s.poll(1.0) is None
+    with pytest.raises(InputError, match="unknown skill"):
+        ScheduleCommands.from_file(_schedule(tmp_path, "trot:0.2:1\n"))
+    k = KeyboardCommands(stream=open("/dev/null"))
+    for ch in "bwww":
+        k.key(ch)
+    assert (k.skill, k.velocity) == (BIPED, 0.3)
+    for ch in "ssssssssq":
+        k.key(ch)
+    assert (k.skill, k.velocity) == (QUADRUPED, -0.5)
+    k.key("x")
+    assert k.quit
+
+
+def test_sim_robot_refuses_a_latency_beyond_40_ms():
+    from dataset_tools.errors import InputError
+
+    with pytest.raises(InputError, match="0-40 ms"):
+        SimRobot(SimRobotConfig(port=0, latency_s=0.05))
+
+
+def test_sim_robot_cli_serves_and_stops_by_itself():
+    proc = subprocess.run([sys.executable, "-m", "smsl_train.cli", "sim-robot", "--port", "0", "--duration", "0.5"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "listening on udp://127.0.0.1:" in proc.stderr, proc.stderr
+
+
+# unused names kept out of flake warnings
+_ = threading
