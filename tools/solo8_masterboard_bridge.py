@@ -228,6 +228,7 @@ class ControlBridge:
         self.gear_ratio, self.clock_ns, self.monotonic = gear_ratio, clock_ns, monotonic
         self.peer = None
         self.seq = 0
+        self.received = {"hello": 0, "pd": 0, "damp": 0, "off": 0}
         self.sock.setblocking(False)
 
     def receive(self) -> None:
@@ -240,6 +241,7 @@ class ControlBridge:
                 line = parse_control(raw) if raw.strip() else None
                 if line is None:
                     continue
+                self.received[line["cmd"]] += 1
                 self.peer = None if line["cmd"] == "off" else addr
                 self.ctl.apply(line, self.monotonic())
 
@@ -397,7 +399,8 @@ def main(argv=None) -> int:
     finally:
         board.Stop()
         sock.close()
-    print(f"solo8_masterboard_bridge: sent {bridge.seq} samples", file=sys.stderr)
+    received = f", received {bridge.received}" if args.control else ""
+    print(f"solo8_masterboard_bridge: sent {bridge.seq} samples{received}", file=sys.stderr)
     return 0
 
 

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 from conftest import REPO
@@ -123,3 +124,96 @@ def test_fake_board_streams_into_record(tmp_path):
     assert sent > 50 and log.num_samples == sent == stats["s"].frames
     assert log.names == tuple(f"m{i}" for i in range(8)) and np.abs(log.position).max() <= 0.3 + 1e-12
     assert log.base_quat_xyzw is not None
+
+
+# ---------------------------------------------------------------- control mode
+
+
+def _control_line(**fields) -> bytes:
+    import json
+
+    return (json.dumps({"v": 1, **fields}) + "\n").encode()
+
+
+class _ControlBoard(_Board):
+    """_Board with velocities and a gyro, and currents kept per cycle."""
+
+    class _Motor(_Board._Motor):
+        def GetVelocity(self):
+            return self.b.motor_vel[self.i]
+
+    def __init__(self, motor_pos, motor_vel):
+        super().__init__([motor_pos] * 1000, [(0.0, 0.0, 0.0)] * 1000)
+        self.motor_vel = motor_vel
+        self.motors = [self._Motor(self, i) for i in range(8)]
+
+    def imu_data_gyroscope(self, axis):
+        return (0.1, -0.2, 0.3)[axis]
+
+    def last_currents(self):
+        return [c for k, _, c in self.currents if k == self.k]
+
+
+def test_control_mode_pd_torques_limits_watchdog_and_the_smsl_decoder():
+    from smsl_train.deploy.protocol import ControlLine, decode_sensor, encode_control
+
+    mb = _bridge()
+    motor_pos = [9.0 * 0.1 * i for i in range(8)]  # joint-side 0.0, 0.1, ... rad
+    motor_vel = [9.0 * 1.0] * 8  # joint-side 1 rad/s
+    board = _ControlBoard(motor_pos, motor_vel)
+    now = [0.0]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as robot, socket.socket(socket.AF_INET,
+                                                                                socket.SOCK_DGRAM) as runtime:
+        robot.bind(("127.0.0.1", 0))
+        runtime.bind(("127.0.0.1", 0))
+        runtime.settimeout(5)
+        bridge = mb.ControlBridge(board, robot, mb.Controller(watchdog_s=0.05), monotonic=lambda: now[0])
+        assert bridge.step() is None and set(board.last_currents()) == {0.0}  # off, silent until a hello
+
+        names = [f"m{i}" for i in range(8)][::-1]  # any order, by name
+        target = [0.5, 0.5, 3.5, 0.5, 0.5, 0.5, 0.5, 0.5][::-1]  # m2 beyond the position limit
+        runtime.sendto(encode_control(ControlLine("pd", 3, names, target, [5.0] * 8, [0.1] * 8, 2.0)), robot.getsockname())
+        time.sleep(0.05)
+        line = bridge.step()
+        assert runtime.recv(65507) == line
+        p = decode_sensor(line)  # smsl's decoder reads the bridge's control-mode sample
+        assert p.mode == "pd" and p.ack == 3 and p.gyro == [0.1, -0.2, 0.3] and p.sample.velocity == [1.0] * 8
+        k = 9.0 * 0.025
+        expected = []
+        for i in range(8):
+            t = min(0.5 if i != 2 else 3.5, 2.8)
+            tau = min(max(5.0 * (t - 0.1 * i) - 0.1 * 1.0, -2.0), 2.0)  # the line's tau_max (2.0 < 2.5)
+            expected.append(tau / k)
+        assert np.allclose(board.last_currents(), expected)
+        assert abs(board.last_currents()[2]) <= 2.0 / k + 1e-12  # the clamped m2 target saturates
+
+        now[0] = 0.04
+        bridge.step()
+        assert bridge.ctl.mode == "pd"
+        now[0] = 0.06  # no line for more than 50 ms: the bridge's own watchdog damps
+        bridge.step()
+        assert bridge.ctl.mode == "damp" and bridge.ctl.reason == "watchdog"
+        assert np.allclose(board.last_currents(), [-0.2 * 1.0 / k] * 8)
+        runtime.sendto(encode_control(ControlLine("pd", 4, names, target, [5.0] * 8, [0.1] * 8, 2.0)),
+                       robot.getsockname())
+        time.sleep(0.05)
+        bridge.step()
+        assert bridge.ctl.mode == "damp"  # latched: a watchdog trip is not undone by the next target
+
+        # a partial or malformed target is ignored
+        for bad in (_control_line(cmd="pd", seq=5, name=["m0"], position=[0.0], kp=[1.0], kd=[0.0], tau_max=1.0),
+                    _control_line(cmd="pd", seq=6, name=names, position=[float("nan")] * 8, kp=[1.0] * 8,
+                                  kd=[0.0] * 8, tau_max=1.0), b"junk\n"):
+            assert mb.parse_control(bad.strip()) is None
+
+
+def test_control_mode_refuses_positions_beyond_its_limit():
+    mb = _bridge()
+    ctl = mb.Controller()
+    line = mb.parse_control(_control_line(cmd="pd", seq=0, name=[f"m{i}" for i in range(8)], position=[0.0] * 8,
+                                          kp=[5.0] * 8, kd=[0.1] * 8, tau_max=2.5))
+    ctl.apply(line, 0.0)
+    ctl.currents([0.0] * 8, [0.0] * 8, 0.001)
+    assert ctl.mode == "pd"
+    ctl.currents([0.0] * 7 + [3.0], [0.0] * 8, 0.002)
+    assert ctl.mode == "damp" and ctl.reason == "position limit"

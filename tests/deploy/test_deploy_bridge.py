@@ -1,0 +1,47 @@
+"""smsl-train deploy against the master-board bridge itself (``--fake --control``), on loopback:
+the bridge's motor channels reach the runtime through the shipped mapping file, and the PD lines
+reach the board."""
+
+from __future__ import annotations
+
+import ast
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+from conftest import REPO
+from deploy_fixtures import exported  # noqa: F401  (fixture)
+
+from smsl_train.cli import main as train_main
+
+BRIDGE = REPO / "tools" / "solo8_masterboard_bridge.py"
+MAPPING = REPO / "tools" / "solo8_masterboard_mapping.toml"
+
+
+def test_deploy_drives_the_fake_bridge_in_control_mode(tmp_path, exported, capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    bridge = subprocess.Popen([sys.executable, str(BRIDGE), "--fake", "--control", f"127.0.0.1:{port}",
+                               "--duration", "300", "--rate", "500", "--watchdog-ms", "200"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    schedule = tmp_path / "s.txt"
+    schedule.write_text("quadruped:0.0:0.6\n")
+    try:
+        rc = 2
+        for _ in range(20):  # bounded: the bridge needs a moment to bind its port
+            rc = train_main(["deploy", str(exported), "--robot", f"udp://127.0.0.1:{port}", "--mapping", str(MAPPING),
+                             "--schedule", str(schedule), "--startup-s", "0.2", "--connect-timeout", "1"])
+            if rc != 2 or bridge.poll() is not None:
+                break
+            time.sleep(0.5)
+    finally:
+        bridge.send_signal(signal.SIGINT)
+        _, err = bridge.communicate(timeout=60)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "deploy: 55 cycles (startup 10, policy 20, damp 25)" in out
+    received = ast.literal_eval(err.split("received ")[1].strip())
+    assert received["pd"] == 30 and received["damp"] == 25 and received["hello"] >= 1
