@@ -213,7 +213,7 @@ class Controller:
             limit = self.max_torque
         else:
             torques = [kp * (t - p) - kd * v
-                       for kp, kd, t, p, v in zip(self.kp, self.kd, self.target, positions, velocities)]
+                       for kp, kd, t, p, v in zip(self.kp, self.kd, self.target, positions, velocities, strict=True)]
             limit = self.tau_max
         k = self.gear_ratio * self.torque_constant
         return [min(max(min(max(tau, -limit), limit) / k, -self.max_current), self.max_current) for tau in torques]

@@ -12,7 +12,6 @@ import sys
 import time
 
 from conftest import REPO
-from deploy_fixtures import exported  # noqa: F401  (fixture)
 
 from smsl_train.cli import main as train_main
 

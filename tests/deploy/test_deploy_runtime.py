@@ -8,14 +8,12 @@ import json
 import shutil
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import onnxruntime as ort
 import pytest
 import torch
-from deploy_fixtures import exported, run_against_sim  # noqa: F401  (fixture)
 
 from dataset_tools.cli import main as dataset_main
 from dataset_tools.logs.udp import decode_line
@@ -28,6 +26,8 @@ from smsl_train.deploy.safety import Safety, SafetyConfig
 from smsl_train.deploy.sim_robot import SimRobot, SimRobotConfig, start_in_thread
 from smsl_train.env import BIPED, QUADRUPED, SkillEnv
 from smsl_train.env.config import EnvConfig
+
+from .conftest import run_against_sim
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -349,5 +349,9 @@ def test_sim_robot_cli_serves_and_stops_by_itself():
     assert proc.returncode == 0 and "listening on udp://127.0.0.1:" in proc.stderr, proc.stderr
 
 
-# unused names kept out of flake warnings
-_ = threading
+
+def test_deploy_benchmark_runs_small():
+    from test_bench import run_bench
+
+    names = run_bench("bench_deploy.py", "--cycles", "30", timeout=300)
+    assert names == ["deploy_cycle_compute_median", "deploy_period_jitter_p99"]
