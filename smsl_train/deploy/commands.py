@@ -9,7 +9,7 @@ import select
 import sys
 from pathlib import Path
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from smsl_train.env.config import QUADRUPED, SKILLS
 from smsl_train.trainer.play import Segment, parse_schedule
 

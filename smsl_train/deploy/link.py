@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.udp import MAX_DATAGRAM, ProtocolError
 from smsl_train.deploy.observation import RobotSensors
 from smsl_train.deploy.protocol import ControlLine, SensorPacket, decode_sensor, encode_control

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import robots
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from smsl_train.deploy.link import Reading, RobotLink
 from smsl_train.deploy.observation import BaseHeightEstimator, ObservationBuilder, tilt
 from smsl_train.deploy.runlog import RunLog

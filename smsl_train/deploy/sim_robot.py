@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 import robots
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from dataset_tools.logs.udp import LOOPBACK, MAX_DATAGRAM, ProtocolError, Sample
 from smsl_train.deploy.protocol import ControlLine, SensorPacket, decode_control, encode_sensor
 from smsl_train.env.backend import build_env_model

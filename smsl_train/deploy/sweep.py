@@ -14,11 +14,12 @@ import numpy as np
 
 DEFAULT_SCHEDULE = "quadruped:0.3:7,biped:0.0:6,quadruped:0.3:7"  # 20 s: trot -> biped -> trot
 LATENCIES_MS = (0.0, 10.0, 20.0, 40.0)
-# Sensor noise levels (uniform +-): "robust" as the *_robust training presets (env.config.preset),
-# "paper" the paper's section 5.1 robustness test (joint position 0.3 rad, velocity 0.5 rad/s).
+# Sensor noise levels (uniform +-): "mild" a guess at a Solo8's encoder-velocity and IMU errors
+# (not measured on a robot), "paper" the paper's section 5.1 robustness test (joint position
+# 0.3 rad, velocity 0.5 rad/s).
 NOISE_LEVELS = {
     "none": dict(),
-    "robust": dict(joint_pos_noise=0.02, joint_vel_noise=0.5, imu_bias_rpy=(0.02, 0.02, 0.0)),
+    "mild": dict(joint_pos_noise=0.02, joint_vel_noise=0.5, imu_bias_rpy=(0.02, 0.02, 0.0)),
     "paper": dict(joint_pos_noise=0.3, joint_vel_noise=0.5),
 }
 

@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     import sys
 
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from dataset_tools.logs.udp import parse_address
     from smsl_train.deploy.commands import GamepadCommands, KeyboardCommands, ScheduleCommands
     from smsl_train.deploy.link import JointOrder, RobotLink

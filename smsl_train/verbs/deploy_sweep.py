@@ -29,8 +29,8 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from dataset_tools.atomic_files import write_text_atomic
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import write_text_atomic
+    from dataset_tools.files import InputError
     from smsl_train.deploy.sweep import NOISE_LEVELS, sweep
 
     noises = [n.strip() for n in args.noise.split(",")]

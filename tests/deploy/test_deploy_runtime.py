@@ -176,7 +176,7 @@ def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, 
 
 
 def test_sensor_lines_with_other_joint_names_are_refused_before_any_target(tmp_path, exported):
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
     from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
 
     sim, thread = _serve()
@@ -319,7 +319,7 @@ def test_sim_robot_latency_delays_the_targets_effect():
 
 
 def test_schedule_file_and_keyboard_commands(tmp_path):
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
 
     s = ScheduleCommands.from_file(_schedule(tmp_path))
     assert s.poll(0.0) == (QUADRUPED, 0.2) and s.poll(0.7) == (BIPED, 0.0) and s.poll(1.0) is None
@@ -337,7 +337,7 @@ def test_schedule_file_and_keyboard_commands(tmp_path):
 
 
 def test_sim_robot_refuses_a_latency_beyond_40_ms():
-    from dataset_tools.errors import InputError
+    from dataset_tools.files import InputError
 
     with pytest.raises(InputError, match="0-40 ms"):
         SimRobot(SimRobotConfig(port=0, latency_s=0.05))
