@@ -28,7 +28,8 @@ targets, kp, kd, torque limit per motor, by motor name), "damp" (torque = -kd x 
 Every board cycle it computes the PD torque from the newest targets and the encoders, clamps it
 to its own torque limit and the line's, converts it to current (torque / (gear x k_t)), clamps
 the current, and sends one sensor line (with velocity, gyro, mode and the last applied seq) to
-the runtime. Its own safety, whatever the runtime sends: targets clamped to +-max_position, a
+the runtime. Its own safety, whatever the runtime sends: no "pd" before every encoder has found
+its index (positions are relative to power-on until then), targets clamped to +-max_position, a
 measured position beyond it -> damping, and a watchdog: no control line for watchdog_s while in
 "pd" -> damping. Motors are off until the first "pd" or "damp" line.
 CHECK BEFORE USE: the IMU's gyro axes are sent as the board reports them; on a Solo8 they must be
@@ -185,13 +186,16 @@ class Controller:
         self.kd_damp = damping_kd
         self.last_line_s = None
         self.ack = None
+        # PD needs absolute joint angles: until every encoder has found its index, positions are
+        # relative to power-on and "pd" lines are not applied.
+        self.calibrated = False
 
     def apply(self, line: dict, now_s: float) -> None:
         cmd = line["cmd"]
         if cmd != "hello":
             self.last_line_s = now_s
             self.ack = line["seq"]
-        if cmd == "pd" and self.reason is None:
+        if cmd == "pd" and self.reason is None and self.calibrated:
             self.target = [min(max(p, -self.max_position), self.max_position) for p in line["position"]]
             self.kp, self.kd, self.tau_max = line["kp"], line["kd"], min(line["tau_max"], self.max_torque)
             self.mode = "pd"
@@ -249,7 +253,8 @@ class ControlBridge:
         self.receive()
         b = self.board
         b.ParseSensorData()
-        positions, quat, _ = read_sample(b, self.gear_ratio)
+        positions, quat, found = read_sample(b, self.gear_ratio)
+        self.ctl.calibrated = all(found)
         velocities = [b.GetMotor(i).GetVelocity() / self.gear_ratio for i in range(N_MOTORS)]
         for i, current in enumerate(self.ctl.currents(positions, velocities, self.monotonic())):
             b.GetMotor(i).SetCurrentReference(current)

@@ -199,6 +199,8 @@ class Runtime:
                 pitch, roll = tilt(s.quat_xyzw)
                 if reading is not None:
                     safety.check_tilt(pitch, roll)
+                    if reading.packet.mode == "damp" and not cfg.dry_run and stopping_since is None:
+                        safety.damp("the robot is damping (its own watchdog or limits)")
                 command = self.commands.poll(t)
                 if command is None:
                     self.request_stop("command source ended")

@@ -29,8 +29,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     import json
 
-    from dataset_tools.files import write_text_atomic
-    from dataset_tools.files import InputError
+    from dataset_tools.files import InputError, write_text_atomic
     from smsl_train.deploy.sweep import NOISE_LEVELS, sweep
 
     noises = [n.strip() for n in args.noise.split(",")]

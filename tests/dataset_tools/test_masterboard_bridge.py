@@ -142,9 +142,13 @@ class _ControlBoard(_Board):
         def GetVelocity(self):
             return self.b.motor_vel[self.i]
 
+        def HasIndexBeenDetected(self):
+            return self.b.index_found
+
     def __init__(self, motor_pos, motor_vel):
         super().__init__([motor_pos] * 1000, [(0.0, 0.0, 0.0)] * 1000)
         self.motor_vel = motor_vel
+        self.index_found = True
         self.motors = [self._Motor(self, i) for i in range(8)]
 
     def imu_data_gyroscope(self, axis):
@@ -207,11 +211,14 @@ def test_control_mode_pd_torques_limits_watchdog_and_the_smsl_decoder():
             assert mb.parse_control(bad.strip()) is None
 
 
-def test_control_mode_refuses_positions_beyond_its_limit():
+def test_control_mode_refuses_uncalibrated_encoders_and_positions_beyond_its_limit():
     mb = _bridge()
     ctl = mb.Controller()
     line = mb.parse_control(_control_line(cmd="pd", seq=0, name=[f"m{i}" for i in range(8)], position=[0.0] * 8,
                                           kp=[5.0] * 8, kd=[0.1] * 8, tau_max=2.5))
+    ctl.apply(line, 0.0)
+    assert ctl.mode == "off"  # an encoder index not yet found: no PD on power-on-relative angles
+    ctl.calibrated = True
     ctl.apply(line, 0.0)
     ctl.currents([0.0] * 8, [0.0] * 8, 0.001)
     assert ctl.mode == "pd"

@@ -99,6 +99,7 @@ def test_closed_loop_at_zero_latency_reproduces_the_in_process_rollout(exported)
         env.backend.step()
     # the same physics (mj_step on one MjData against mujoco.batch), the same float32 observation code
     assert worst < 1e-6, worst
+    assert np.allclose(np.diff(sim.truth.t), 0.02, atol=1e-9)  # one control period per cycle
 
 
 def test_trot_biped_trot_for_20_s_at_10_ms_latency_runs_at_its_rate(exported):
@@ -355,3 +356,43 @@ def test_deploy_benchmark_runs_small():
 
     names = run_bench("bench_deploy.py", "--cycles", "30", timeout=300)
     assert names == ["deploy_cycle_compute_median", "deploy_period_jitter_p99"]
+
+
+def test_sim_robot_gaps_mass_friction_imu_bias_packet_loss_and_its_own_watchdog():
+    nominal = SimRobot(SimRobotConfig(port=0))
+    nominal.sock.close()
+    cfg = SimRobotConfig(port=0, added_mass=0.5, friction=0.6, imu_bias_rpy=(0.02, 0.0, 0.0),
+                         gyro_bias=(0.1, 0.0, -0.1), packet_loss=0.5, seed=1)
+    sim = SimRobot(cfg)
+    base, ground = sim.base, sim.model.geom("ground").id
+    assert sim.model.body_mass[base] == pytest.approx(nominal.model.body_mass[base] + 0.5)
+    assert sim.model.body_subtreemass[0] == pytest.approx(nominal.model.body_subtreemass[0] + 0.5)
+    assert sim.model.geom_friction[ground, 0] == 0.6
+    p = sim.packet()
+    q_true = sim.data.qpos[3:7]
+    q_imu = np.array([p.sample.quat_xyzw[3], *p.sample.quat_xyzw[:3]])
+    assert 2 * np.arccos(min(1.0, abs(float(q_true @ q_imu)))) == pytest.approx(0.02, abs=1e-9)
+    np.testing.assert_allclose(np.asarray(p.gyro) - sim.data.qvel[3:6], [0.1, 0.0, -0.1], atol=1e-12)
+    with __import__("socket").socket(2, 2) as rx:  # AF_INET, SOCK_DGRAM
+        rx.bind(("127.0.0.1", 0))
+        rx.setblocking(False)
+        sim.peer = rx.getsockname()
+        for _ in range(400):
+            sim.send_sensors()
+        got = 0
+        while True:
+            try:
+                rx.recv(65507)
+                got += 1
+            except BlockingIOError:
+                break
+    assert 150 < got < 250  # half of 400 lost (seeded: the same count each run)
+    sim.sock.close()
+    # its own watchdog: PD, then no control line for more than 0.1 s of simulated time
+    sim._queue([ControlLine("pd", 0, sim.names, list(sim.robot.default_pose), [5.0] * 8, [0.1] * 8, 2.5)])
+    for _ in range(20):
+        sim.physics_step()
+    assert sim.mode == "pd"
+    for _ in range(5):
+        sim.physics_step()
+    assert sim.mode == "damp"
