@@ -396,3 +396,15 @@ def test_sim_robot_gaps_mass_friction_imu_bias_packet_loss_and_its_own_watchdog(
     for _ in range(5):
         sim.physics_step()
     assert sim.mode == "damp"
+
+
+def test_deploy_sweep_cli_writes_its_table_and_json(tmp_path, exported, capsys):
+    out = tmp_path / "sweep.json"
+    assert train_main(["deploy-sweep", str(exported), "--latency-ms", "0,40", "--noise", "paper",
+                       "--schedule", "quadruped:0.3:0.4,biped:0.0:0.2", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [(r["latency_ms"], r["noise"]) for r in rows] == [(0.0, "paper"), (40.0, "paper")]
+    assert all(set(r["tracking_error"]) == {"biped", "quadruped"} for r in rows)
+    assert len(capsys.readouterr().out.strip().splitlines()) == 3
+    assert train_main(["deploy-sweep", str(exported), "--noise", "loud"]) == 2
+    assert "unknown level" in capsys.readouterr().err
