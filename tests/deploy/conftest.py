@@ -38,11 +38,11 @@ def exported(tmp_path_factory):
 
 
 def run_against_sim(policy_path, schedule: str, sim_cfg: SimRobotConfig | None = None, *, startup_s: float = 0.0,
-                    at_period=None, log_path=None, **deploy):
+                    at_period=None, log_path=None, qpos=None, **deploy):
     """Runtime (simulated clock) -> lockstep sim robot; returns (summary, cycle records, sim)."""
     policy, robot = load_policy(policy_path)
     sim_cfg = sim_cfg or SimRobotConfig(port=0, lockstep=True)
-    sim, thread = start_in_thread(sim_cfg)
+    sim, thread = start_in_thread(sim_cfg, qpos)
     sim.at_period.update(at_period or {})
     records = []
     link = RobotLink(sim.address, JointOrder(robot.joint_names))

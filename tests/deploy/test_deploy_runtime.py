@@ -408,3 +408,25 @@ def test_deploy_sweep_cli_writes_its_table_and_json(tmp_path, exported, capsys):
     assert len(capsys.readouterr().out.strip().splitlines()) == 3
     assert train_main(["deploy-sweep", str(exported), "--noise", "loud"]) == 2
     assert "unknown level" in capsys.readouterr().err
+
+
+def test_startup_ramps_from_the_measured_pose_to_the_default_pose(exported, solo8):
+    folded = np.array([1.3, -2.5, 1.3, -2.5, 1.0, -2.0, 1.0, -2.0])
+    qpos = np.concatenate(([0.0, 0.0, 0.25, 1.0, 0.0, 0.0, 0.0], folded))
+    summary, records, sim = run_against_sim(exported, "quadruped:0.0:1.6", startup_s=1.0, qpos=qpos)
+    assert [r["mode"] for r in records[:51]] == ["startup"] * 50 + ["policy"]
+    np.testing.assert_allclose(records[0]["target"], folded, atol=1e-12)  # starts where the robot is
+    np.testing.assert_allclose(records[49]["target"], solo8.default_pose, atol=2e-3)
+    steps = np.abs(np.diff([r["target"] for r in records[:50]], axis=0)).max()
+    assert steps < 0.05  # rad per cycle: slow
+    # at the hand-over the robot stands as one held at the default pose for 2 s does (kp = 5 sags
+    # under its weight)
+    held = SimRobot(SimRobotConfig(port=0))
+    held.sock.close()
+    held._set_gains(np.full(8, 5.0), np.full(8, 0.1), 2.5)
+    held.data.ctrl[:] = solo8.default_pose
+    for _ in range(400):
+        held.physics_step()
+    sag = held.data.qpos[7:] - solo8.default_pose
+    joint_pos_rel = np.asarray(records[50]["observation"][5:13])
+    assert np.abs(joint_pos_rel - sag).max() < 0.1 and not any(sim.truth.fell[:50])
