@@ -81,6 +81,7 @@ nav:
   - Robot:
       - Robots: robots.md
       - The hardware bridge: hardware-bridge.md
+      - "Deployment: runtime, safety, simulated robot": deploy.md
   - CLI verbs: verbs/
   - API reference: api/
   - Experiment record:

@@ -22,7 +22,7 @@ orientation is the IMU's attitude (roll, pitch, yaw) as a quaternion. ``--fake``
 generated motion instead of opening the board, to test the network path without hardware.
 
 Control mode (``--control HOST:PORT``, for ``smsl-train deploy``): the bridge listens there for
-control lines (protocol version CONTROL_VERSION, documented in docs/hardware.md and in
+control lines (protocol version CONTROL_VERSION, documented in docs/deploy.md and in
 smsl_train/deploy/protocol.py): "hello" (stream sensor lines to me), "pd" (joint-side position
 targets, kp, kd, torque limit per motor, by motor name), "damp" (torque = -kd x velocity), "off".
 Every board cycle it computes the PD torque from the newest targets and the encoders, clamps it

@@ -1,6 +1,6 @@
 """From an exported policy to a robot: the deployment runtime (``smsl-train deploy``), its safety
 layer, the control protocol shared with the master-board bridge, and a simulated robot behind
-the same protocol (``smsl-train sim-robot``). See docs/hardware.md.
+the same protocol (``smsl-train sim-robot``). See docs/deploy.md.
 
 Modules: protocol (the control lines and the sensor line's control fields), observation (the
 policy input from one robot's sensors, through the env's own observation code), safety (clamps,

@@ -5,7 +5,7 @@
 The paper's O holds the base height, which a Solo8 does not measure. A simulator sends it
 ("base_height" in the sensor line); on a robot the runtime estimates it by forward kinematics:
 the base's height above its lowest foot, from the joint positions and the IMU's orientation
-(exact while a foot touches flat ground; see docs/hardware.md).
+(exact while a foot touches flat ground; see docs/deploy.md).
 """
 
 from __future__ import annotations
