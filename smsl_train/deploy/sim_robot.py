@@ -25,12 +25,13 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+import torch
 
 import robots
 from dataset_tools.files import InputError
 from dataset_tools.logs.udp import LOOPBACK, MAX_DATAGRAM, ProtocolError, Sample
 from smsl_train.deploy.protocol import ControlLine, SensorPacket, decode_control, encode_sensor
-from smsl_train.env.backend import build_env_model
+from smsl_train.env.backend import TerrainHeight, build_env_model
 
 FALL_GROUPS = ("base", "upper_legs", "lower_legs")  # the training episode's terminating links
 
@@ -94,9 +95,7 @@ class SimRobot:
         if cfg.added_mass:
             m.body_mass[self.base] += cfg.added_mass
             mujoco.mj_setConst(m, self.data)
-        from smsl_train.env.backend import TerrainHeight
-
-        self.terrain = TerrainHeight(m, ground, None)
+        self.terrain = TerrainHeight(m, ground, torch.device("cpu"))
         self.fall_adr = [int(m.sensor_adr[i]) for i in range(m.nsensor)
                          if m.sensor(i).name.endswith("_contact")]
         self.rng = np.random.default_rng(cfg.seed)
@@ -205,8 +204,6 @@ class SimRobot:
             quat = out
         height = None
         if cfg.send_truth_height:
-            import torch
-
             ground = float(self.terrain(torch.tensor(d.qpos[None, :2], dtype=torch.float32))[0])
             height = float(d.qpos[2]) - ground
         sample = Sample(self.seq, int(round(d.time * 1e9)), self.names, pos.tolist(),

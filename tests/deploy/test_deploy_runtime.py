@@ -155,11 +155,16 @@ def _bad(tmp_path, exported, how):
 @pytest.mark.parametrize("how,words", [("obs-size", "size 30"), ("joint-order", "joint order"),
                                        ("no-metadata", "policy.json is missing"), ("unreachable", "no sensor line")])
 def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, capsys, how, words):
+    import socket
+
     sim, thread = _serve()
     port = sim.address[1]
-    if how == "unreachable":
+    silent = None
+    if how == "unreachable":  # a port where nothing answers: it only counts what arrives
         sim.close()
         thread.join(5)
+        silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        silent.bind(("127.0.0.1", port))
         policy = exported
     else:
         policy = _bad(tmp_path, exported, how)
@@ -173,7 +178,18 @@ def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, 
         thread.join(5)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and words in err[0], err
-    assert sim.received["pd"] == sim.received["damp"] == 0 and sim.mode == "off"
+    if silent is not None:
+        silent.setblocking(False)
+        got = []
+        while True:
+            try:
+                got.append(decode_control(silent.recv(65507)).cmd)
+            except BlockingIOError:
+                break
+        silent.close()
+        assert got and set(got) == {"hello"}  # it asked, and sent nothing else
+    else:
+        assert sim.received["pd"] == sim.received["damp"] == 0 and sim.mode == "off"
 
 
 def test_sensor_lines_with_other_joint_names_are_refused_before_any_target(tmp_path, exported):
