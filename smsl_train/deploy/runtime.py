@@ -28,7 +28,7 @@ from smsl_train.deploy.link import Reading, RobotLink
 from smsl_train.deploy.observation import BaseHeightEstimator, ObservationBuilder, tilt
 from smsl_train.deploy.runlog import RunLog
 from smsl_train.deploy.safety import Safety, SafetyConfig
-from smsl_train.env.config import ObservationScales
+from smsl_train.env.config import QUADRUPED, ObservationScales
 from smsl_train.env.observations import policy_layout
 
 
@@ -179,7 +179,7 @@ class Runtime:
         start_pose = first.sensors.joint_pos.copy()
         latest: Reading = first
         last_action = np.zeros(self.robot.num_joints)
-        skill, velocity = 1, 0.0
+        skill, velocity = QUADRUPED, 0.0  # until the command source says otherwise
         stop_cycles = max(1, round(cfg.safety.stop_damping_s / self.dt))
         stopping_since: int | None = None
         t_start = time.monotonic()
@@ -189,7 +189,9 @@ class Runtime:
                 t = k * self.dt
                 w0 = time.perf_counter()
                 reading = first if k == 0 else link.newest(wait_s=cfg.sim_wait_s if cfg.sim_clock else 0.0)
-                c0 = time.perf_counter()  # compute time from here: reading the socket, observation, policy, send
+                # Compute time: on the real clock from the socket read on; on the simulated clock from
+                # the reply's arrival (the wait for it is the simulator's time, logged as "wait").
+                c0 = time.perf_counter() if cfg.sim_clock else w0
                 safety.sensor_cycle(reading is not None)
                 if reading is None:
                     summary.missed_cycles += 1
