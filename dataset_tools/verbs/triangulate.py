@@ -8,6 +8,7 @@ cameras, reprojection gate), optionally filters, and writes a ``KeypointSeq`` (.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gate-px", type=float, default=8.0, help="reprojection error above which a view is an outlier (px)")
     p.add_argument("--median", type=int, default=1, help="running median over N frames (odd; 1 = off)")
     p.add_argument("--max-speed", type=float, default=None, help="drop jumps faster than this (m/s)")
+    p.add_argument("--strict", action="store_true",
+                   help="a camera that disagrees with the others is an error (exit 2, nothing written), not a warning")
     p.add_argument("-o", "--out", type=Path, default=Path("keypoints3d.npz"), help="output (default keypoints3d.npz)")
     p.set_defaults(func=run)
 
@@ -48,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     views = [read_keypoints(path, fps=fps, threshold=args.threshold, camera=name)
              for name, path in named_paths(args.views, "keypoint file")]
     result = triangulate(cams, views, TriangulationConfig(gate_px=args.gate_px))
+    if args.strict and result.warnings:
+        raise InputError(f"{args.calibration}: " + " | ".join(result.warnings) + " (--strict)")
     seq = result.keypoints
     if args.median > 1:
         seq = median_filter(seq, args.median)
@@ -60,5 +65,10 @@ def run(args: argparse.Namespace) -> int:
         err = result.error_px[:, j]
         med = np.nanmedian(err) if np.isfinite(err).any() else float("nan")
         print(f"  {name:16s} triangulated in {100 * have[:, j].mean():5.1f}% of frames, median reprojection {med:.2f} px")
+    from dataset_tools.vision.camera_health import health_table
+
+    print("\n".join(health_table(result.health)))
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
     print(f"wrote {args.out}")
     return 0

@@ -3,30 +3,44 @@
 Board frame (OpenCV's): origin at the first inner corner, x along the columns, y along the rows
 (down the printed image), z into the board (away from a viewer who faces it). Corner ids run
 row by row: id = row * columns + column. On a checkerboard the first inner corner is the one
-next to the dark corner square (square (0, 0) is dark, the opposite corner square light; this
-is what tells the two ends of the grid apart, so the counts of columns and rows of squares
-must differ in parity, e.g. 10 x 7).
+next to the dark corner square (square (0, 0) is dark). Where the counts of columns and rows of
+squares differ in parity (10 x 7) the opposite corner square is light, which tells the two ends
+of the grid apart in every image. Where they do not (9 x 7, 8 x 6) the board looks the same
+turned by 180 degrees (``Board.symmetric``): one image gives the corner order up to that turn
+(``detect`` picks the order whose first corner lies nearer the image's top-left) and
+``board_turns`` settles it from the other cameras' views of the same instant.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
-ARUCO_DICTS = {
-    "4x4_50": "DICT_4X4_50", "4x4_100": "DICT_4X4_100", "4x4_250": "DICT_4X4_250",
-    "5x5_50": "DICT_5X5_50", "5x5_100": "DICT_5X5_100", "5x5_250": "DICT_5X5_250",
-    "6x6_50": "DICT_6X6_50", "6x6_250": "DICT_6X6_250", "apriltag_36h11": "DICT_APRILTAG_36h11",
-}  # fmt: skip
+@cache
+def aruco_dictionaries() -> dict[str, str]:
+    """Every predefined ArUco/AprilTag dictionary of the installed OpenCV: our name (OpenCV's
+    without ``DICT_``, lower case: ``4x4_1000``, ``apriltag_36h11``, ``aruco_original``) -> OpenCV's."""
+    import cv2
+
+    names = [n for n in dir(cv2.aruco) if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int)]
+    return {n[len("DICT_"):].lower(): n for n in sorted(names, key=lambda n: getattr(cv2.aruco, n))}
+
+
+def dictionary_name(name: str) -> str:
+    """Our name of a dictionary given in any case, with or without ``DICT_`` (ValueError if unknown)."""
+    key = str(name).strip().lower()
+    key = key[len("dict_"):] if key.startswith("dict_") else key
+    if key not in aruco_dictionaries():
+        raise ValueError(f"unknown ArUco dictionary '{name}' (known: {', '.join(aruco_dictionaries())})")
+    return key
 
 
 def aruco_dictionary(name: str):
     import cv2
 
-    if name not in ARUCO_DICTS:
-        raise ValueError(f"unknown ArUco dictionary '{name}' (known: {', '.join(ARUCO_DICTS)})")
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, ARUCO_DICTS[name]))
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, aruco_dictionaries()[dictionary_name(name)]))
 
 
 @dataclass(frozen=True)
@@ -54,15 +68,45 @@ class Board:
     def __post_init__(self):
         if self.kind not in ("checkerboard", "charuco"):
             raise ValueError(f"unknown board kind '{self.kind}' (checkerboard or charuco)")
-        if min(self.squares) < 3:
-            raise ValueError(f"a board needs at least 3 x 3 squares, got {self.squares}")
-        if self.kind == "checkerboard" and (self.squares[0] + self.squares[1]) % 2 == 0:
+        if len(self.squares) != 2 or min(self.squares) < 3:
+            raise ValueError(f"a board needs at least 3 x 3 squares, got {' x '.join(map(str, self.squares))}")
+        if not self.square > 0:
+            raise ValueError(f"board square side must be positive, got {self.square}")
+        if self.kind == "checkerboard" and self.squares[0] == self.squares[1]:
             raise ValueError(
-                f"checkerboard {self.squares[0]} x {self.squares[1]} squares looks the same turned by 180 degrees: "
-                "use one even and one odd count (e.g. 10 x 7)"
+                f"checkerboard {self.squares[0]} x {self.squares[1]} squares looks the same turned by 90 degrees: "
+                "use different counts of columns and rows (e.g. 10 x 7)"
             )
-        if self.kind == "charuco" and not 0 < self.marker < self.square:
-            raise ValueError(f"ChArUco marker side {self.marker} must lie in (0, square {self.square})")
+        if self.kind == "charuco":
+            if not 0 < self.marker < self.square:
+                raise ValueError(f"ChArUco marker side {self.marker} must lie in (0, square {self.square})")
+            object.__setattr__(self, "dictionary", dictionary_name(self.dictionary))
+            need = self.squares[0] * self.squares[1] // 2  # markers sit on half of the squares
+            size = self._dictionary_size()
+            if size < need:
+                raise ValueError(f"ChArUco board {self.squares[0]} x {self.squares[1]} needs {need} markers, "
+                                 f"dictionary '{self.dictionary}' holds {size}")
+
+    def _dictionary_size(self) -> int:
+        return int(aruco_dictionary(self.dictionary).bytesList.shape[0])
+
+    @property
+    def symmetric(self) -> bool:
+        """A checkerboard that looks the same turned by 180 degrees (both square counts odd, or both even)."""
+        return self.kind == "checkerboard" and (self.squares[0] + self.squares[1]) % 2 == 0
+
+    def turned_ids(self) -> np.ndarray:
+        """(N,) id of each corner's place after turning the board by 180 degrees about its centre
+        (corner i lands where corner N - 1 - i was)."""
+        return np.arange(self.num_corners)[::-1].copy()
+
+    def turn_transform(self) -> np.ndarray:
+        """4x4 board -> board map of the 180-degree turn about the board's normal through its centre:
+        a pose T of a turned detection is T @ turn_transform()."""
+        cols, rows = self.inner
+        t = np.diag([-1.0, -1.0, 1.0, 1.0])
+        t[:2, 3] = [(cols - 1) * self.square, (rows - 1) * self.square]
+        return t
 
     @property
     def inner(self) -> tuple[int, int]:
@@ -148,7 +192,10 @@ class Board:
                 # Rows listed bottom-up: a front view of the board has x then y turning clockwise
                 # in the image (y down), like the printed board. Put the rows back in order.
                 xy = xy.reshape(rows, cols, 2)[::-1].reshape(-1, 2).copy()
-            if self._first_square_is_light(gray, xy):
+            if self.symmetric:
+                if xy[0].sum() > xy[-1].sum():
+                    xy = xy[::-1].copy()  # undecidable from one image: first corner towards the top-left
+            elif self._first_square_is_light(gray, xy):
                 xy = xy[::-1].copy()  # the grid was found from its far end: turn it by 180 degrees
             return BoardDetection(np.arange(self.num_corners), xy)
         detector = cv2.aruco.CharucoDetector(self._cv_charuco())

@@ -4,7 +4,11 @@ Steps (``calibrate``): find the board in each camera's frames; intrinsics and le
 per camera (``cv2.calibrateCamera``); relative poses between cameras from the views they share
 (``cv2.stereoCalibrate`` with the intrinsics fixed), chained from the reference camera over the
 cameras with the most shared views; the world frame is the board lying on the floor in one view
-(flipped to z up) or the reference camera's frame. Then the quality gate: per-camera RMS
+(flipped to z up) or the reference camera's frame. A symmetric checkerboard's 180-degree turn is
+settled per view against the cameras already placed (``board_turns``). Camera health: the
+shared views' board corners are triangulated from all cameras (``triangulation``), and each
+camera's inlier share and median reprojection error are reported (``camera_health``); a camera
+that disagrees is named (a warning, an error with ``strict``). Then the quality gate: per-camera RMS
 reprojection error above ``warn_px`` warns, above ``refuse_px`` refuses, implausible parameters
 refuse, and a camera far worse than the others is named.
 """
@@ -13,12 +17,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from dataset_tools.files import InputError
+from dataset_tools.vision import board_turns
 from dataset_tools.vision.boards import Board, BoardDetection
+from dataset_tools.vision.camera_health import CameraHealth, camera_health, disagreements, health_table
 from dataset_tools.vision.cameras import CameraModel, CameraSet, rotation_vector
 from dataset_tools.vision.video import FrameSource
 
@@ -42,6 +48,7 @@ class CalibrationConfig:
     view_outlier_ratio: float = 3.0  # views whose RMS exceeds this x the camera's median are dropped once
     view_outlier_floor_px: float = 0.2  # ...when they are also above this
     world: str = "board"  # "board": floor board of the world view, z up; "camera": reference camera
+    strict: bool = False  # a camera that disagrees with the others (camera health) refuses the calibration
 
 
 @dataclass
@@ -70,6 +77,7 @@ class CalibrationResult:
     intrinsics: dict[str, IntrinsicResult]
     pair_errors: dict[tuple[str, str], float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    health: list[CameraHealth] = field(default_factory=list)
 
     def report(self) -> str:
         lines = ["camera       fx        fy        cx       cy       k1       k2     views  RMS px"]
@@ -84,6 +92,9 @@ class CalibrationResult:
                 lines.append(f"camera {name}: dropped {len(r.dropped_views)} outlier views ({', '.join(r.dropped_views)})")
         for (a, b), e in self.pair_errors.items():
             lines.append(f"extrinsics {a} -> {b}: stereo RMS {e:.3f} px")
+        if self.health:
+            lines += ["camera health (board corners of the shared views triangulated from all cameras):",
+                      *health_table(self.health)]
         lines.append(f"world frame: {self.cameras.world}")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
@@ -219,10 +230,18 @@ def _stereo(a: CameraViews, b: CameraViews, ra: IntrinsicResult, rb: IntrinsicRe
 
 
 def calibrate_extrinsics(views: list[CameraViews], intrinsics: dict[str, IntrinsicResult], board: Board,
-                         cfg: CalibrationConfig = CalibrationConfig(), world_view: str | None = None
-                         ) -> tuple[CameraSet, dict[tuple[str, str], float]]:
-    """Poses of all cameras in one world frame. The first camera is the reference."""
+                         cfg: CalibrationConfig = CalibrationConfig(), world_view: str | None = None,
+                         warnings: list[str] | None = None) -> tuple[CameraSet, dict[tuple[str, str], float]]:
+    """Poses of all cameras in one world frame. The first camera is the reference.
+
+    With a symmetric board, the views' corner order is settled in place (``views`` detections
+    and ``intrinsics`` board poses); views it cannot settle are left out and named in ``warnings``.
+    """
     by_name = {v.name: v for v in views}
+    symmetric = board.symmetric
+    left_out: dict[str, set[str]] = {v.name: set() for v in views}
+    if symmetric:
+        board_turns.follow_own_views(by_name[views[0].name], intrinsics[views[0].name], board)
     names = [v.name for v in views]
     ref = names[0]
     cam_from_ref = {ref: np.eye(4)}
@@ -233,10 +252,23 @@ def calibrate_extrinsics(views: list[CameraViews], intrinsics: dict[str, Intrins
             for other in names:
                 if other in cam_from_ref:
                     continue
-                shared = sorted(set(intrinsics[placed].view_keys) & set(intrinsics[other].view_keys))
+                shared = sorted((set(intrinsics[placed].view_keys) - left_out[placed])
+                                & (set(intrinsics[other].view_keys) - left_out[other]))
                 if best is None or len(shared) > len(best[2]):
                     best = (placed, other, shared)
         placed, other, shared = best
+        if symmetric:
+            placed_poses = {n: (intrinsics[n], t) for n, t in cam_from_ref.items()}
+            _, unresolved = board_turns.align_to_placed(by_name[other], intrinsics[other], placed_poses, board,
+                                                        sorted(intrinsics[other].view_keys))
+            if unresolved:
+                left_out[other].update(unresolved)
+                shared = [k for k in shared if k not in left_out[other]]
+                if warnings is not None:
+                    warnings.append(
+                        f"camera '{other}': the corner order of the symmetric {board.squares[0]} x {board.squares[1]} "
+                        f"board (turned by 180 degrees or not) agrees with no other camera in views "
+                        f"{', '.join(unresolved)}; left out of the extrinsics")
         if len(shared) < cfg.min_shared_views:
             raise InputError(
                 f"camera '{other}' shares {len(shared)} board views with the calibrated cameras, need at least "
@@ -312,12 +344,21 @@ def calibrate(views: list[CameraViews], board: Board, cfg: CalibrationConfig = C
     calibration the gate refuses.
     """
     intr = {v.name: calibrate_intrinsics(v, board, cfg) for v in views}
+    turn_notes: list[str] = []
+    health: list[CameraHealth] = []
     if len(views) > 1:
-        cams, pairs = calibrate_extrinsics(views, intr, board, cfg, world_view)
+        # The extrinsics may relabel a symmetric board's views: work on copies of the caller's.
+        views = [replace(v, detections=dict(v.detections)) for v in views]
+        intr = {n: replace(r, board_poses=dict(r.board_poses)) for n, r in intr.items()}
+        cams, pairs = calibrate_extrinsics(views, intr, board, cfg, world_view, turn_notes)
+        health = board_health(views, cams)
     else:
         only = intr[views[0].name].camera
         cams, pairs = CameraSet((only,), world="none (single camera)"), {}
     refuse, warn = quality_findings(cams, cfg)
+    warn = turn_notes + warn
+    disagree = disagreements(health)
+    (refuse if cfg.strict else warn).extend(disagree)
     for (a, b), e in pairs.items():
         if e > cfg.refuse_px:
             refuse.append(f"cameras '{a}' and '{b}': stereo reprojection error {e:.2f} px is above {cfg.refuse_px:g} px")
@@ -328,4 +369,37 @@ def calibrate(views: list[CameraViews], board: Board, cfg: CalibrationConfig = C
     if log:
         for w in warn:
             log(f"warning: {w}")
-    return CalibrationResult(cams, intr, pairs, warn)
+    return CalibrationResult(cams, intr, pairs, warn, health)
+
+
+def board_health(views: list[CameraViews], cams: CameraSet) -> list[CameraHealth]:
+    """Camera health over the views two or more cameras share: each view's board corners are
+    triangulated from every camera that found them (RANSAC over cameras) and reprojected."""
+    from dataset_tools.vision.triangulation import TriangulationConfig, reprojection_errors, triangulate_rays
+
+    by_name = {v.name: v for v in views}
+    names = list(cams.names)
+    keys = sorted({k for v in views for k in v.detections if sum(k in w.detections for w in views) >= 2})
+    blocks = []
+    for key in keys:
+        ids = sorted({int(i) for v in views if key in v.detections for i in v.detections[key].ids})
+        where = {i: n for n, i in enumerate(ids)}
+        block = np.full((len(ids), len(names), 2), np.nan)
+        for c, name in enumerate(names):
+            det = by_name[name].detections.get(key)
+            if det is None:
+                continue
+            cam = cams[name]
+            und = cam.undistort_points(det.xy[None])[0]
+            rows = [where[int(i)] for i in det.ids]
+            block[rows, c, 0] = (und[:, 0] - cam.cx) / cam.fx
+            block[rows, c, 1] = (und[:, 1] - cam.cy) / cam.fy
+        blocks.append(block)
+    if not blocks:
+        return []
+    rays = np.concatenate(blocks)
+    conf = np.isfinite(rays).all(axis=-1).astype(float)
+    rt = np.stack([np.hstack([c.rotation, c.tvec[:, None]]) for c in cams.cameras])
+    focal = np.array([[c.fx, c.fy] for c in cams.cameras])
+    x, _, inliers = triangulate_rays(rays, conf, rt, focal, TriangulationConfig())
+    return camera_health(names, conf > 0, inliers, reprojection_errors(x, rays, rt, focal))

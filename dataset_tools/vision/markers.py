@@ -32,7 +32,7 @@ import numpy as np
 
 from dataset_tools.files import InputError, read_toml
 from dataset_tools.retarget.keypoints import Keypoints2D
-from dataset_tools.vision.boards import ARUCO_DICTS, aruco_dictionary
+from dataset_tools.vision.boards import aruco_dictionary, dictionary_name
 from dataset_tools.vision.video import FrameSource
 
 
@@ -45,8 +45,10 @@ class MarkerMap:
     colours: dict[str, tuple[tuple[int, int, int], tuple[int, int, int]]] = field(default_factory=dict)  # name -> HSV low, high
 
     def __post_init__(self):
-        if self.dictionary not in ARUCO_DICTS:
-            raise InputError(f"unknown ArUco dictionary '{self.dictionary}' (known: {', '.join(ARUCO_DICTS)})")
+        try:
+            object.__setattr__(self, "dictionary", dictionary_name(self.dictionary))
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
         if len(set(self.names.values())) != len(self.names):
             raise InputError("marker map: two ids share a keypoint name")
         clash = set(self.names.values()) & set(self.colours)

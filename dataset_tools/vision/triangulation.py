@@ -9,6 +9,10 @@ Per point and frame (all vectorised over frames x keypoints):
    point, the proposal with most views under ``gate_px`` wins), then a refit on its inliers, and
    views still above the gate are dropped. A point needs 2 inlier views, else it is missing.
 
+Camera health (``camera_health``): per camera, the share of its views kept and the median
+reprojection error over all its views, outliers included; a camera that disagrees with the
+others is named in ``Triangulation.warnings``.
+
 Filters over time: ``median_filter`` (NaN-aware running median) and ``jump_filter`` (drops
 positions that move faster than a speed limit from the last kept one).
 """
@@ -16,13 +20,14 @@ positions that move faster than a speed limit from the last kept one).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 
 import numpy as np
 
 from dataset_tools.files import InputError
 from dataset_tools.retarget.keypoints import Keypoints2D, KeypointSeq
+from dataset_tools.vision.camera_health import CameraHealth, HealthConfig, camera_health, disagreements
 from dataset_tools.vision.cameras import CameraSet
 
 
@@ -31,17 +36,24 @@ class TriangulationConfig:
     gate_px: float = 8.0  # a view whose reprojection error exceeds this is an outlier
     min_confidence: float = 0.05  # 2D detections below this are ignored
     ransac: bool = True  # RANSAC over camera pairs when a point has 3 or more views
+    health: HealthConfig = field(default_factory=HealthConfig)
 
 
 @dataclass(frozen=True)
 class Triangulation:
     """keypoints: the 3D result; error_px: (T, J) RMS reprojection error over the inlier views
-    (NaN when missing); inliers: (T, J, C) which views were used; num_views: (T, J) views offered."""
+    (NaN when missing); inliers: (T, J, C) which views were used; num_views: (T, J) views offered;
+    view_error_px: (T, J, C) reprojection error of the point in every view offered, outliers
+    included (NaN where no view or no point); health: per camera; warnings: cameras that
+    disagree with the others, one line each."""
 
     keypoints: KeypointSeq
     error_px: np.ndarray
     inliers: np.ndarray
     num_views: np.ndarray
+    view_error_px: np.ndarray | None = None
+    health: list[CameraHealth] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
 # The 3 x 3 normal-equation block (6 unique entries) and right-hand side (3), as (row, col) of
@@ -138,6 +150,15 @@ def triangulate_rays(rays: np.ndarray, conf: np.ndarray, rt: np.ndarray, focal: 
     return x.T, rms, inliers.T
 
 
+def reprojection_errors(points: np.ndarray, rays: np.ndarray, rt: np.ndarray, focal: np.ndarray) -> np.ndarray:
+    """(N, 3) points, (N, C, 2) normalised rays -> (N, C) px error of each point in each view
+    (NaN where the ray or the point is missing)."""
+    have = np.isfinite(points).all(axis=1)
+    valid = np.isfinite(rays).all(axis=-1) & have[:, None]
+    err = _reprojection_px(np.nan_to_num(points).T, np.nan_to_num(rays[..., 0]).T, np.nan_to_num(rays[..., 1]).T, rt, focal).T
+    return np.where(valid, err, np.nan)
+
+
 def _normalised_rays(cams: CameraSet, views: Sequence[Keypoints2D]) -> np.ndarray:
     """(T, J, C, 2) undistorted normalised image coordinates."""
     out = []
@@ -183,7 +204,12 @@ def triangulate(cams: CameraSet, views: Sequence[Keypoints2D], cfg: Triangulatio
     conf = np.stack([v.confidence for v in views], axis=2)
     rt = np.stack([np.hstack([c.rotation, c.tvec[:, None]]) for c in chosen.cameras])
     focal = np.array([[c.fx, c.fy] for c in chosen.cameras])
-    x, rms, inl = triangulate_rays(rays.reshape(-1, n_c, 2), conf.reshape(-1, n_c), rt, focal, cfg)
+    flat_rays, flat_conf = rays.reshape(-1, n_c, 2), conf.reshape(-1, n_c)
+    x, rms, inl = triangulate_rays(flat_rays, flat_conf, rt, focal, cfg)
+    view_err = reprojection_errors(x, flat_rays, rt, focal)
+    offered = np.isfinite(flat_rays).all(axis=-1) & (flat_conf >= cfg.min_confidence)
+    health = camera_health(chosen.names, offered, inl, view_err)
+    warnings = disagreements(health, cfg.health)
     inl = inl.reshape(n_t, n_j, n_c)
     used_conf = np.where(inl, conf, 0.0).sum(axis=2) / np.maximum(inl.sum(axis=2), 1)
     positions = x.reshape(n_t, n_j, 3)
@@ -197,9 +223,12 @@ def triangulate(cams: CameraSet, views: Sequence[Keypoints2D], cfg: Triangulatio
         "median_reprojection_px": float(np.median(finite_err)) if finite_err.size else None,
         "missing_fraction": float(1 - np.isfinite(positions).all(axis=-1).mean()),
         "sources": [v.provenance.get("source", v.camera) for v in views],
+        "camera_health": {h.name: h.as_dict() for h in health},
+        "camera_warnings": warnings,
     }
     seq = KeypointSeq(views[0].names, views[0].t, positions, confidence, prov)
-    return Triangulation(seq, rms.reshape(n_t, n_j), inl, (np.isfinite(rays).all(-1) & (conf > 0)).sum(axis=2))
+    return Triangulation(seq, rms.reshape(n_t, n_j), inl, (np.isfinite(rays).all(-1) & (conf > 0)).sum(axis=2),
+                         view_err.reshape(n_t, n_j, n_c), health, warnings)
 
 
 def median_filter(seq: KeypointSeq, window: int = 5) -> KeypointSeq:
