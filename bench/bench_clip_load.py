@@ -5,6 +5,8 @@ Prints `name: value unit (reference: value unit, ratio R)`, references measured 
   message with ``mcap_ros2``'s decoder into the same arrays (target ratio >= 10).
 - clip_load_generic: our generic per-message path (``load_clip(fast=False)``), same reference.
 - clip_validate: ``validate_file`` frames/s (target >= 100,000 frames/s) vs the fast load's frames/s.
+- clip_link_tf: the per-link transforms on /tf (the default): file size and fast load time of the
+  clip against the same clip written with ``link_tf=False`` (ratios: what the link TF cost).
 
     python bench/bench_clip_load.py [--frames 100000] [--repeat 3]
 """
@@ -77,6 +79,10 @@ def main() -> None:
         t_ref, (q_ref, quat_ref) = best_of(lambda: mcap_ros2_decode(path), 1)
         t_generic, generic = best_of(lambda: load_clip(path, fast=False), 1)
         t_val, report = best_of(lambda: validate_file(path), args.repeat)
+        bare = Path(tmp) / "bare.mcap"
+        save_clip(clip, bare, link_tf=False)
+        t_bare, _ = best_of(lambda: load_clip(bare), args.repeat)
+        size, size_bare = path.stat().st_size, bare.stat().st_size
     for loaded in (fast, generic):
         assert np.array_equal(loaded.q, clip.q) and np.array_equal(loaded.q, q_ref), "readers disagree"
         assert np.array_equal(loaded.base_quat_xyzw, quat_ref)
@@ -93,6 +99,10 @@ def main() -> None:
     print(
         f"clip_validate: {n / t_val:,.0f} frames/s (reference: fast load {n / t_fast:,.0f} frames/s, "
         f"ratio {t_fast / t_val:.2f})"
+    )
+    print(
+        f"clip_link_tf: {size / 1e6:.1f} MB, fast load {t_fast:.4f} s (reference: without link TF {size_bare / 1e6:.1f} MB, "
+        f"{t_bare:.4f} s; size ratio {size / size_bare:.2f}, load ratio {t_fast / t_bare:.2f})"
     )
 
 

@@ -71,3 +71,28 @@ def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
         if out[k] @ out[k - 1] < 0:
             out[k] = -out[k]
     return out
+
+
+def matrix_to_quat_vectorised(rot: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 4) unit quaternions x y z w with w >= 0, all at once
+    in NumPy (no sign continuity: ``matrix_to_quat`` gives that, one matrix at a time)."""
+    m = np.asarray(rot, dtype=float)
+    m00, m11, m22 = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    trace = m00 + m11 + m22
+    # The largest of 4 w^2, 4 x^2, 4 y^2, 4 z^2 decides which formula is well conditioned.
+    cands = np.stack([1 + trace, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=-1)
+    pick = np.argmax(cands, axis=-1)
+    s = np.sqrt(np.maximum(np.take_along_axis(cands, pick[..., None], -1)[..., 0], 1e-300)) * 2  # 4 * the largest
+    d21, d02, d10 = m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]
+    s21, s02, s10 = m[..., 2, 1] + m[..., 1, 2], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 0] + m[..., 0, 1]
+    q = np.empty(m.shape[:-2] + (4,))
+    for k, (x, y, z, w) in enumerate((
+        (d21 / s, d02 / s, d10 / s, s / 4),
+        (s / 4, s10 / s, s02 / s, d21 / s),
+        (s10 / s, s / 4, s21 / s, d02 / s),
+        (s02 / s, s21 / s, s / 4, d10 / s),
+    )):
+        sel = pick == k
+        q[sel] = np.stack([x, y, z, w], axis=-1)[sel]
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., 3:4] < 0, -q, q)

@@ -204,6 +204,33 @@ def transform_layout(parent: str, child: str) -> TransformLayout:
     return TransformLayout(bytes(w.buf), stamp, rot)
 
 
+@dataclass(frozen=True)
+class TransformsLayout:
+    """Byte template of a TFMessage with several transforms (identity), and where each one's
+    stamp and rotation lie; its translation is the 3 float64 just before its rotation."""
+
+    template: bytes
+    stamp_offsets: tuple[int, ...]
+    rotation_offsets: tuple[int, ...]  # 4 float64 each, x y z w
+
+
+def transforms_layout(pairs: list[tuple[str, str]] | tuple[tuple[str, str], ...]) -> TransformsLayout:
+    """(parent, child) frame ids, in message order."""
+    w = _Writer()
+    w.u32(len(pairs))
+    stamps, rots = [], []
+    for parent, child in pairs:
+        w.align(4)
+        stamps.append(w.offset)
+        w.i32(0)
+        w.u32(0)
+        w.string(parent)
+        w.string(child)
+        w.f64s(np.zeros(3))
+        rots.append(w.f64s(np.array([0.0, 0.0, 0.0, 1.0])))
+    return TransformsLayout(bytes(w.buf), tuple(stamps), tuple(rots))
+
+
 @dataclass
 class TransformMessage:
     sec: int

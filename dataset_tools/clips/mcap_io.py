@@ -6,7 +6,9 @@ Layout (profile ``ros2``, CDR messages, ``ros2msg`` schemas, zstd chunks):
 - ``/joint_states`` sensor_msgs/msg/JointState, one per frame, names in robot order, positions in
   rad (velocity and effort empty: clips are joint-position only), header stamp = log time.
 - ``/tf`` tf2_msgs/msg/TFMessage, one per frame: odom -> base_link with the base quaternion and a
-  zero translation (no per-link TF: robot_state_publisher makes those during playback).
+  zero translation, then (unless written without, ``link_tf=False``) one transform per URDF
+  joint, parent link -> child link, from Pinocchio forward kinematics (``link_poses``): a
+  viewer with the URDF shows the legs move without robot_state_publisher.
 - Channel metadata ``offered_qos_profiles`` as rosbag2 writes it (YAML list).
 - Metadata record ``smsl.clip`` (see ``clip_record``), the URDF as an attachment.
 
@@ -176,10 +178,12 @@ def write_clip(
     meta: dict | None = None,
     base_frame: str = "base_link",
     chunk_size: int = 1 << 20,
+    links=None,
 ) -> None:
     """Write the arrays in the clip layout, atomically (temporary file in the same folder, then
     rename). No plausibility checks: ``save_clip`` is the checked entry point; this one also
-    writes the defective files that the validator's tests need."""
+    writes the defective files that the validator's tests need. ``links``: a
+    ``link_poses.LinkTransforms`` of the same frames, written after the base transform on /tf."""
     import hashlib
 
     path = Path(path)
@@ -206,9 +210,14 @@ def write_clip(
         base_frame=base_frame,
     )
     js_layout = cdr.joint_state_layout(tuple(joint_names))
-    tf_layout = cdr.transform_layout(ODOM_FRAME, base_frame)
     js = fill_message_rows(js_layout.template, T, t_ns, js_layout.stamp_offset, js_layout.position_offset, q)
-    tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
+    if links is None:
+        tf_layout = cdr.transform_layout(ODOM_FRAME, base_frame)
+        tf = fill_message_rows(tf_layout.template, T, t_ns, tf_layout.stamp_offset, tf_layout.rotation_offset, quat)
+    else:
+        if links.translation.shape[0] != T:
+            raise InputError(f"link transforms have {links.translation.shape[0]} frames, the clip {T}")
+        tf = _tf_rows(((ODOM_FRAME, base_frame), *links.edges), t_ns, quat, links)
     t0 = int(t_ns[0]) if T else 0
 
     # ids as mcap's Writer numbers them (from 1, in registration order)
@@ -266,6 +275,24 @@ def write_clip(
     write_atomic(path, write)
 
 
+def _tf_rows(pairs, t_ns: np.ndarray, base_quat: np.ndarray, links) -> np.ndarray:
+    """(T, L) uint8 TFMessages: the base rotation (zero translation), then each link edge's pose."""
+    layout = cdr.transforms_layout(pairs)
+    T = t_ns.shape[0]
+    rows = np.tile(np.frombuffer(layout.template, dtype=np.uint8), (T, 1))
+    sec, nsec = cdr.split_ns(t_ns)
+    stamp = np.concatenate([sec.view(np.uint8).reshape(T, 4), nsec.view(np.uint8).reshape(T, 4)], axis=1)
+    for off in layout.stamp_offsets:
+        rows[:, off : off + 8] = stamp
+    r0 = layout.rotation_offsets[0]
+    rows[:, r0 : r0 + 32] = np.ascontiguousarray(base_quat, dtype="<f8").view(np.uint8).reshape(T, 32)
+    values = np.concatenate([links.translation, links.quat_xyzw], axis=2)  # (T, E, 7): translation, rotation
+    v = np.ascontiguousarray(values, dtype="<f8").view(np.uint8).reshape(T, -1, 56)
+    for e, off in enumerate(layout.rotation_offsets[1:]):
+        rows[:, off - 24 : off + 32] = v[:, e]
+    return rows
+
+
 def fill_message_rows(
     template: bytes, T: int, t_ns: np.ndarray, stamp_off: int, values_off: int, values: np.ndarray
 ) -> np.ndarray:
@@ -279,11 +306,12 @@ def fill_message_rows(
     return rows
 
 
-def save_clip(clip: Clip, path: str | Path) -> None:
+def save_clip(clip: Clip, path: str | Path, *, link_tf: bool = True) -> None:
     """Write ``clip`` to ``path`` (MCAP, ROS 2 profile), atomically.
 
     The robot must be known to ``robots.load`` and the clip's joint names must be its joint names
-    in its order; the URDF goes in as an attachment and on ``/robot_description``."""
+    in its order; the URDF goes in as an attachment and on ``/robot_description``. ``link_tf``:
+    each URDF link's pose on /tf as well (Pinocchio forward kinematics of the clip's joints)."""
     import robots
 
     if not isinstance(clip, Clip):
@@ -293,8 +321,14 @@ def save_clip(clip: Clip, path: str | Path) -> None:
         raise InputError(
             f"clip joint names {list(clip.joint_names)} are not {spec.name}'s joint order {list(spec.joint_names)}"
         )
+    links = None
+    if link_tf:
+        from dataset_tools.clips.link_poses import link_transforms
+
+        links = link_transforms(spec.pinocchio_model(), spec.urdf_text, clip.q, clip.joint_names)
     write_clip(
         path,
+        links=links,
         robot=clip.robot,
         joint_names=clip.joint_names,
         fps=clip.fps,
@@ -554,14 +588,15 @@ def _fast_base(scan: McapScan, channel) -> BaseLog | None:
         transforms, le = cdr.decode_tf_message(blocks[0][0].tobytes())
     except cdr.CdrError:
         return None
-    if not le or len(transforms) != 1:
+    if not le or not transforms:
         return None
     tr = transforms[0]
-    layout = cdr.transform_layout(tr.parent, tr.child)
-    ro, so = layout.rotation_offset, layout.stamp_offset
-    if len(layout.template) != blocks[0].shape[1] or ro != tr.rotation_offset:
+    layout = cdr.transforms_layout([(t.parent, t.child) for t in transforms])
+    ro, so = layout.rotation_offsets[0], layout.stamp_offsets[0]
+    if len(layout.template) != blocks[0].shape[1] or list(layout.rotation_offsets) != [t.rotation_offset for t in transforms]:
         return None
-    if not _constant_except(blocks, [(so, so + 8), (ro - 24, ro + 32)]):
+    variable = [(s, s + 8) for s in layout.stamp_offsets] + [(r - 24, r + 32) for r in layout.rotation_offsets]
+    if not _constant_except(blocks, variable):
         return None
     quat = _columns(blocks, ro, ro + 32, "<f8").astype(np.float64)
     trans = _columns(blocks, ro - 24, ro, "<f8").astype(np.float64)

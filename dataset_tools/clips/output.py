@@ -18,6 +18,7 @@ def write_validated_clips(
     source: Path,
     force: bool = False,
     refuse: Callable[[int], str | None] | None = None,
+    link_tf: bool = True,
 ) -> list[validate.Report]:
     """Save clip i to a temporary file beside targets[i] and validate it; when no clip has error
     findings (and ``refuse(i)``, an extra check such as quality thresholds, returns None for all),
@@ -30,7 +31,7 @@ def write_validated_clips(
             target.parent.mkdir(parents=True, exist_ok=True)
             tmp = target.with_name(f".{target.name}.{os.getpid()}.convert.mcap")
             temps.append(tmp)
-            save_clip(clip, tmp)
+            save_clip(clip, tmp, link_tf=link_tf)
             report = validate.validate_file(tmp)
             report.path = target
             reports.append(report)

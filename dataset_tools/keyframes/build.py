@@ -50,13 +50,14 @@ def keyframes_to_clip(path: str | Path, config: KeyframeCheckConfig | None = Non
     )
 
 
-def convert_keyframes(path: str | Path, out: str | Path, config: KeyframeCheckConfig | None = None) -> Clip:
+def convert_keyframes(path: str | Path, out: str | Path, config: KeyframeCheckConfig | None = None,
+                      link_tf: bool = True) -> Clip:
     """Keyframe file -> clip file (atomic write). The entry point for ``smsl-dataset keyframes`` and
-    for a ``convert`` dispatcher on ``.toml`` keyframe files."""
+    for a ``convert`` dispatcher on ``.toml`` keyframe files. ``link_tf``: per-link TF on /tf."""
     from dataset_tools.clips.mcap_io import save_clip
 
     clip = keyframes_to_clip(path, config)
-    save_clip(clip, out)
+    save_clip(clip, out, link_tf=link_tf)
     return clip
 
 
@@ -65,6 +66,7 @@ def build_clips(
     out_dir: str | Path,
     plot_dir: str | Path | None = None,
     progress: bool = True,
+    link_tf: bool = True,
 ) -> list[Path]:
     """Convert every keyframe file to ``out_dir/<file stem>.mcap`` (and a plot
     ``plot_dir/<stem>.png`` when given); what ``make motions`` runs. Returns the clip paths."""
@@ -74,7 +76,7 @@ def build_clips(
     written = []
     for src in tqdm(sorted(Path(s) for s in sources), desc="keyframes", unit="clip", disable=not progress):
         out = out_dir / f"{src.stem}.mcap"
-        clip = convert_keyframes(src, out)
+        clip = convert_keyframes(src, out, link_tf=link_tf)
         if plot_dir is not None:
             from dataset_tools.render.plot import plot_clip
 

@@ -34,6 +34,7 @@ class ConvertOptions:
     skill: str | None = None  # label of clips that no segment labels
     licence: str | None = None
     force: bool = False  # write clips with error findings
+    link_tf: bool = True  # per-link transforms on /tf
 
 
 @dataclass
@@ -143,5 +144,5 @@ def convert_log(path: str | Path, out: str | Path, options: ConvertOptions | Non
             meta=meta,
         )
         clips.append(clip)
-    reports = write_validated_clips(clips, targets, path, force=opts.force)
+    reports = write_validated_clips(clips, targets, path, force=opts.force, link_tf=opts.link_tf)
     return ConvertResult(targets, reports, notes, log.num_samples)

@@ -38,6 +38,7 @@ class MotionOptions:
     skill: str | None = None
     licence: str | None = None
     force: bool = False
+    link_tf: bool = True  # per-link transforms on /tf
     config: RetargetConfig = field(default_factory=RetargetConfig)
     thresholds: QualityThresholds = field(default_factory=QualityThresholds)
 
@@ -150,7 +151,8 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
         failures = pieces[i].quality.failures
         return f"quality thresholds broken: {'; '.join(failures)}" if failures else None
 
-    reports = write_validated_clips(clips, targets, path, force=opts.force, refuse=quality_failure)
+    reports = write_validated_clips(clips, targets, path, force=opts.force, refuse=quality_failure,
+                                    link_tf=opts.link_tf)
     return MotionResult(targets, clips, [p.quality for p in pieces], reports)
 
 

@@ -98,6 +98,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--skill", help="skill label of clips that no --segment labels")
     p.add_argument("--licence", help="licence of the data, stored in the clips")
     p.add_argument("--force", action="store_true", help="write clips even when validation or quality checks fail")
+    p.add_argument("--no-link-tf", action="store_true",
+                   help="leave the per-link transforms out of /tf (a viewer then needs robot_state_publisher)")
     g = p.add_argument_group("retargeting (motion capture, keypoints)")
     g.add_argument("--camera", metavar="CAL.toml[:NAME]", help="2D keypoints: the calibrated camera (monocular fit)")
     g.add_argument("--ik", choices=("auto", "analytic", "body"), default="auto",
@@ -161,6 +163,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
         skill=args.skill,
         licence=args.licence,
         force=args.force,
+        link_tf=not args.no_link_tf,
         config=cfg,
         thresholds=load_thresholds(args.quality) if args.quality else QualityThresholds(),
     )
@@ -202,6 +205,7 @@ def _run_log(args: argparse.Namespace) -> int:
         skill=args.skill,
         licence=args.licence,
         force=args.force,
+        link_tf=not args.no_link_tf,
     )
     result = convert_log(args.log, args.output, opts)
     for note in result.notes:

@@ -19,6 +19,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     out = p.add_mutually_exclusive_group(required=True)
     out.add_argument("-o", "--output", metavar="OUT", help="clip to write (.mcap), for one FILE")
     out.add_argument("--out-dir", metavar="DIR", help="write DIR/<file stem>.mcap for each FILE")
+    p.add_argument("--no-link-tf", action="store_true",
+                   help="leave the per-link transforms out of /tf (a viewer then needs robot_state_publisher)")
     p.add_argument("--plot-dir", metavar="DIR", help="also write DIR/<file stem>.png (joint and base plot)")
     p.set_defaults(func=run)
 
@@ -30,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         if len(args.files) != 1:
             raise InputError(f"-o takes one FILE, got {len(args.files)}: use --out-dir for several")
         stem = Path(args.output).stem
-        clip = keyframes.convert_keyframes(args.files[0], args.output)
+        clip = keyframes.convert_keyframes(args.files[0], args.output, link_tf=not args.no_link_tf)
         if args.plot_dir:
             from dataset_tools.render.plot import plot_clip
 
@@ -39,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from dataset_tools.clips.mcap_io import load_clip
 
-    for path in keyframes.build_clips(args.files, args.out_dir, args.plot_dir):
+    for path in keyframes.build_clips(args.files, args.out_dir, args.plot_dir, link_tf=not args.no_link_tf):
         _print(path, load_clip(path))
     return 0
 

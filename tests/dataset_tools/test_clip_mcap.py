@@ -114,7 +114,7 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
                 names.add(tuple(dec.name))
                 stamps.append(dec.header.stamp.sec * 10**9 + dec.header.stamp.nanosec)
             elif ch.topic == "/tf":
-                (tr,) = dec.transforms
+                tr = dec.transforms[0]  # then the per-link transforms (test_link_tf.py)
                 assert (tr.header.frame_id, tr.child_frame_id) == ("odom", "base_link")
                 r = tr.transform.rotation
                 quat.append([r.x, r.y, r.z, r.w])

@@ -40,3 +40,20 @@ def test_layout_panels_topics_and_joint_labels_match_a_clip(tmp_path):
     for panel in layout["configById"].values():
         for p in panel.get("paths", []):
             assert re.match(r"^(/[a-z_]+)", p["value"]).group(1) in topics
+
+
+def test_layout_frames_are_the_frames_a_clip_carries_on_tf(tmp_path):
+    """The URDF layer draws each link at its TF frame: the clip's per-link TF are those frames."""
+    from dataset_tools.clips import cdr
+
+    layout = json.loads(LAYOUT.read_text())
+    frames = {k.removeprefix("frame:") for k in layout["configById"]["3D!smsl-clip"]["transforms"]}
+    path = tmp_path / "c.mcap"
+    save_clip(trot_clip(5), path)
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        (tf_channel,) = [c.id for c in reader.get_summary().channels.values() if c.topic == "/tf"]
+        _, _, msg = next(m for m in reader.iter_messages() if m[1].id == tf_channel)
+    transforms, _ = cdr.decode_tf_message(msg.data)
+    on_tf = {t.parent for t in transforms} | {t.child for t in transforms}
+    assert frames == on_tf, (frames ^ on_tf)
