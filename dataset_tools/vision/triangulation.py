@@ -112,6 +112,12 @@ def triangulate_rays(rays: np.ndarray, conf: np.ndarray, rt: np.ndarray, focal: 
                      cfg: TriangulationConfig = TriangulationConfig()) -> tuple[np.ndarray, ...]:
     """Core on flat arrays. rays: (N, C, 2) normalised image coords (NaN = missing); conf: (N, C);
     rt: (C, 3, 4); focal: (C, 2) px. Returns points (N, 3), error_px (N,), inliers (N, C) bool."""
+    return _triangulate(rays, conf, rt, focal, cfg)[:3]
+
+
+def _triangulate(rays, conf, rt, focal, cfg) -> tuple[np.ndarray, ...]:
+    """``triangulate_rays`` and also each view's reprojection error (N, C) px of the final point
+    (NaN where the view or the point is missing)."""
     valid = (np.isfinite(rays).all(axis=-1) & (conf >= cfg.min_confidence)).T  # (C, N)
     u = np.where(valid, rays[..., 0].T, 0.0)
     v = np.where(valid, rays[..., 1].T, 0.0)
@@ -147,7 +153,8 @@ def triangulate_rays(rays: np.ndarray, conf: np.ndarray, rt: np.ndarray, focal: 
     x[:, ~ok] = np.nan
     rms[~ok] = np.nan
     inliers[:, ~ok] = False
-    return x.T, rms, inliers.T
+    view_err = np.where(np.isfinite(rays).all(axis=-1).T & ok[None, :], err, np.nan)
+    return x.T, rms, inliers.T, view_err.T
 
 
 def reprojection_errors(points: np.ndarray, rays: np.ndarray, rt: np.ndarray, focal: np.ndarray) -> np.ndarray:
@@ -205,8 +212,7 @@ def triangulate(cams: CameraSet, views: Sequence[Keypoints2D], cfg: Triangulatio
     rt = np.stack([np.hstack([c.rotation, c.tvec[:, None]]) for c in chosen.cameras])
     focal = np.array([[c.fx, c.fy] for c in chosen.cameras])
     flat_rays, flat_conf = rays.reshape(-1, n_c, 2), conf.reshape(-1, n_c)
-    x, rms, inl = triangulate_rays(flat_rays, flat_conf, rt, focal, cfg)
-    view_err = reprojection_errors(x, flat_rays, rt, focal)
+    x, rms, inl, view_err = _triangulate(flat_rays, flat_conf, rt, focal, cfg)
     offered = np.isfinite(flat_rays).all(axis=-1) & (flat_conf >= cfg.min_confidence)
     health = camera_health(chosen.names, offered, inl, view_err)
     warnings = disagreements(health, cfg.health)
