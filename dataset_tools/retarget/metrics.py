@@ -37,7 +37,34 @@ class QualityReport:
         return not self.failures
 
 
-def compute_metrics(result, robot, kin=None) -> dict:
+def _frame_runs(frames: np.ndarray, limit: int = 6) -> str:
+    """Sorted frame indices -> "12-18, 40, 52-53" (at most ``limit`` runs, then "... (N frames)")."""
+    if frames.size == 0:
+        return ""
+    breaks = np.flatnonzero(np.diff(frames) > 1)
+    starts, ends = np.r_[frames[0], frames[breaks + 1]], np.r_[frames[breaks], frames[-1]]
+    runs = [f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts, ends, strict=True)]
+    more = f", ... ({frames.size} frames)" if len(runs) > limit else ""
+    return ", ".join(runs[:limit]) + more
+
+
+def _where(values: np.ndarray, limit: float, names, unit: str, offset: int = 0) -> dict[str, str]:
+    """values (T, K) per frame and leg/joint (NaN: not measured): for each column above ``limit``,
+    its frames and worst value."""
+    out = {}
+    for k, name in enumerate(names):
+        col = values[:, k]
+        bad = np.flatnonzero(np.nan_to_num(col, nan=-np.inf) > limit)
+        if bad.size:
+            worst = int(bad[np.argmax(col[bad])])
+            out[name] = (f"frames {_frame_runs(bad + offset)}: worst {col[worst]:.4g} {unit} at frame {worst + offset} "
+                         f"(limit {limit:g})")
+    return out
+
+
+def compute_metrics(result, robot, kin=None, thresholds: QualityThresholds | None = None) -> dict:
+    """The figures; with ``thresholds``, also ``failing``: per gate, which legs/joints break it in
+    which frames and by how much."""
     from dataset_tools.retarget.kinematics import RobotKinematics
 
     kin = kin or RobotKinematics(robot)
@@ -54,6 +81,7 @@ def compute_metrics(result, robot, kin=None) -> dict:
         qd = np.diff(result.q, axis=0) * fps
         qdd = np.diff(result.q, n=2, axis=0) * fps**2 if len(feet) > 2 else np.zeros((0, result.q.shape[1]))
     else:
+        v, both = np.zeros((0, stance.shape[1])), np.zeros((0, stance.shape[1]), bool)
         skate, qd, qdd = np.zeros(0), np.zeros((0, result.q.shape[1])), np.zeros((0, result.q.shape[1]))
     kfe = result.q[:, [robot.joint_names.index(f"{leg}_KFE") for leg in robot.leg_names]]
     branch = np.array(robot.knee_branch)
@@ -62,7 +90,22 @@ def compute_metrics(result, robot, kin=None) -> dict:
     unobserved = getattr(result, "unobserved", None)
     seen = {} if unobserved is None else {
         "unobserved_leg_fraction": dict(zip(robot.leg_names, unobserved.mean(axis=0).round(4).tolist(), strict=True))}
-    return seen | {
+    failing = {}
+    if thresholds is not None:
+        legs = robot.leg_names
+        skate_leg = np.where(both, v, np.nan)
+        gates = {
+            "stance_skate_mean_mps": {leg: f"mean {np.nanmean(skate_leg[:, k]):.4g} m/s over its stance; " + w
+                                      for k, leg in enumerate(legs)
+                                      if (w := _where(skate_leg[:, [k]], thresholds.max_stance_skate_mps, [leg], "m/s", 1).get(leg))},
+            "foot_target_rmse_m": _where(err, thresholds.max_foot_rmse_m, legs, "m"),
+            "max_penetration_m": _where(-height, thresholds.max_penetration_m, legs, "m"),
+            "peak_joint_speed_radps": _where(np.abs(qd), thresholds.max_joint_speed_radps, robot.joint_names, "rad/s", 1),
+            "limit_violation_frames": _where(result.limit_flags.astype(float), 0.5, robot.joint_names, "(flag)"),
+        }
+        failing = {"failing": {g: w for g, w in gates.items() if w}}
+    retimed = {"retime_factor": float(getattr(result, "retime_factor", 1.0))}
+    return seen | retimed | failing | {
         "frames": int(len(result.t)),
         "scale": float(result.scale),
         "foot_target_rmse_m": float(np.sqrt(np.mean(err**2))),
@@ -91,9 +134,11 @@ def check_metrics(metrics: dict, thresholds: QualityThresholds = QualityThreshol
         ("max_penetration_m", th.max_penetration_m), ("limit_violation_frames", th.max_limit_violations),
         ("peak_joint_speed_radps", th.max_joint_speed_radps), ("knee_branch_flips", th.max_knee_flips),
     ]
+    where = metrics.get("failing", {})
     for key, limit in checks:
         if metrics[key] > limit:
-            fails.append(f"{key} {metrics[key]:.4g} > {limit:g}")
+            detail = "; ".join(f"{name} {text}" for name, text in where.get(key, {}).items())
+            fails.append(f"{key} {metrics[key]:.4g} > {limit:g}" + (f" ({detail})" if detail else ""))
     for leg, share in metrics.get("unobserved_leg_fraction", {}).items():
         if share > th.max_unobserved_fraction:
             fails.append(f"leg {leg} unobserved in {share:.0%} of frames > {th.max_unobserved_fraction:.0%} "
@@ -108,6 +153,10 @@ def format_metrics(metrics: dict) -> str:
     """One line per figure, for the console and the test log."""
     lines = []
     for k, v in metrics.items():
+        if k == "failing":
+            for gate, where in v.items():
+                lines += [f"  {gate} fails: {name} {text}" for name, text in where.items()]
+            continue
         lines.append(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
     return "\n".join(lines)
 

@@ -125,7 +125,7 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
     for seg in segments:
         part = source if seg is None else _cut(source, seg, path)
         result, steps = fit(part, spec, opts, path)
-        metrics = compute_metrics(result, spec, kin)
+        metrics = compute_metrics(result, spec, kin, opts.thresholds)
         quality = check_metrics(metrics, opts.thresholds)
         rng = None if seg is None else (seg.start_s, seg.end_s)
         pieces.append(SimpleNamespace(skill=(seg.skill if seg is not None else None) or opts.skill,
@@ -158,9 +158,13 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
 
 def _retarget_fn(smap):
     def fit(seq, spec, opts, path):
+        from dataclasses import replace
+
         from dataset_tools.retarget.pipeline import retarget
 
-        res = retarget(seq, smap, spec, opts.config, path)
+        # The joint-speed stage aims at the quality gate's limit.
+        speed = replace(opts.config.speed, limit_radps=opts.thresholds.max_joint_speed_radps)
+        res = retarget(seq, smap, spec, replace(opts.config, speed=speed), path)
         return res, res.steps
     return fit
 

@@ -21,6 +21,11 @@ stage's parameters and figures in ``RetargetResult.steps`` (the clip's ``source.
    (Pinocchio damped least squares on the whole body, for targets off the leg planes).
 10. ``clamp_limits``: joints clamped to the robot's validation limits; the frames are flagged.
 11. the base quaternion (x y z w, sign-continuous) from the fitted base orientation.
+12. ``limit_joint_speed``: where the peak joint speed is above the limit, "retime" slows the whole
+    clip down uniformly by the factor that brings the peak to the limit (every time stretched by
+    it, resampled at the clip rate; the factor is in the step record and the quality figures), or
+    "limit" rate-limits each joint forwards and backwards and averages the two (a speed-limited
+    smoothing that touches only the fast frames).
 """
 
 from __future__ import annotations
@@ -72,6 +77,13 @@ class IKConfig:
 
 
 @dataclass(frozen=True)
+class SpeedConfig:
+    mode: str = "retime"  # "retime", "limit" (speed-limited smoothing) or "none"
+    limit_radps: float = 20.0  # DOMAIN.md section 6: joint speed warn > 20 rad/s (the quality gate's limit)
+    margin: float = 0.98  # aim at this share of the limit (resampling must not land just above it)
+
+
+@dataclass(frozen=True)
 class RetargetConfig:
     fps: float = 50.0  # clip rate, Hz (the policy rate; DOMAIN.md section 6)
     max_gap_s: float = 0.1  # longer runs of missing samples in a mapped point are refused
@@ -85,6 +97,7 @@ class RetargetConfig:
     contact: ContactConfig = field(default_factory=ContactConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     body_ik: object = None  # body_ik.BodyIKConfig for ik.method = "body" (None: its defaults)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
 
 
 @dataclass
@@ -128,6 +141,7 @@ class RetargetResult:
     rejected: np.ndarray  # (T,) bool: frames that needed gap filling beyond one sample
     steps: list[dict]  # the stages and their parameters/figures (provenance)
     scale: float
+    retime_factor: float = 1.0  # > 1: the clip was slowed down uniformly by this factor (limit_joint_speed)
 
 
 # ----------------------------------------------------------------------------- stage 1
@@ -455,6 +469,78 @@ def clamp_limits(q: np.ndarray, robot, clamp: bool = True) -> tuple[np.ndarray, 
                         "flagged_frames": int(flags.any(axis=1).sum())}
 
 
+# ----------------------------------------------------------------------------- stage 12
+
+def _peak_speed(q: np.ndarray, fps: float) -> float:
+    return float(np.abs(np.diff(q, axis=0)).max(initial=0.0) * fps)
+
+
+def retime(res: RetargetResult, factor: float, fps: float) -> RetargetResult:
+    """The result slowed down uniformly: time t becomes factor x t, resampled at ``fps`` (linear
+    in joints, base and targets; the base quaternion normalised after the blend; a frame is stance,
+    flagged or rejected where either neighbour was)."""
+    n_new = int(np.floor((len(res.t) - 1) * factor + 1e-9)) + 1
+    t_new = np.arange(n_new) / fps
+    src = np.clip(t_new / factor * fps, 0, len(res.t) - 1)  # fractional source frame
+    i0 = np.floor(src).astype(int)
+    i1 = np.minimum(i0 + 1, len(res.t) - 1)
+    w = (src - i0)
+
+    def lerp(x):
+        wx = w.reshape((-1,) + (1,) * (x.ndim - 1))
+        return (1 - wx) * x[i0] + wx * x[i1]
+
+    def either(x):
+        return x[i0] | (x[i1] & (w > 1e-12)[(...,) + (None,) * (x.ndim - 1)])
+
+    def both(x):
+        return x[i0] & (x[i1] | ~(w > 1e-12)[(...,) + (None,) * (x.ndim - 1)])
+
+    quat = lerp(res.base_quat_xyzw)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return RetargetResult(t_new, lerp(res.q), lerp(res.base_pos), quat, lerp(res.feet_target), both(res.stance),
+                          either(res.limit_flags), lerp(res.lateral_residual), lerp(res.reach_residual),
+                          either(res.rejected), res.steps, res.scale, res.retime_factor * factor)
+
+
+def speed_limited(q: np.ndarray, fps: float, limit: float) -> np.ndarray:
+    """Each joint rate-limited to ``limit`` forwards and backwards, the two averaged (the mean of
+    two rate-limited signals is rate-limited; frames far from a fast stretch are unchanged)."""
+    step = limit / fps
+    fwd, bwd = q.copy(), q.copy()
+    for t in range(1, len(q)):
+        fwd[t] = fwd[t - 1] + np.clip(q[t] - fwd[t - 1], -step, step)
+    for t in range(len(q) - 2, -1, -1):
+        bwd[t] = bwd[t + 1] + np.clip(q[t] - bwd[t + 1], -step, step)
+    return (fwd + bwd) / 2
+
+
+def limit_joint_speed(res: RetargetResult, cfg: SpeedConfig, fps: float) -> tuple[RetargetResult, dict]:
+    peak = _peak_speed(res.q, fps)
+    step = {"stage": "limit_joint_speed"} | asdict(cfg) | {"peak_before_radps": peak, "factor": 1.0}
+    target = cfg.margin * cfg.limit_radps
+    if peak <= cfg.limit_radps or len(res.t) < 2 or cfg.mode == "none":
+        return res, step | {"peak_after_radps": peak}
+    if cfg.mode == "retime":
+        factor = peak / target
+        out = retime(res, factor, fps)
+        # Resampling never raises a peak, but a clamp at the limits can leave a corner: one more pass.
+        again = _peak_speed(out.q, fps)
+        if again > cfg.limit_radps:
+            out = retime(res, factor * again / target, fps)
+        step |= {"factor": out.retime_factor / res.retime_factor, "frames_before": len(res.t), "frames_after": len(out.t)}
+    elif cfg.mode == "limit":
+        q = speed_limited(res.q, fps, target)
+        changed = np.abs(q - res.q).max(axis=1) > 1e-12
+        out = RetargetResult(res.t, q, res.base_pos, res.base_quat_xyzw, res.feet_target, res.stance, res.limit_flags,
+                             res.lateral_residual, res.reach_residual, res.rejected, res.steps, res.scale,
+                             res.retime_factor)
+        step |= {"frames_changed": int(changed.sum()), "max_change_rad": float(np.abs(q - res.q).max())}
+    else:
+        raise InputError(f"unknown joint-speed mode '{cfg.mode}' (retime, limit, none)")
+    return out, step | {"peak_after_radps": _peak_speed(out.q, fps)}
+
+
 # ----------------------------------------------------------------------------- all stages
 
 def resolved_choices(cfg: RetargetConfig, robot) -> tuple[str, str]:
@@ -514,4 +600,7 @@ def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig 
     quat = matrix_to_quat(rot)
     steps = [s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11,
              {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
-    return RetargetResult(pts.t, q, pos, quat, feet, stance, flags, lateral, reach, rejected, steps, scale)
+    res = RetargetResult(pts.t, q, pos, quat, feet, stance, flags, lateral, reach, rejected, steps, scale)
+    res, s12 = limit_joint_speed(res, cfg.speed, cfg.fps)
+    res.steps = steps + [s12]
+    return res

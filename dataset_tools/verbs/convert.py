@@ -110,6 +110,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "(absolute); auto (default): plane for legs without a sideways joint (Solo8), else relative")
     g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default="savgol", help="point smoothing")
     g.add_argument("--no-lock", action="store_true", help="do not lock stance feet to the ground")
+    g.add_argument("--joint-speed", choices=("retime", "limit", "none"), default="retime",
+                   help="a peak joint speed above the quality limit: slow the whole clip down uniformly (retime, "
+                        "default; the factor is reported and stored), rate-limit the fast frames (limit), or leave it")
     g.add_argument("--quality", metavar="TOML", help="quality thresholds (retarget.metrics.QualityThresholds fields)")
     p.set_defaults(func=run)
 
@@ -134,7 +137,7 @@ def _run_keyframes(args: argparse.Namespace) -> int:
     if out.suffix != ".mcap":
         out = out / f"{Path(args.log).stem}.mcap"
         out.parent.mkdir(parents=True, exist_ok=True)
-    clip = convert_keyframes(args.log, out)
+    clip = convert_keyframes(args.log, out, link_tf=not args.no_link_tf)
     print(f"{out}: {clip.num_frames} frames, {clip.duration_s:.2f} s, {clip.skill} (keyframes)")
     return 0
 
@@ -145,7 +148,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
     from dataset_tools.logs.processing import Segment
     from dataset_tools.retarget.metrics import QualityThresholds, format_metrics
     from dataset_tools.retarget.motion_to_clip import MotionOptions, convert_motion, load_thresholds
-    from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig
+    from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig, SpeedConfig
 
     cfg = RetargetConfig(
         fps=args.rate,
@@ -153,6 +156,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
         smooth=SmoothConfig(method=args.smooth),
         contact=replace(ContactConfig(), lock=not args.no_lock),
         ik=IKConfig(method=args.ik),
+        speed=SpeedConfig(mode=args.joint_speed),
     )
     opts = MotionOptions(
         robot=args.robot,
@@ -170,6 +174,10 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
     result = convert_motion(args.log, args.output, opts, fmt)
     for path, quality in zip(result.written, result.quality, strict=True):
         print(f"{path}: quality{' (thresholds broken: ' + '; '.join(quality.failures) + ')' if quality.failures else ''}")
+        factor = quality.metrics.get("retime_factor", 1.0)
+        if factor > 1.0:
+            print(f"  retimed: slowed down uniformly by x{factor:.3f} so that the peak joint speed meets the limit "
+                  f"({quality.metrics['peak_joint_speed_radps']:.1f} rad/s now)")
         print(format_metrics(quality.metrics))
     return 0
 

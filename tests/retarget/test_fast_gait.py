@@ -1,0 +1,138 @@
+"""A fast trot with known ground truth (stance feet fixed on the ground, joints from the exact
+leg IK, peak joint speed above the 20 rad/s gate): converts without --force, slowed down by a
+reported factor, or rate-limited; refused only when told to leave the speed alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from dataset_tools import load_clip
+from dataset_tools.cli import main
+from dataset_tools.retarget.kinematics import robot_keypoints
+from dataset_tools.retarget.leg_ik import LegIK
+from dataset_tools.retarget.pipeline import speed_limited
+
+SOLO = robots.load("solo8")
+MAP = """robot = "solo8"
+units = "m"
+up = "z"
+[body]
+front = ["FL_HIP", "FR_HIP"]
+rear = ["HL_HIP", "HR_HIP"]
+[scale]
+mode = "fixed"
+value = 1.0
+""" + "".join(f'[legs.{leg}]\nhip = "{leg}_HIP"\nknee = "{leg}_KNEE"\nfoot = "{leg}_FOOT"\n' for leg in ("FL", "FR", "HL", "HR"))
+
+
+def fast_trot(period=0.3, stride=0.26, lift=0.1, duration=2.0, fps=200.0, height=0.24):
+    """Trot at 3.3 Hz: diagonal pairs in stance half the period with their feet fixed on the
+    ground, the base at constant speed (a stride per stance), swing feet on a half-sine arc."""
+    leg_ik = LegIK.from_robot(SOLO)
+    t = np.arange(int(duration * fps)) / fps
+    v = stride / (period / 2)
+    base = np.c_[v * t, np.zeros_like(t), np.full_like(t, height)]
+    feet = np.empty((len(t), 4, 3))
+    stance = np.empty((len(t), 4), bool)
+    r = SOLO.foot_radius
+    for k, (leg, phase0) in enumerate(zip(leg_ik.legs, (0.0, 0.5, 0.5, 0.0), strict=True)):
+        ph = (t / period + phase0) % 1.0
+        cycle = np.floor(t / period + phase0)
+        swing = np.clip((ph - 0.5) / 0.5, 0, 1)
+        # Each stance holds the foot where the hip passes at mid-stance.
+        x_now = leg.hip[0] + v * (cycle + 0.25 - phase0) * period
+        x_next = leg.hip[0] + v * (cycle + 1.25 - phase0) * period
+        x = np.where(ph < 0.5, x_now, x_now + (x_next - x_now) * (1 - np.cos(np.pi * swing)) / 2)
+        z = np.where(ph < 0.5, r, r + lift * np.sin(np.pi * swing))
+        feet[:, k] = np.c_[x, np.full_like(x, leg.hip[1] + leg.lateral_offset), z]
+        stance[:, k] = ph < 0.5
+    q = leg_ik.solve(feet - base[:, None]).q
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+    return t, q, robot_keypoints(SOLO, t, base, quat, q)
+
+
+@pytest.fixture(scope="module")
+def gait(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("gait")
+    t, q, seq = fast_trot()
+    seq.save(folder / "trot.npz")
+    (folder / "map.toml").write_text(MAP)
+    return folder, t, q
+
+
+def test_the_ground_truth_is_fast_with_fixed_stance_feet(gait):
+    _, t, q = gait
+    peak = np.abs(np.diff(q[::4], axis=0)).max() * 50  # at the clip rate
+    assert peak > 22.0
+
+
+def _convert(folder, out, *extra):
+    return main(["convert", str(folder / "trot.npz"), "--mapping", str(folder / "map.toml"), "-o", str(out), *extra])
+
+
+def test_fast_gait_converts_without_force_slowed_down_by_a_reported_factor(gait, tmp_path, capsys):
+    folder, t, q = gait
+    out = tmp_path / "trot.mcap"
+    assert _convert(folder, out) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    clip = load_clip(out)
+    quality = clip.meta["quality"]
+    factor = quality["retime_factor"]
+    assert 1.1 < factor < 1.5 and f"x{factor:.3f}" in printed and "retimed" in printed
+    (step,) = [s for s in clip.meta["source"]["processing"] if s["stage"] == "limit_joint_speed"]
+    assert step["mode"] == "retime" and step["factor"] == pytest.approx(factor) and step["peak_before_radps"] > 20
+    assert quality["peak_joint_speed_radps"] <= 20.0 and quality["failures"] == []
+    assert quality["stance_skate_mean_mps"] < 0.02
+    before = np.floor((t[-1] - t[0]) * 50) / 50  # the clip at 50 Hz before the retiming
+    assert clip.duration_s == pytest.approx(factor * before, abs=0.021)
+    assert main(["validate", str(out)]) == 0
+
+
+def test_retimed_clip_is_the_ground_truth_slowed_down(gait, tmp_path, capsys):
+    """Without smoothing and stance locking the pipeline reproduces the truth exactly, so the clip
+    at time s must be the truth (at the clip rate) at s / factor."""
+    folder, t, q = gait
+    out = tmp_path / "exact.mcap"
+    assert _convert(folder, out, "--smooth", "none", "--no-lock") == 0, capsys.readouterr().err
+    clip = load_clip(out)
+    factor = clip.meta["quality"]["retime_factor"]
+    assert factor > 1.2
+    t50, q50 = (t - t[0])[::4], q[::4]
+    truth = np.stack([np.interp(clip.t_s / factor, t50, q50[:, j]) for j in range(q.shape[1])], axis=1)
+    assert np.abs(clip.q - truth).max() < 1e-9
+    assert clip.meta["quality"]["peak_joint_speed_radps"] == pytest.approx(0.98 * 20.0)
+
+
+def test_speed_limited_smoothing_keeps_the_timing(gait, tmp_path, capsys):
+    folder, t, q = gait
+    out = tmp_path / "limited.mcap"
+    assert _convert(folder, out, "--joint-speed", "limit", "--force") == 0, capsys.readouterr().err
+    clip = load_clip(out)
+    (step,) = [s for s in clip.meta["source"]["processing"] if s["stage"] == "limit_joint_speed"]
+    assert step["mode"] == "limit" and step["frames_changed"] > 0 and step["factor"] == 1.0
+    assert clip.meta["quality"]["retime_factor"] == 1.0
+    assert clip.meta["quality"]["peak_joint_speed_radps"] <= 20.0
+    assert clip.duration_s == pytest.approx(np.floor((t[-1] - t[0]) * 50) / 50, abs=1e-9)
+
+
+def test_left_alone_the_speed_gate_refuses_naming_joints_and_frames(gait, tmp_path, capsys):
+    folder, _, _ = gait
+    out = tmp_path / "raw.mcap"
+    assert _convert(folder, out, "--joint-speed", "none") == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
+    assert len(err) == 1 and "peak_joint_speed_radps" in err[0] and "--force" in err[0], err
+    assert "_HFE frames" in err[0] or "_KFE frames" in err[0]
+    assert "worst" in err[0] and "(limit 20)" in err[0]
+    assert not out.exists()
+
+
+def test_rate_limiter_meets_the_limit_and_leaves_slow_frames_alone():
+    fps, limit = 50.0, 10.0
+    t = np.arange(200) / fps
+    q = np.c_[0.3 * np.sin(2 * np.pi * t), np.where((t > 1.0) & (t < 1.1), 1.0, 0.0)]  # a slow joint, a spike
+    out = speed_limited(q, fps, limit)
+    assert np.abs(np.diff(out, axis=0)).max() * fps <= limit + 1e-9
+    np.testing.assert_allclose(out[:, 0], q[:, 0], atol=1e-15)  # 1.9 rad/s: untouched
+    assert np.abs(out[:30, 1]).max() == 0.0 and np.abs(out[-30:, 1]).max() == 0.0
