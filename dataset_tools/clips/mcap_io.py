@@ -481,14 +481,11 @@ def _fixed_rows(scan: McapScan, channel_id: int) -> tuple[list[np.ndarray], np.n
 def _constant_except(blocks: list[np.ndarray], variable: list[tuple[int, int]]) -> bool:
     """Whether every row equals the first one outside the ``variable`` byte ranges."""
     first = blocks[0][0]
-    ranges, start = [], 0
-    for a, b in sorted(variable):
-        if a > start:
-            ranges.append((start, a))
-        start = max(start, b)
-    if start < first.size:
-        ranges.append((start, first.size))
-    return all(bool(np.all(block[:, a:b] == first[a:b])) for block in blocks for a, b in ranges)
+    fixed = np.ones(first.size, bool)
+    for a, b in variable:
+        fixed[a:b] = False
+    # One comparison over whole rows (a message with many transforms has many short constant runs).
+    return not any(bool(np.any((block != first)[:, fixed])) for block in blocks)
 
 
 def _columns(blocks: list[np.ndarray], a: int, b: int, dtype: str) -> np.ndarray:
