@@ -18,6 +18,7 @@ from functools import cache
 
 import numpy as np
 
+
 @cache
 def aruco_dictionaries() -> dict[str, str]:
     """Every predefined ArUco/AprilTag dictionary of the installed OpenCV: our name (OpenCV's
