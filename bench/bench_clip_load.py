@@ -5,8 +5,9 @@ Prints `name: value unit (reference: value unit, ratio R)`, references measured 
   message with ``mcap_ros2``'s decoder into the same arrays (target ratio >= 10).
 - clip_load_generic: our generic per-message path (``load_clip(fast=False)``), same reference.
 - clip_validate: ``validate_file`` frames/s (target >= 100,000 frames/s) vs the fast load's frames/s.
-- clip_link_tf: the per-link transforms on /tf (the default): file size and fast load time of the
-  clip against the same clip written with ``link_tf=False`` (ratios: what the link TF cost).
+- clip_link_tf_size, clip_link_tf_load: the per-link transforms on /tf (the default): file size
+  and fast load time of the clip against the same clip written with ``link_tf=False`` (the ratios
+  are what the link TF costs).
 
     python bench/bench_clip_load.py [--frames 100000] [--repeat 3]
 """
@@ -100,10 +101,10 @@ def main() -> None:
         f"clip_validate: {n / t_val:,.0f} frames/s (reference: fast load {n / t_fast:,.0f} frames/s, "
         f"ratio {t_fast / t_val:.2f})"
     )
-    print(
-        f"clip_link_tf: {size / 1e6:.1f} MB, fast load {t_fast:.4f} s (reference: without link TF {size_bare / 1e6:.1f} MB, "
-        f"{t_bare:.4f} s; size ratio {size / size_bare:.2f}, load ratio {t_fast / t_bare:.2f})"
-    )
+    print(f"clip_link_tf_size: {size / 1e6:.2f} MB (reference: without link TF {size_bare / 1e6:.2f} MB, "
+          f"ratio {size / size_bare:.2f})")
+    print(f"clip_link_tf_load: {t_fast:.4f} s (reference: fast load without link TF {t_bare:.4f} s, "
+          f"ratio {t_fast / t_bare:.2f})")
 
 
 if __name__ == "__main__":

@@ -26,9 +26,9 @@ def test_physics_benchmark_reports_1_and_2_threads():
     assert {"physics_batch_1thread", "physics_batch_2thread"} <= set(names)
 
 
-def test_clip_load_benchmark_reports_its_three_figures():
+def test_clip_load_benchmark_reports_its_five_figures():
     names = run_bench("bench_clip_load.py", "--frames", "2000", "--repeat", "1")
-    assert names == ["clip_load_fast", "clip_load_generic", "clip_validate"]
+    assert names == ["clip_load_fast", "clip_load_generic", "clip_validate", "clip_link_tf_size", "clip_link_tf_load"]
 
 
 def test_triangulation_benchmark_runs_small_and_checks_itself():
