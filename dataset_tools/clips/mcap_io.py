@@ -592,8 +592,9 @@ def _fast_base(scan: McapScan, channel) -> BaseLog | None:
     ro, so = layout.rotation_offsets[0], layout.stamp_offsets[0]
     if len(layout.template) != blocks[0].shape[1] or list(layout.rotation_offsets) != [t.rotation_offset for t in transforms]:
         return None
-    variable = [(s, s + 8) for s in layout.stamp_offsets] + [(r - 24, r + 32) for r in layout.rotation_offsets]
-    if not _constant_except(blocks, variable):
+    # Only the base transform is read: every message must lay out the transform count and the base
+    # transform (frame ids) as the first one does; the link transforms after it may vary.
+    if not _constant_except([block[:, : ro + 32] for block in blocks], [(so, so + 8), (ro - 24, ro + 32)]):
         return None
     quat = _columns(blocks, ro, ro + 32, "<f8").astype(np.float64)
     trans = _columns(blocks, ro - 24, ro, "<f8").astype(np.float64)
