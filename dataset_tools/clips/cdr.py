@@ -246,8 +246,9 @@ class TransformMessage:
         return self.sec * 1_000_000_000 + self.nanosec
 
 
-def decode_tf_message(data: bytes | memoryview) -> tuple[list[TransformMessage], bool]:
-    """The transforms of a TFMessage and whether it is little-endian."""
+def decode_tf_message(data: bytes | memoryview, until_child: str | None = None) -> tuple[list[TransformMessage], bool]:
+    """The transforms of a TFMessage and whether it is little-endian; with ``until_child``, those
+    up to the first one whose child frame it is (a clip's base transform comes first)."""
     r = _Reader(data)
     out = []
     for _ in range(r.seq_len(4)):
@@ -257,6 +258,8 @@ def decode_tf_message(data: bytes | memoryview) -> tuple[list[TransformMessage],
         translation, _ = r.f64s(3)
         rotation, rot_off = r.f64s(4)
         out.append(TransformMessage(sec, nanosec, parent, child, translation, rotation, rot_off))
+        if child == until_child:
+            break
     return out, r.le
 
 

@@ -605,7 +605,7 @@ def _generic_base(scan: McapScan, channel, base_frame: str) -> BaseLog:
     stamps, quats, trans, parent = [], [], [], ODOM_FRAME
     for k, (_, data) in enumerate(_messages(scan, channel.id)):
         try:
-            transforms, _ = cdr.decode_tf_message(data)
+            transforms, _ = cdr.decode_tf_message(data, until_child=base_frame)
         except cdr.CdrError as exc:
             raise InputError(f"{TOPIC_TF} message {k} does not decode as TFMessage: {exc}") from None
         for tr in transforms:
