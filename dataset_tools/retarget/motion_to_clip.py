@@ -38,6 +38,7 @@ class MotionOptions:
     skill: str | None = None
     licence: str | None = None
     force: bool = False
+    link_tf: bool = True  # per-link transforms on /tf
     config: RetargetConfig = field(default_factory=RetargetConfig)
     thresholds: QualityThresholds = field(default_factory=QualityThresholds)
 
@@ -124,7 +125,7 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
     for seg in segments:
         part = source if seg is None else _cut(source, seg, path)
         result, steps = fit(part, spec, opts, path)
-        metrics = compute_metrics(result, spec, kin)
+        metrics = compute_metrics(result, spec, kin, opts.thresholds)
         quality = check_metrics(metrics, opts.thresholds)
         rng = None if seg is None else (seg.start_s, seg.end_s)
         pieces.append(SimpleNamespace(skill=(seg.skill if seg is not None else None) or opts.skill,
@@ -150,15 +151,20 @@ def convert_motion(path: str | Path, out: str | Path, options: MotionOptions | N
         failures = pieces[i].quality.failures
         return f"quality thresholds broken: {'; '.join(failures)}" if failures else None
 
-    reports = write_validated_clips(clips, targets, path, force=opts.force, refuse=quality_failure)
+    reports = write_validated_clips(clips, targets, path, force=opts.force, refuse=quality_failure,
+                                    link_tf=opts.link_tf)
     return MotionResult(targets, clips, [p.quality for p in pieces], reports)
 
 
 def _retarget_fn(smap):
     def fit(seq, spec, opts, path):
+        from dataclasses import replace
+
         from dataset_tools.retarget.pipeline import retarget
 
-        res = retarget(seq, smap, spec, opts.config, path)
+        # The joint-speed stage aims at the quality gate's limit.
+        speed = replace(opts.config.speed, limit_radps=opts.thresholds.max_joint_speed_radps)
+        res = retarget(seq, smap, spec, replace(opts.config, speed=speed), path)
         return res, res.steps
     return fit
 

@@ -46,6 +46,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="clip file (.mcap) for one clip, else OUT_01.mcap ...; a folder when OUT has no .mcap suffix",
     )
     g.add_argument("--format", choices=KINDS, help="input kind, when the suffix and first bytes do not tell")
+    g.add_argument("--no-link-tf", action="store_true",
+                   help="leave the per-link transforms out of /tf (a viewer then needs robot_state_publisher)")
 
     g = _group(p, "every kind but keyframes (a keyframe file sets these itself)", (*LOG_KINDS, *MOTION_KINDS))
     g.add_argument("--robot", default=S, help="robot name (default solo8)")
@@ -108,6 +110,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default=S,
                    help="point smoothing (default savgol)")
     g.add_argument("--no-lock", action="store_true", default=S, help="do not lock stance feet to the ground")
+    g.add_argument("--joint-speed", choices=("retime", "limit", "none"), default=S,
+                   help="a peak joint speed above the quality limit: slow the whole clip down uniformly (retime, "
+                        "default; the factor is reported and stored), rate-limit the fast frames (limit), or leave it")
 
     g = _group(p, "retargeted clips' quality (motion capture, keypoints)", MOTION_KINDS)
     g.add_argument("--quality", metavar="TOML", default=S,
@@ -126,7 +131,7 @@ OPTION_DEFAULTS = {
     "robot": "solo8", "mapping": None, "segment": [], "skill": None, "licence": None, "force": False,
     "fps_in": None, "topic": None, "orientation": "auto", "time_column": None, "no_unwrap": False,
     "lowpass": None, "no_trim": False, "ik": "auto", "lateral": "auto", "smooth": "savgol", "no_lock": False,
-    "quality": None, "camera": None,
+    "quality": None, "camera": None, "joint_speed": "retime",
 }
 
 
@@ -187,7 +192,7 @@ def _run_keyframes(args: argparse.Namespace) -> int:
     if out.suffix != ".mcap":
         out = out / f"{Path(args.log).stem}.mcap"
         out.parent.mkdir(parents=True, exist_ok=True)
-    clip = convert_keyframes(args.log, out)
+    clip = convert_keyframes(args.log, out, link_tf=not args.no_link_tf)
     print(f"{out}: {clip.num_frames} frames, {clip.duration_s:.2f} s, {clip.skill} (keyframes)")
     return 0
 
@@ -198,7 +203,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
     from dataset_tools.logs.processing import Segment
     from dataset_tools.retarget.metrics import QualityThresholds, format_metrics
     from dataset_tools.retarget.motion_to_clip import MotionOptions, convert_motion, load_thresholds
-    from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig
+    from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig, SpeedConfig
 
     cfg = RetargetConfig(
         fps=args.rate,
@@ -206,6 +211,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
         smooth=SmoothConfig(method=args.smooth),
         contact=replace(ContactConfig(), lock=not args.no_lock),
         ik=IKConfig(method=args.ik),
+        speed=SpeedConfig(mode=args.joint_speed),
     )
     opts = MotionOptions(
         robot=args.robot,
@@ -216,12 +222,17 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
         skill=args.skill,
         licence=args.licence,
         force=args.force,
+        link_tf=not args.no_link_tf,
         config=cfg,
         thresholds=load_thresholds(args.quality) if args.quality else QualityThresholds(),
     )
     result = convert_motion(args.log, args.output, opts, fmt)
     for path, quality in zip(result.written, result.quality, strict=True):
         print(f"{path}: quality{' (thresholds broken: ' + '; '.join(quality.failures) + ')' if quality.failures else ''}")
+        factor = quality.metrics.get("retime_factor", 1.0)
+        if factor > 1.0:
+            print(f"  retimed: slowed down uniformly by x{factor:.3f} so that the peak joint speed meets the limit "
+                  f"({quality.metrics['peak_joint_speed_radps']:.1f} rad/s now)")
         print(format_metrics(quality.metrics))
     return 0
 
@@ -257,6 +268,7 @@ def _run_log(args: argparse.Namespace) -> int:
         skill=args.skill,
         licence=args.licence,
         force=args.force,
+        link_tf=not args.no_link_tf,
     )
     result = convert_log(args.log, args.output, opts)
     for note in result.notes:

@@ -163,7 +163,7 @@ class SMSLLogger(Logger):
         if self.on_iteration is not None:
             self.on_iteration(it, self)
         eta = self.time_to_end(it, start_it, total_it)
-        if eta is not None and it == self._first[0] + ETA_AFTER and self.gpu_global_rank == 0:
+        if eta is not None and it == self._first[0] + ETA_AFTER and not self.disable_logs:  # rank 0 only
             per = (time.monotonic() - self._first[1]) / ETA_AFTER
             print(f"smsl-train: {per:.2f} s per iteration: about {_clock(eta)} to the end (iteration "
                   f"{total_it - 1})", file=sys.stderr, flush=True)
