@@ -31,7 +31,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--packet-loss", type=float, default=0.0, help="probability a line is lost, [0, 1)")
     p.add_argument("--no-height", action="store_true", help="send no base height (the runtime estimates it)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and packet loss (default 0)")
     p.set_defaults(func=run)
 
 
