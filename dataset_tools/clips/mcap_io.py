@@ -75,6 +75,15 @@ SCHEMAS = {
 _INFINITE = "    sec: 9223372036\n    nsec: 854775807\n"  # rmw's "infinite" duration
 
 
+# A clip's channels, in id order (mcap's Writer numbers them from 1): topic, schema, QoS history
+# depth, transient local (latched: a late subscriber still gets the one description message).
+_CLIP_CHANNELS = (
+    (TOPIC_ROBOT_DESCRIPTION, "std_msgs/msg/String", 1, True),
+    (TOPIC_JOINT_STATES, "sensor_msgs/msg/JointState", 10, False),
+    (TOPIC_TF, "tf2_msgs/msg/TFMessage", 100, False),
+)
+
+
 def offered_qos_profiles(depth: int, transient_local: bool) -> str:
     """A one-publisher ``offered_qos_profiles`` YAML as rosbag2 writes it (rmw enum numbers:
     history 1 keep-last, reliability 1 reliable, durability 1 transient-local / 2 volatile,
@@ -228,26 +237,13 @@ def write_clip(
     sid = {sch.name: sch.id for sch in schemas}
     channels = [
         Channel(
-            id=1,
-            topic=TOPIC_ROBOT_DESCRIPTION,
+            id=i + 1,
+            topic=topic,
             message_encoding="cdr",
-            schema_id=sid["std_msgs/msg/String"],
-            metadata={"offered_qos_profiles": offered_qos_profiles(1, transient_local=True)},
-        ),
-        Channel(
-            id=2,
-            topic=TOPIC_JOINT_STATES,
-            message_encoding="cdr",
-            schema_id=sid["sensor_msgs/msg/JointState"],
-            metadata={"offered_qos_profiles": offered_qos_profiles(10, transient_local=False)},
-        ),
-        Channel(
-            id=3,
-            topic=TOPIC_TF,
-            message_encoding="cdr",
-            schema_id=sid["tf2_msgs/msg/TFMessage"],
-            metadata={"offered_qos_profiles": offered_qos_profiles(100, transient_local=False)},
-        ),
+            schema_id=sid[schema],
+            metadata={"offered_qos_profiles": offered_qos_profiles(depth, transient_local=latched)},
+        )
+        for i, (topic, schema, depth, latched) in enumerate(_CLIP_CHANNELS)
     ]
     path.parent.mkdir(parents=True, exist_ok=True)
 
