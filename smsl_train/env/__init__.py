@@ -8,7 +8,7 @@ state (derived quantities), commands, rewards (eqs. 9-18), observations, termina
 resets (expert / state sampler / random), vec_env (the VecEnv), render (MP4).
 """
 
-import importlib
+from dataset_tools.lazy_import import lazy_exports
 
 # Names -> the submodule that defines them, imported on first use (PEP 562) so that reading the
 # config (smsl_train.env.config: the CLIs' --help, presets) does not import torch and MuJoCo.
@@ -28,17 +28,7 @@ _EXPORTS = {
 }
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
 
 
 __all__ = [
