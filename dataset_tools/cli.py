@@ -44,12 +44,17 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog=PROG, description="Expert clips for smsl: convert, check and inspect.")
+def verb_parser(prog: str, description: str, verb_modules: list[str]) -> argparse.ArgumentParser:
+    """A CLI's parser: one subcommand per verb module (its ``add_parser(subparsers)``), in order."""
+    parser = Parser(prog=prog, description=description)
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    for name in VERB_MODULES:
+    for name in verb_modules:
         importlib.import_module(name).add_parser(sub)
     return parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    return verb_parser(PROG, "Expert clips for smsl: convert, check and inspect.", VERB_MODULES)
 
 
 def run_verb(args: argparse.Namespace, prog: str) -> int:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import sys
 
@@ -13,7 +12,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from dataset_tools.cli import Parser, run_verb
+from dataset_tools.cli import run_verb, verb_parser
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
@@ -39,11 +38,7 @@ PROG = "smsl-train"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog=PROG, description="Train, evaluate and export SMSL policies.")
-    sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    for name in VERB_MODULES:
-        importlib.import_module(name).add_parser(sub)
-    return parser
+    return verb_parser(PROG, "Train, evaluate and export SMSL policies.", VERB_MODULES)
 
 
 def main(argv: list[str] | None = None) -> int:
