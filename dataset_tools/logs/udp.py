@@ -56,10 +56,11 @@ def encode_sample(s: Sample) -> bytes:
     return (json.dumps(obj, separators=(",", ":"), allow_nan=False) + "\n").encode()
 
 
-def _floats(obj: dict, key: str, n: int | None) -> list[float]:
-    v = obj[key]
-    if not isinstance(v, list) or (n is not None and len(v) != n):
-        raise ProtocolError(f"'{key}' must be a list of {n if n is not None else ''} numbers")
+def finite_floats(obj: dict, key: str, n: int) -> list[float]:
+    """``obj[key]`` as n finite floats; a missing key, another length or a non-number is a ProtocolError."""
+    v = obj.get(key)
+    if not isinstance(v, list) or len(v) != n:
+        raise ProtocolError(f"'{key}' must be a list of {n} numbers")
     out = []
     for x in v:
         if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
@@ -90,9 +91,9 @@ def decode_line(line: bytes | str) -> Sample:
         raise ProtocolError("'name' must be a non-empty list of joint names")
     if len(set(names)) != len(names):
         raise ProtocolError("'name' repeats a joint")
-    pos = _floats(obj, "position", len(names))
-    quat = _floats(obj, "quat_xyzw", 4) if obj.get("quat_xyzw") is not None else None
-    vel = _floats(obj, "velocity", len(names)) if obj.get("velocity") is not None else None
+    pos = finite_floats(obj, "position", len(names))
+    quat = finite_floats(obj, "quat_xyzw", 4) if obj.get("quat_xyzw") is not None else None
+    vel = finite_floats(obj, "velocity", len(names)) if obj.get("velocity") is not None else None
     return Sample(seq, t_ns, names, pos, quat, vel)
 
 

@@ -29,7 +29,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
-from dataset_tools.logs.udp import ProtocolError, Sample, decode_line, encode_sample
+from dataset_tools.logs.udp import ProtocolError, Sample, decode_line, encode_sample, finite_floats
 
 CONTROL_VERSION = 1
 COMMANDS = ("hello", "pd", "damp", "off")
@@ -59,18 +59,6 @@ class ControlLine:
     damping: float | None = None  # "kd" of a "damp" line
 
 
-def _finite_list(obj: dict, key: str, n: int) -> list[float]:
-    v = obj.get(key)
-    if not isinstance(v, list) or len(v) != n:
-        raise ProtocolError(f"'{key}' must be a list of {n} numbers")
-    out = []
-    for x in v:
-        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-            raise ProtocolError(f"'{key}' holds {x!r}, not a finite number")
-        out.append(float(x))
-    return out
-
-
 def encode_sensor(p: SensorPacket) -> bytes:
     line = encode_sample(p.sample)
     extra = {}
@@ -92,7 +80,7 @@ def encode_sensor(p: SensorPacket) -> bytes:
 def decode_sensor(line: bytes | str) -> SensorPacket:
     sample = decode_line(line)
     obj = json.loads(line)
-    gyro = _finite_list(obj, "gyro", 3) if obj.get("gyro") is not None else None
+    gyro = finite_floats(obj, "gyro", 3) if obj.get("gyro") is not None else None
     height = obj.get("base_height")
     if height is not None and (isinstance(height, bool) or not isinstance(height, int | float)
                                or not math.isfinite(height)):
@@ -141,7 +129,7 @@ def decode_control(line: bytes | str) -> ControlLine:
             raise ProtocolError("'name' must be a non-empty list of joint names")
         n = len(names)
         out.name = names
-        out.position, out.kp, out.kd = (_finite_list(obj, k, n) for k in ("position", "kp", "kd"))
+        out.position, out.kp, out.kd = (finite_floats(obj, k, n) for k in ("position", "kp", "kd"))
         tau = obj.get("tau_max")
         if isinstance(tau, bool) or not isinstance(tau, int | float) or not math.isfinite(tau) or tau < 0:
             raise ProtocolError(f"'tau_max' must be a non-negative number, got {tau!r}")
