@@ -6,9 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-# The runtime, the simulator and torch load in run_one, so that the CLI's parser (which reads the
-# defaults below) stays light.
+if TYPE_CHECKING:
+    from smsl_train.deploy.runtime import DeploySummary
+
+# The runtime, the simulator and torch load in run_one and run_on_sim, so that the CLI's parser
+# (which reads the defaults below) stays light.
 
 DEFAULT_SCHEDULE = "quadruped:0.3:7,biped:0.0:6,quadruped:0.3:7"  # 20 s: trot -> biped -> trot
 LATENCIES_MS = (0.0, 10.0, 20.0, 40.0)
@@ -47,13 +51,31 @@ def with_startup(segments: list, startup_s: float) -> list:
     return [Segment(segments[0].skill, segments[0].velocity, startup_s), *segments]
 
 
+def run_on_sim(sim, thread, policy, robot, commands, deploy_cfg, log_path=None) -> tuple[DeploySummary, list[dict]]:
+    """Run the runtime against a started sim robot (``sim_robot.start_in_thread``) until the commands
+    end; the sim is closed and its thread joined afterwards. Returns (summary, each cycle's record)."""
+    from smsl_train.deploy.link import JointOrder, RobotLink
+    from smsl_train.deploy.runtime import Runtime
+
+    records = []
+    link = RobotLink(sim.address, JointOrder(robot.joint_names))
+    try:
+        rt = Runtime(policy, robot, link, commands, deploy_cfg, log_path)
+        rt.on_cycle = lambda k, r: records.append(r)
+        summary = rt.run()
+    finally:
+        link.close()
+        sim.close()
+        thread.join(5)
+    return summary, records
+
+
 def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_SCHEDULE,
             deploy_cfg=None, seed: int = 0) -> SweepResult:
     import numpy as np  # here, not at module level: the CLI parser reads this module's constants
 
     from smsl_train.deploy.commands import ScheduleCommands
-    from smsl_train.deploy.link import JointOrder, RobotLink
-    from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
+    from smsl_train.deploy.runtime import DeployConfig, load_policy
     from smsl_train.deploy.sim_robot import SimRobotConfig, start_in_thread
     from smsl_train.env.config import SKILLS
     from smsl_train.trainer.play import parse_schedule
@@ -65,16 +87,8 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
     startup = deploy_cfg.safety.startup_s
     segments = with_startup(parse_schedule(schedule), startup)
     sim, thread = start_in_thread(cfg)
-    records = []
-    link = RobotLink(sim.address, JointOrder(robot.joint_names))
-    try:
-        rt = Runtime(policy, robot, link, ScheduleCommands(segments), dataclasses.replace(deploy_cfg, sim_clock=True))
-        rt.on_cycle = lambda k, r: records.append(r)
-        summary = rt.run()
-    finally:
-        link.close()
-        sim.close()
-        thread.join(5)
+    summary, records = run_on_sim(sim, thread, policy, robot, ScheduleCommands(segments),
+                                  dataclasses.replace(deploy_cfg, sim_clock=True))
     truth = sim.truth
     n = min(len(records), len(truth.t))
     policy_rows = [k for k in range(n) if records[k]["mode"] == "policy"]

@@ -8,10 +8,10 @@ import dataclasses
 import pytest
 
 from smsl_train.deploy.commands import ScheduleCommands
-from smsl_train.deploy.link import JointOrder, RobotLink
-from smsl_train.deploy.runtime import DeployConfig, Runtime, load_policy
+from smsl_train.deploy.runtime import DeployConfig, load_policy
 from smsl_train.deploy.safety import SafetyConfig
 from smsl_train.deploy.sim_robot import SimRobotConfig, start_in_thread
+from smsl_train.deploy.sweep import run_on_sim
 from smsl_train.trainer.play import parse_schedule
 
 
@@ -42,18 +42,10 @@ def run_against_sim(policy_path, schedule: str, sim_cfg: SimRobotConfig | None =
     """Runtime (simulated clock) -> lockstep sim robot; returns (summary, cycle records, sim)."""
     policy, robot = load_policy(policy_path)
     sim_cfg = sim_cfg or SimRobotConfig(port=0, lockstep=True)
+    cfg = DeployConfig(safety=dataclasses.replace(SafetyConfig(), startup_s=startup_s), sim_clock=True, **deploy)
+    commands = ScheduleCommands(parse_schedule(schedule))
     sim, thread = start_in_thread(sim_cfg, qpos)
     sim.at_period.update(at_period or {})
-    records = []
-    link = RobotLink(sim.address, JointOrder(robot.joint_names))
-    try:
-        cfg = DeployConfig(safety=dataclasses.replace(SafetyConfig(), startup_s=startup_s), sim_clock=True, **deploy)
-        rt = Runtime(policy, robot, link, ScheduleCommands(parse_schedule(schedule)), cfg, log_path)
-        rt.on_cycle = lambda k, r: records.append(r)
-        summary = rt.run()
-    finally:
-        link.close()
-        sim.close()
-        thread.join(5)
+    summary, records = run_on_sim(sim, thread, policy, robot, commands, cfg, log_path)
     assert not thread.is_alive()
     return summary, records, sim
