@@ -13,20 +13,18 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
-import time
 from pathlib import Path
+
+from timing import best_of  # bench/timing.py
 
 REPO = Path(__file__).resolve().parents[1]
 CLIS = {"smsl-train": "smsl_train.cli", "smsl-dataset": "dataset_tools.cli"}
 
 
 def fastest(argv: list[str], repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        subprocess.run(argv, cwd=REPO, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    """The fastest of ``repeat`` runs of the command, wall seconds."""
+    quiet = dict(cwd=REPO, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return best_of(lambda: subprocess.run(argv, **quiet), repeat)[0]
 
 
 def verbs(module: str) -> list[str]:

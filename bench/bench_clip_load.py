@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of  # bench/timing.py
 
 import robots
 from dataset_tools import Clip, load_clip, save_clip
@@ -56,15 +56,6 @@ def mcap_ros2_decode(path: Path) -> tuple[np.ndarray, np.ndarray]:
                 r = msg.transforms[0].transform.rotation
                 quat.append((r.x, r.y, r.z, r.w))
     return np.array(q), np.array(quat)
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main() -> None:

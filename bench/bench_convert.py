@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of  # bench/timing.py
 
 import robots
 from dataset_tools.logs.log_to_clips import convert_log
@@ -39,15 +39,6 @@ def generated_log(path: Path, seconds: float, rate: float, imu: bool = False) ->
     quat = quat_from_rpy(np.stack([0.1 * np.sin(t), 0.05 * np.cos(t), 0.01 * t], axis=1)) if imu else None
     write_raw_log(path, t_ns, spec.joint_names, q, quat_xyzw=quat)
     return n
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
 
 
 def main(argv=None) -> None:
