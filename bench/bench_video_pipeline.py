@@ -26,27 +26,18 @@ from dataset_tools.vision.calibration import calibrate, views_from_images  # noq
 from dataset_tools.vision.cameras import CameraSet  # noqa: E402
 from dataset_tools.vision.markers import MarkerMap, track_frames  # noqa: E402
 from dataset_tools.vision.render_rig import (  # noqa: E402
+    DEMO_TARGET,
     BoardScene,
     MarkerRobotScene,
     calibration_poses,
+    demo_cameras,
     demo_trajectory,
     floor_board_pose,
-    look_at,
     solo8_feet_from_markers,
 )
 from dataset_tools.vision.triangulation import triangulate  # noqa: E402
 
-TARGET = (-0.05, 0.0, 0.18)
 FLOOR_ORIGIN = np.array([-0.2, 0.1, 0.0])  # the floor board's first inner corner in MuJoCo's world
-
-
-def rig_cameras():
-    return [
-        look_at("left_front", [0.35, 0.75, 0.55], TARGET, focal=(610.0, 600.0), principal=(326.0, 236.0)),
-        look_at("left_rear", [-0.45, 0.70, 0.55], TARGET, focal=590.0, principal=(316.0, 244.0)),
-        look_at("right_front", [0.35, -0.75, 0.55], TARGET),
-        look_at("right_rear", [-0.45, -0.70, 0.55], TARGET, focal=(605.0, 603.0)),
-    ]
 
 
 def rms_mm(a: np.ndarray, b: np.ndarray) -> float:
@@ -58,11 +49,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=30, help="robot video frames per camera")
     parser.add_argument("--views", type=int, default=10, help="board views per camera (plus 8 shared and the floor view)")
     args = parser.parse_args()
-    cams = rig_cameras()
+    cams = demo_cameras()
     board = Board("checkerboard", (10, 7), 0.05)
 
     poses = [floor_board_pose(board, FLOOR_ORIGIN[:2])] + calibration_poses(
-        cams, board, per_camera=args.views, shared=8, seed=0, fill=0.6, target=TARGET, shared_at=(-0.05, 0.0, 0.08))
+        cams, board, per_camera=args.views, shared=8, seed=0, fill=0.6, target=DEMO_TARGET, shared_at=(-0.05, 0.0, 0.08))
     scene = BoardScene(cams, board)
     board_images = scene.render(poses)
     scene.close()

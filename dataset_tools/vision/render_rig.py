@@ -65,6 +65,21 @@ def look_at(
     return CameraModel(name, size, k).with_pose(r_cw, -r_cw @ eye)
 
 
+# The demo rig that the vision tests and bench_video_pipeline render: four cameras around a Solo8
+# at the origin, two per side, with known and slightly different intrinsics (so that calibration
+# has to tell them apart).
+DEMO_TARGET = (-0.05, 0.0, 0.18)  # the point every demo camera looks at (the Solo8's body), m
+
+
+def demo_cameras() -> list[CameraModel]:
+    return [
+        look_at("left_front", [0.35, 0.75, 0.55], DEMO_TARGET, focal=(610.0, 600.0), principal=(326.0, 236.0)),
+        look_at("left_rear", [-0.45, 0.70, 0.55], DEMO_TARGET, focal=590.0, principal=(316.0, 244.0)),
+        look_at("right_front", [0.35, -0.75, 0.55], DEMO_TARGET),
+        look_at("right_rear", [-0.45, -0.70, 0.55], DEMO_TARGET, focal=(605.0, 603.0)),
+    ]
+
+
 def _quat_wxyz(rot: np.ndarray) -> np.ndarray:
     """MuJoCo's w x y z quaternion of a 3 x 3 rotation."""
     x, y, z, w = matrix_to_quat(np.asarray(rot, dtype=float)[None])[0]

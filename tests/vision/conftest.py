@@ -10,25 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dataset_tools.vision.render_rig import DEMO_TARGET, demo_cameras
+
 # World origin of the calibration: the floor board's first inner corner, here in MuJoCo's world.
 FLOOR_ORIGIN = (-0.2, 0.1)
-TARGET = (-0.05, 0.0, 0.18)
-
-
-def rig_cameras():
-    from dataset_tools.vision.render_rig import look_at
-
-    return [
-        look_at("left_front", [0.35, 0.75, 0.55], TARGET, focal=(610.0, 600.0), principal=(326.0, 236.0)),
-        look_at("left_rear", [-0.45, 0.70, 0.55], TARGET, focal=590.0, principal=(316.0, 244.0)),
-        look_at("right_front", [0.35, -0.75, 0.55], TARGET),
-        look_at("right_rear", [-0.45, -0.70, 0.55], TARGET, focal=(605.0, 603.0)),
-    ]
+TARGET = DEMO_TARGET
 
 
 @pytest.fixture(scope="session")
 def cameras():
-    return rig_cameras()
+    return demo_cameras()
 
 
 @pytest.fixture(scope="session")
