@@ -63,10 +63,9 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Project layout: project-layout.md
-  # Pages that other work adds go into these sections at merge:
-  #   Guides: gpu.md, distributed.md; Robot: hardware.md, deploy.md.
   - Guides:
       - Using the command-line tools: cli.md
+      - Processes, GPUs, machines, Slurm: distributed.md
   - Clips:
       - The clip format: clips.md
       - The shipped motions: motions.md
@@ -75,13 +74,12 @@ nav:
       - Video keypoints: dataset/video.md
       - Motion capture and retargeting: dataset/retargeting.md
       - Keyframes: dataset/keyframes.md
+      - "Inputs from other labs: boards, camera health, fast motion capture, per-link TF": dataset/real-inputs.md
   - Training:
       - The training environment: training-env.md
       - The trainer: trainer.md
       - Evaluation: evaluation.md
       - Decisions on the paper's ambiguities: decisions.md
-  - Guides:
-      - Processes, GPUs, machines, Slurm: distributed.md
   - Robot:
       - Robots: robots.md
       - The hardware bridge: hardware-bridge.md
