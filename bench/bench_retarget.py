@@ -1,5 +1,5 @@
 """Retargeting IK throughput on one core: the analytic planar-leg IK and the Pinocchio whole-body
-damped least squares IK, frames per second (issue 6 targets: >= 20,000 and >= 1,000 frames/s;
+damped least squares IK, frames per second (targets: >= 20,000 and >= 1,000 frames/s;
 GMR, a public retargeter, is reported at 35-70 frames/s).
 
 Input: the shipped trot's foot targets (keyframe source motions/sources/trot_forward.toml, base

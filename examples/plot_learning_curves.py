@@ -1,4 +1,4 @@
-"""Plot training curves of one or more run folders side by side (the README's learning figure).
+"""Plot training curves of one or more run folders side by side (the experiment record's learning figures).
 
     python examples/plot_learning_curves.py LABEL=RUN_DIR [LABEL=RUN_DIR ...] -o curves.png
 

@@ -7,7 +7,7 @@ import os
 import sys
 
 # Before torch loads: idle OpenMP workers sleep instead of spinning on the cores that MuJoCo's
-# stepping threads need (measured in README "The trainer").
+# stepping threads need (measured: docs/benchmarks.md).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 # Before mujoco loads: offscreen rendering (videos) through EGL, which needs no display.
 os.environ.setdefault("MUJOCO_GL", "egl")

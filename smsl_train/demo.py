@@ -24,8 +24,7 @@ from pathlib import Path
 from dataset_tools.files import InputError
 from smsl_train.eval.config import EvalConfig
 
-# Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, README "The
-# trainer"), chosen so that the whole demo stays near 8-10 minutes on a shared 2-core machine.
+# Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, docs/benchmarks.md), chosen so that the whole demo stays near 8-10 minutes on a shared 2-core machine.
 DEMO_ITERATIONS = 250
 # The demo's evaluation: the paper's protocol with fewer agents (the paper: 500 per pair).
 DEMO_EVAL = EvalConfig(agents=100, dtw_agents=32, tsne_agents=4)

@@ -16,14 +16,14 @@ class QualityThresholds:
     """What ``convert`` refuses (unless --force). Sources in the comments."""
 
     max_foot_rmse_m: float = 0.03  # feet within 3 cm RMS of their targets (the robot is ~3x smaller than a dog: planar-leg loss)
-    max_stance_skate_mps: float = 0.02  # issue 6 acceptance: stance foot skate below 2 cm/s
+    max_stance_skate_mps: float = 0.02  # stance foot skate below 2 cm/s: a planted foot the robot can hold still
     max_penetration_m: float = 0.002  # no penetration (2 mm: numerical slack of the IK)
     max_limit_violations: int = 0  # no frame outside the validation limits before clamping
     max_joint_speed_radps: float = 20.0  # DOMAIN.md section 6: joint speed warn > 20 rad/s
     max_knee_flips: int = 0  # the knee stays on its configured branch
     max_rejected_fraction: float = 0.1  # at most 10 % of frames gap-filled
-    # Monocular fit: a leg that the camera does not see follows the priors only (issue 6: a camera
-    # above and to the left never sees the far hind foot, whose joints were then 0.29 rad off).
+    # Monocular fit: a leg that the camera does not see follows the priors only (a camera above
+    # and to the left never sees the far hind foot, whose joints were then 0.29 rad off).
     max_unobserved_fraction: float = 0.1  # at most 10 % of a leg's frames unseen and not interpolated
 
 

@@ -29,7 +29,7 @@ from dataset_tools.files import InputError, read_toml
 @dataclass(frozen=True)
 class MonocularConfig:
     fps: float = 50.0  # clip rate, Hz
-    pixel_sigma: float = 1.0  # px, keypoint noise (a marker tracker: < 1 px; vision README)
+    pixel_sigma: float = 1.0  # px, keypoint noise (a marker tracker: < 1 px; docs/dataset/video.md)
     min_confidence: float = 0.5  # keypoints below are ignored (DOMAIN.md section 6: threshold 0.6-0.8 for DLC)
     min_points: int = 4  # fewer usable keypoints in a frame: the frame is rejected (prediction kept)
     smooth_pos_m: float = 0.05  # per-frame base position change allowed around the constant-velocity prediction

@@ -36,8 +36,8 @@ FLOOR_FROM_BOARD = np.diag([1.0, -1.0, -1.0])
 class CalibrationConfig:
     """Thresholds and options. Error thresholds are per-camera RMS reprojection errors, px."""
 
-    warn_px: float = 5.0  # issue 5: warn above 5 px
-    refuse_px: float = 15.0  # issue 5: refuse above 15 px
+    warn_px: float = 5.0  # warn above 5 px: a few times a good calibration's 0.2-1 px
+    refuse_px: float = 15.0  # refuse above 15 px: triangulated points then err by centimetres
     min_views: int = 6  # views with the board per camera; fewer leaves the intrinsics ill-posed
     min_shared_views: int = 3  # views shared by two cameras to estimate their relative pose
     min_corners: int = 8  # corners in one view (ChArUco views may be partial)

@@ -1,8 +1,8 @@
 """``smsl-train eval RUN --last N``: evaluate a run's N newest checkpoints and compare them.
 
-One checkpoint's figures are a snapshot: in run K, the checkpoint of iteration 1,500 rose after
-the quadruped -> biped switch 24 times in 100, the one of iteration 1,781 74 times (README
-"Learning so far"). The spread over the late checkpoints says how much of a figure is the policy
+One checkpoint's figures are a snapshot: in one 1-hour run the checkpoint of iteration 1,500
+rose after the quadruped -> biped switch 24 times in 100, the one of iteration 1,781 74 times
+(docs/experiments/grace-penalty.md). The spread over the late checkpoints says how much of a figure is the policy
 and how much the moment it was saved.
 
 Layout of the output folder (default ``<run>/eval/last_<N>``):

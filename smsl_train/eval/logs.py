@@ -1,5 +1,5 @@
 """Training curves read back from a run folder's TensorBoard event files (what the trainer logs,
-README "The trainer": ACSM weights and probabilities per skill, rewards, episode length, AMP)."""
+docs/trainer.md: ACSM weights and probabilities per skill, rewards, episode length, AMP)."""
 
 from __future__ import annotations
 

@@ -122,7 +122,7 @@ def run_rollout(env: SkillEnv, policy: Policy, steps: int, record: Sequence[int]
     active = torch.ones(n, dtype=torch.bool)
     obs = env.get_observations()
     previous_threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # the policy is small; MuJoCo's threads need the cores (README "The trainer")
+    torch.set_num_threads(1)  # the policy is small; MuJoCo's threads need the cores (docs/benchmarks.md)
     try:
         with torch.inference_mode():
             for t in tqdm(range(steps), desc=progress or "rollout", disable=progress is None, leave=False):

@@ -2,8 +2,8 @@
 skills are learned (``AmpConfig.w_style_raised``).
 
 Why: with Table 2's 0.02 the style reward is ~0.5 % of what the policy is paid, and the quadruped
-settles on a shuffle (runs K, L). With 0.2 from the start the biped never rears (run M); with 0.2
-after an hour of 0.02 every skill stays and the gait moves toward the clips (stage N). The raise
+settles on a shuffle. With 0.2 from the start the biped never rears; with 0.2 after an hour of
+0.02 every skill stays and the gait moves toward the clips (docs/experiments/style-weight.md). The raise
 waits for each skill's ACSM score (eq. 6, this iteration's mean goal reward over its optimum) to
 hold at or above its threshold for ``style_raise_patience`` iterations in a row, and is never
 undone.

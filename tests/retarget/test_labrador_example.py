@@ -27,7 +27,7 @@ def test_labrador_mocap_becomes_a_valid_solo8_clip(tmp_path):
     print("Labrador -> Solo8 quality:\n" + format_metrics(m))
     report = validate.validate_file(tmp_path / "labrador.mcap")
     assert report.usable and report.count(validate.ERROR) == 0, [f.id for f in report.findings]
-    assert m["stance_skate_mean_mps"] < 0.02  # issue 6: below 2 cm/s
+    assert m["stance_skate_mean_mps"] < 0.02  # below 2 cm/s, the quality gate
     assert m["max_penetration_m"] < 0.001  # no penetration (sub-mm: the IK's one-sided ground term)
     assert m["limit_violation_frames"] == 0 and m["knee_branch_flips"] == 0
     assert m["frames"] == 100  # 2 s at 50 Hz

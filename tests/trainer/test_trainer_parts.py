@@ -333,7 +333,7 @@ def test_presets_and_config_round_trip(name, size):
     # presets stop at an iteration count, never on the clock: the same policy on any machine
     assert cfg.time_limit_min is None and cfg.max_iterations == (5000 if size == "paper" else 1700)
     assert cfg.max_iterations % cfg.save_interval == 0  # the last iteration is a checkpoint
-    # the paper size keeps the paper's values; the cpu size adds run K's options (README)
+    # the paper size keeps the paper's values; the cpu size adds its environment options (docs/trainer.md)
     env, smsl_env = cfg.env, preset("smsl", size).env
     rewards, ends = env.rewards, env.terminations
     if size == "paper":
