@@ -47,9 +47,11 @@ lint: $(STAMP)
 
 # The shipped expert clips: motions/*.mcap and motions/plots/*.png from motions/sources/*.toml,
 # byte for byte (dataset_tools/keyframes/; docs/motions.md).
+# The Cassi baseline's six gaits: motions/cassi/ from motions/sources/cassi/ (docs/cassi.md).
 .PHONY: motions
 motions: $(STAMP)
 	$(PY) -m dataset_tools.cli keyframes motions/sources/*.toml --out-dir motions --plot-dir motions/plots
+	$(PY) -m dataset_tools.cli keyframes motions/sources/cassi/*.toml --out-dir motions/cassi --plot-dir motions/cassi/plots
 
 # The pictures of the motions in docs/ and the README (MuJoCo offscreen on the CPU; not byte-stable across machines).
 .PHONY: motion-pictures

@@ -83,6 +83,9 @@ class ExpertMotion:
     skill: int | str  # index into config.SKILLS or one of its names
     name: str = ""
     joint_names: tuple[str, ...] | None = None  # checked against the robot's joint order when given
+    # A keyframe clip's stance schedule (meta["gait"]: period_s, stance {leg: [touchdown, duty]}),
+    # None for other clips; the Cassi baseline's playback features use it (smsl_train/cassi/expert.py).
+    gait: dict | None = None
 
     @classmethod
     def from_clip(cls, clip: Any, skill: int | str | None = None, name: str | None = None) -> ExpertMotion:
@@ -96,6 +99,7 @@ class ExpertMotion:
             skill=clip.skill if skill is None else skill,
             name=name or str(meta.get("name", "") if isinstance(meta, dict) else ""),
             joint_names=tuple(clip.joint_names) if getattr(clip, "joint_names", None) is not None else None,
+            gait=meta.get("gait") if isinstance(meta, dict) and isinstance(meta.get("gait"), dict) else None,
         )
 
 

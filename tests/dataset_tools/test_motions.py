@@ -15,6 +15,8 @@ from dataset_tools.render.playback import foot_heights, playback_qpos
 MOTIONS = REPO / "motions"
 SOURCES = sorted((MOTIONS / "sources").glob("*.toml"))
 NAMES = ("biped_walk", "trot_backward", "trot_forward")
+CASSI_SOURCES = sorted((MOTIONS / "sources" / "cassi").glob("*.toml"))
+CASSI_NAMES = ("crawl", "leap", "stilt", "trot", "walk", "wave")
 CONTACT = 1e-3  # m: a foot bottom this close to the floor touches it (the clips put stance feet at 0)
 
 
@@ -34,11 +36,16 @@ def test_sources_and_clips_are_the_three_skills():
     assert sorted(p.stem for p in (MOTIONS / "plots").glob("*.png")) == list(NAMES)
 
 
-def test_make_motions_rebuilds_the_committed_clips_byte_for_byte(tmp_path):
-    written = build_clips(SOURCES, tmp_path / "motions", tmp_path / "plots", progress=False)
-    assert [p.name for p in written] == [f"{n}.mcap" for n in NAMES]
+@pytest.mark.parametrize(("folder", "sources", "names"), [
+    (MOTIONS, SOURCES, NAMES),
+    (MOTIONS / "cassi", CASSI_SOURCES, CASSI_NAMES),  # the Cassi baseline's six gaits (docs/cassi.md)
+])
+def test_make_motions_rebuilds_the_committed_clips_byte_for_byte(folder, sources, names, tmp_path):
+    written = build_clips(sources, tmp_path / "motions", tmp_path / "plots", progress=False)
+    assert [p.name for p in written] == [f"{n}.mcap" for n in names]
+    assert sorted(p.stem for p in folder.glob("*.mcap")) == list(names)
     for path in written:
-        assert path.read_bytes() == (MOTIONS / path.name).read_bytes(), f"{path.name} differs from motions/"
+        assert path.read_bytes() == (folder / path.name).read_bytes(), f"{path.name} differs from {folder}"
         assert (tmp_path / "plots" / f"{path.stem}.png").stat().st_size > 10_000
 
 
