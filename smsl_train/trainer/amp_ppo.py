@@ -118,7 +118,7 @@ class AMPPPO(PPO):
         d = self.discriminator(s, s_next, skill if self.amp_cfg.condition_on_skill else None)
         r_style = style_reward(d)
         w_style = self.style_weight.weight
-        total = rewards + w_style * r_style
+        total = self.total_reward(rewards, w_style * r_style, extras)
         self.replay.insert(s, s_next, skill)
         if self.rollout_states is not None:
             self.rollout_states.write(step, extras, dones)
@@ -140,6 +140,11 @@ class AMPPPO(PPO):
         log["/reward/total"] = total.mean()
         log["/amp/d_policy_rollout"] = d.mean()
         super().process_env_step(obs, total, dones, extras)
+
+    def total_reward(self, env_reward: torch.Tensor, style: torch.Tensor, extras: dict) -> torch.Tensor:
+        """The PPO reward of a step (eq. 3): the env's w^G r^G plus the weighted style reward. A
+        subclass adds its own terms here (the Cassi baseline: skill rewards, clipping)."""
+        return env_reward + style
 
     def compute_returns(self, obs: TensorDict) -> None:
         t0 = time.perf_counter()

@@ -14,6 +14,7 @@ import typing
 from dataclasses import dataclass, field
 
 from dataset_tools.files import InputError
+from smsl_train.cassi.config import CassiConfig
 from smsl_train.env.config import EnvConfig, GoalRewardConfig, ResetConfig, TerminationConfig
 
 
@@ -123,6 +124,8 @@ class TrainConfig:
     amp: AmpConfig = field(default_factory=AmpConfig)
     sta: StaConfig = field(default_factory=StaConfig)
     acsm: AcsmConfig = field(default_factory=AcsmConfig)
+    # The Cassi baseline (paper section 5.1; smsl_train/cassi, docs/cassi.md): off outside the cassi presets.
+    cassi: CassiConfig = field(default_factory=CassiConfig)
     max_iterations: int = 5000  # Cassi: 5000 iterations x 4096 envs x 24 steps
     # Wall-clock budget of `smsl-train train`, minutes (None: none): the run stops after the
     # iteration that passes it, whichever of the two limits comes first. No preset sets one, so
@@ -138,7 +141,7 @@ class TrainConfig:
     device: str = "cpu"
 
 
-PRESETS = ("smsl", "no-sta", "no-acsm", "amp")
+PRESETS = ("smsl", "no-sta", "no-acsm", "amp", "cassi", "cassi-pos", "cassi-sta")
 SIZES = ("cpu", "paper")
 # One line per preset and size, for `smsl-train train --help`.
 PRESET_HELP = {
@@ -146,6 +149,9 @@ PRESET_HELP = {
     "no-sta": "smsl without STA (ablation, paper section 5)",
     "no-acsm": "smsl without ACSM: skills commanded uniformly (ablation)",
     "amp": "plain AMP baseline: no STA, no ACSM, resets 85% expert / 15% random (as Cassi)",
+    "cassi": "the section 5.1 baseline: skill variable z, skill classifiers, full features (docs/cassi.md)",
+    "cassi-pos": "cassi on joint positions and base orientation only, resets without velocities",
+    "cassi-sta": "cassi-pos with STA resets",
 }
 # The cpu size's iteration count: what the 1-hour 2-core runs reached (run T, the preset's
 # settings: 1,704 iterations in 59 min 45 s; runs Q and L were compared at 1,700).
@@ -180,14 +186,19 @@ def cpu_env_recipe() -> EnvConfig:
 
 
 def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
-    """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP baseline:
-    resets 85% expert, 15% random, uniform skills, as the paper's Cassi baseline), each in the
+    """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP with Cassi's
+    resets: 85% expert, 15% random, uniform skills; the Cassi baseline itself is the ``cassi*``
+    family, smsl_train/cassi/presets.py), each in the
     ``cpu`` size (1,700 iterations, about 1 hour on 2 cores: the paper's method with run K's environment options, see
     :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
     ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a
     size share one environment, so the ablations compare the method alone."""
     if name not in PRESETS:
         raise InputError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
+    if name.startswith("cassi"):  # the paper's section 5.1 baseline family (smsl_train/cassi/presets.py)
+        from smsl_train.cassi.presets import cassi_preset
+
+        return cassi_preset(name, size, **changes)
     if size not in SIZES:
         raise InputError(f"unknown preset size '{size}' (known: {', '.join(SIZES)})")
     if size == "paper":

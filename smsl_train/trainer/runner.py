@@ -65,13 +65,16 @@ def find_motions(folder: str | Path) -> list[Path]:
     return paths
 
 
-def load_motions(paths: Sequence[str | Path]) -> list[ExpertMotion]:
+def load_motions(paths: Sequence[str | Path], unlabelled: bool = False) -> list[ExpertMotion]:
+    """The clips as ExpertMotions of the env's skills; ``unlabelled``: every clip is the quadruped
+    skill whatever its label (the Cassi baseline's six gaits, whose labels it is not given)."""
     from dataset_tools import load_clip
 
     motions = []
     for p in paths:
         clip = load_clip(p)
-        motions.append(ExpertMotion.from_clip(clip, skill=clip_skill(clip.skill, p), name=Path(p).stem))
+        skill = "quadruped" if unlabelled else clip_skill(clip.skill, p)
+        motions.append(ExpertMotion.from_clip(clip, skill=skill, name=Path(p).stem))
     if not motions:
         raise InputError("no expert clips given")
     return motions
@@ -254,14 +257,19 @@ def build_runner(cfg: TrainConfig, motions: Sequence[ExpertMotion], log_dir: str
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.rollout_threads)
     env_cfg = cfg.env if cfg.env.seed == cfg.seed else _replace(cfg.env, seed=cfg.seed)
-    env = SkillEnv(env_cfg, expert=motions)
+    if cfg.cassi.enabled:  # the Cassi baseline: z in the observation, CassiPPO (smsl_train/cassi)
+        from smsl_train.cassi import setup as cassi_setup
+
+        env, train_cfg = cassi_setup.make_env(env_cfg, cfg, motions), cassi_setup.rsl_rl_config(cfg)
+    else:
+        env, train_cfg = SkillEnv(env_cfg, expert=motions), rsl_rl_config(cfg)
     if not info.is_main:
         log_dir = None
     if log_dir is not None:
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
         write_run_config(log_dir, run_cfg, motion_paths, parent_checkpoint, world_size=info.world_size)
-    return SMSLRunner(env, rsl_rl_config(cfg), motions, log_dir=None if log_dir is None else str(log_dir),
+    return SMSLRunner(env, train_cfg, motions, log_dir=None if log_dir is None else str(log_dir),
                       device=cfg.device)
 
 

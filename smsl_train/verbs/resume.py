@@ -56,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
 
         distributed.envs_per_rank(cfg.env.num_envs, nproc)
         return launch_local(nproc, [*args.argv, *([] if args.nproc else ["--nproc", str(nproc)])])
-    runner = build_runner(cfg, load_motions(paths), log_dir=args.out or args.run, motion_paths=paths,
+    runner = build_runner(cfg, load_motions(paths, unlabelled=cfg.cassi.enabled), log_dir=args.out or args.run,
+                          motion_paths=paths,
                           parent_checkpoint=checkpoint if args.out else None)
     try:
         runner.load(str(checkpoint))

@@ -1,4 +1,5 @@
-"""``smsl-train train``: train a policy from expert clips with a preset (smsl, no-sta, no-acsm, amp)."""
+"""``smsl-train train``: train a policy from expert clips with a preset (smsl, no-sta, no-acsm, amp;
+cassi, cassi-pos, cassi-sta: the section 5.1 baseline, docs/cassi.md)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         epilog="presets and sizes:\n" + "\n".join(lines), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--preset", choices=PRESETS, default="smsl", help="what is trained (see below; default smsl)")
     p.add_argument("--size", choices=SIZES, default="cpu", help="how large (see below; default cpu)")
-    p.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
+    p.add_argument("--motions", default=None,
+                   help="folder of clips (*.mcap) or one clip file (default motions; the cassi presets: motions/cassi)")
     p.add_argument("--out", default=None, help="run folder (default runs/<preset>-<UTC time>)")
     p.add_argument("--iterations", type=int, default=None, help="iterations to train (default: the preset's)")
     p.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: the size's)")
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, save_interval=args.save_interval)
     if args.update_threads is not None:
         cfg = dataclasses.replace(cfg, update_threads=args.update_threads)
-    paths = find_motions(args.motions)
+    paths = find_motions(args.motions or ("motions/cassi" if cfg.cassi.enabled else "motions"))
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
     info = distributed.rank_info()
     if args.nproc != 1 or info.distributed:
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if info.distributed and args.nproc not in (1, info.world_size):
         raise InputError(f"--nproc {args.nproc} under torchrun, which started {info.world_size} processes "
                          "(leave --nproc out there)")
-    motions = load_motions(paths)
+    motions = load_motions(paths, unlabelled=cfg.cassi.enabled)
     runner = build_runner(cfg, motions, log_dir=out, motion_paths=paths)
     minutes = cfg.time_limit_min if args.time_limit is None else (args.time_limit or None)
     if args.iterations is not None and args.iterations < 1:

@@ -1,0 +1,61 @@
+"""Settings of the Cassi baseline, each with its source.
+
+Sources (shared notes CASSI.md): [C] martius-lab/cassi@a762cf5, the released code (cfg
+``solo8_config.py``, alg ``cassi.py``, Q ``discriminator_ensemble.py``, ML ``motion_loader.py``);
+[S] the SMSL paper, section 5.1. Where we differ from [C], the field says why.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FEATURE_SETS = ("full", "pos")
+
+
+@dataclass(frozen=True)
+class CassiConfig:
+    enabled: bool = False  # True in the cassi presets (trainer.config.TrainConfig.cassi)
+    num_skills: int = 6  # K: z ~ Uniform{0..5}, one-hot in the observation [C env]; = the six gaits [S]
+    # phi: "full" = Cassi's 26 features (v_base, omega, gravity, height, q, qdot) [C ML]; "pos" =
+    # joint positions and the base orientation quaternion, what [S] keeps for Cassi (pos)/(STA).
+    features: str = "full"
+    # Expert resets carry velocities (q-dot, base twist) derived from the clips: yes for the full
+    # dataset [C: 85 % from a reference frame with q, q-dot, base pose and twist]; no for the pos
+    # variants, whose dataset has no velocities [S] (what STA's stored states supply).
+    expert_velocities: bool = True
+    # Skill classifier ensemble q_m(z | W) [C Q]
+    window: int = 8  # frames of phi per window W [C Q]
+    ensemble_size: int = 5  # M [C Q]
+    classifier_hidden_dims: tuple[int, ...] = (256, 256)  # BatchNorm -> 256-256 ReLU -> K logits [C Q]
+    classifier_learning_rate: float = 1e-4  # Adam [C alg]
+    classifier_weight_decay: float = 5e-4  # [C alg]
+    buffer_size_per_skill: int = 100_000  # windows kept per skill, for class-balanced batches [C alg]
+    classifier_mini_batches: int = 80  # per iteration [C alg]
+    # Windows per mini-batch (split evenly over the K skills): [C] takes the rollout's 4096 x 24
+    # transitions in 80 mini-batches, ~1,229 each.
+    classifier_batch_size: int = 1229
+    # Reward r = reward_scale x (w_I r^I + w_S r^S + w_D r^D + w_v r^v), clipped at >= 0 [C cfg, base].
+    # w_I and w_v live in AmpConfig.w_style / GoalRewardConfig.w_goal (already times 0.02).
+    reward_scale: float = 0.02  # [C base: the reward scales are multiplied by dt = 0.02]
+    w_skill: float = 1.0  # r^S, DIAYN-like skill reward [C cfg]
+    w_disdain: float = 10.0  # r^D, the DISDAIN ensemble-disagreement bonus [C cfg]
+    clip_total_at_zero: bool = True  # [C base: only_positive_rewards]
+    # Imitation discriminator optimiser: SGD lr 1e-4, momentum 0.5, weight decay 1e-4 [C alg]
+    # ("adamw" uses the SMSL trainer's AmpConfig optimiser instead).
+    discriminator_optimizer: str = "sgd"
+    discriminator_momentum: float = 0.5  # [C alg]
+    discriminator_weight_decay: float = 1e-4  # [C alg]
+    # Velocity command v*_x ~ U[0, 1] m/s (EnvConfig.commands.velocity_range), values below 0.2
+    # set to 0, redrawn every 5 s [C cfg].
+    velocity_deadzone: float = 0.2
+    velocity_resample_s: float = 5.0
+    # Evaluation (survival over skill pairs [S]): z switches at this step of the 1,000.
+    eval_switch_step: int = 500
+
+    def __post_init__(self):
+        if self.features not in FEATURE_SETS:
+            raise ValueError(f"cassi.features must be one of {FEATURE_SETS}, got {self.features!r}")
+        if self.num_skills < 2 or self.window < 1 or self.ensemble_size < 1:
+            raise ValueError("cassi: num_skills >= 2, window >= 1 and ensemble_size >= 1 are required")
+        if self.discriminator_optimizer not in ("sgd", "adamw"):
+            raise ValueError(f"cassi.discriminator_optimizer must be 'sgd' or 'adamw', got {self.discriminator_optimizer!r}")
