@@ -27,6 +27,7 @@ from smsl_train.cassi.skills import (
     SkillWindowBuffers,
     WindowTracker,
     disdain_bonus,
+    fit_classifiers,
     skill_reward,
 )
 from smsl_train.trainer.amp_ppo import AMPPPO, _cfg
@@ -103,23 +104,16 @@ class CassiPPO(AMPPPO):
     def update_classifier(self) -> dict[str, float]:
         """Cross-entropy steps of every member on class-balanced, per-member bootstrap batches."""
         c = self.cassi_cfg
-        if len(self.skill_buffers) == 0:
+        loss, accuracy = fit_classifiers(self.classifier, self.classifier_optimizers, self.skill_buffers,
+                                         c.classifier_mini_batches, c.classifier_batch_size, self.generator,
+                                         self.device)
+        if not accuracy:
             return {}
-        self.classifier.train()
-        losses, accuracy = [], []
-        for m, optimizer in enumerate(self.classifier_optimizers):
-            for _ in range(c.classifier_mini_batches):
-                windows, labels = self.skill_buffers.sample_balanced(c.classifier_batch_size, self.generator)
-                loss, acc = self.classifier.member_loss(m, windows.to(self.device), labels.to(self.device))
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
-            losses.append(float(loss))
-            accuracy.append(acc)
+        for m, acc in enumerate(accuracy):
             self.iteration_stats[f"Cassi/classifier_accuracy_{m}"] = acc
-        self.iteration_stats["Cassi/classifier_loss"] = sum(losses) / len(losses)
+        self.iteration_stats["Cassi/classifier_loss"] = loss
         self.iteration_stats["Cassi/classifier_accuracy"] = sum(accuracy) / len(accuracy)
-        return {"skill_classifier": sum(losses) / len(losses)}
+        return {"skill_classifier": loss}
 
     def train_mode(self) -> None:
         super().train_mode()

@@ -138,3 +138,24 @@ class WindowTracker:
     @property
     def full(self) -> torch.Tensor:
         return self.count >= self.frames.shape[1]
+
+
+def fit_classifiers(ensemble: SkillClassifierEnsemble, optimizers, buffers: SkillWindowBuffers, steps: int,
+                    batch: int, generator: torch.Generator | None = None, device="cpu") -> tuple[float, list[float]]:
+    """``steps`` cross-entropy steps of every member, each on its own class-balanced batches
+    (with replacement: a bootstrap resample per member). Returns the mean last loss and each
+    member's last batch accuracy; (nan, []) while the buffers are empty."""
+    if len(buffers) == 0 or steps < 1:
+        return float("nan"), []
+    ensemble.train()
+    losses, accuracy = [], []
+    for m, optimizer in enumerate(optimizers):
+        for _ in range(steps):
+            windows, labels = buffers.sample_balanced(batch, generator)
+            loss, acc = ensemble.member_loss(m, windows.to(device), labels.to(device))
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        losses.append(loss.item())
+        accuracy.append(acc)
+    return sum(losses) / len(losses), accuracy
