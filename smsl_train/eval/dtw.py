@@ -54,12 +54,12 @@ class Correspondence:
     @property
     def best_clip(self) -> list[int]:
         """For each command, the clip with the smallest mean DTW (-1 where no trajectory)."""
-        return [int(np.argmin(r)) if np.isfinite(r).any() else -1 for r in self.mean]
+        return [int(np.nanargmin(r)) if np.isfinite(r).any() else -1 for r in self.mean]
 
     @property
     def best_command(self) -> list[int]:
         """For each clip, the command with the smallest mean DTW (-1 where no trajectory)."""
-        return [int(np.argmin(c)) if np.isfinite(c).any() else -1 for c in self.mean.T]
+        return [int(np.nanargmin(c)) if np.isfinite(c).any() else -1 for c in self.mean.T]
 
     @property
     def one_to_one(self) -> bool:

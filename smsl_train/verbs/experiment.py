@@ -17,7 +17,7 @@ _DEFAULTS = AblationConfig()
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("experiment", help="the paper's experiments (ablation)")
+    p = sub.add_parser("experiment", help="the paper's experiments (ablation; sta: the Cassi baseline)")
     kinds = p.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT", help="the experiment to run")
     a = kinds.add_parser("ablation", help="train and evaluate smsl, no-sta, no-acsm, amp over seeds; compare")
     a.add_argument("--motions", default="motions", help="folder of clips (*.mcap) or one clip file")
@@ -47,6 +47,49 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="submitit's executor for --launcher slurm; local runs the same jobs as local processes "
                         "through submitit (to try a setup without a cluster)")
     a.set_defaults(func=run)
+    add_sta_parser(kinds)
+
+
+def add_sta_parser(kinds) -> None:
+    """``experiment sta``: the section 5.1 experiment (smsl_train/cassi/experiment.py, docs/cassi.md)."""
+    from smsl_train.cassi.experiment import StaExperimentConfig
+    from smsl_train.cassi.presets import CASSI_PRESETS
+
+    d = StaExperimentConfig()
+    s = kinds.add_parser("sta", help="train cassi, cassi-pos, cassi-sta over seeds; survival, correspondence, DTW")
+    s.add_argument("--motions", default="motions/cassi", help="folder of the six gaits' clips (*.mcap)")
+    s.add_argument("--out", default=None, help="output folder (default runs/sta-<UTC time>)")
+    s.add_argument("--presets", nargs="+", choices=CASSI_PRESETS, default=list(d.presets))
+    s.add_argument("--seeds", nargs="+", type=int, default=list(d.seeds))
+    s.add_argument("--iterations", type=int, default=d.iterations, help=f"per run (default {d.iterations})")
+    s.add_argument("--num-envs", type=int, default=None, help="default: the preset size's")
+    s.add_argument("--size", choices=("cpu", "paper"), default=d.size)
+    s.add_argument("--time-limit", type=float, default=None, metavar="MINUTES", help="per run (default: the preset's)")
+    s.add_argument("--agents", type=int, default=d.eval.agents, help="survival agents per ordered pair of z")
+    s.add_argument("--steps", type=int, default=d.eval.steps, help="survival steps (z switches halfway)")
+    s.add_argument("--dtw-agents", type=int, default=d.eval.dtw_agents, help="agents per z for DTW")
+    s.add_argument("--dtw-steps", type=int, default=d.eval.dtw_steps)
+    s.add_argument("--terrains", nargs="+", choices=("rough", "flat"), default=list(d.eval.terrains))
+    s.set_defaults(func=run_sta)
+
+
+def run_sta(args: argparse.Namespace) -> int:
+    from smsl_train.cassi.experiment import StaExperimentConfig, run_sta_experiment
+    from smsl_train.trainer.runner import find_motions
+
+    if args.iterations < 1 or args.agents < 1 or args.dtw_agents < 1 or args.steps < 2 or args.dtw_steps < 2:
+        raise ValueError("--iterations, --agents and --dtw-agents must be at least 1, --steps and --dtw-steps 2")
+    d = StaExperimentConfig()
+    cfg = StaExperimentConfig(
+        presets=tuple(args.presets), seeds=tuple(args.seeds), iterations=args.iterations, num_envs=args.num_envs,
+        size=args.size, time_limit_min=args.time_limit,
+        eval=dataclasses.replace(d.eval, agents=args.agents, steps=args.steps, switch_step=args.steps // 2,
+                                 dtw_agents=args.dtw_agents, dtw_steps=args.dtw_steps, terrains=tuple(args.terrains)),
+    )
+    out = args.out or f"runs/sta-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+    paths = run_sta_experiment(cfg, find_motions(args.motions), out, progress=True)
+    print(f"experiment sta: wrote {paths.markdown} and {paths.json}")
+    return 0
 
 
 def slurm_parameters(items: list[str]) -> dict:

@@ -77,7 +77,17 @@ def _synthetic_windows(gait: int, n: int, gen: torch.Generator, window: int = 8,
     return x.flatten(1)
 
 
-def test_classifier_ensemble_separates_two_synthetic_gaits():
+@pytest.fixture
+def one_torch_thread():
+    """Small networks on a shared 2-core machine: one thread (two spinning OpenMP workers made
+    this test's training ~25x slower while other processes ran)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+def test_classifier_ensemble_separates_two_synthetic_gaits(one_torch_thread):
     gen = torch.Generator().manual_seed(0)
     torch.manual_seed(0)
     c = CassiConfig(num_skills=2)
@@ -184,7 +194,7 @@ def test_two_iterations_of_each_variant_write_a_checkpoint(name, cassi_motions, 
     cfg = preset(name, "cpu")
     env = dataclasses.replace(cfg.env, num_envs=8)
     cfg = dataclasses.replace(
-        cfg, env=env, save_interval=1,
+        cfg, env=env, save_interval=1, update_threads=1,
         ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=12),
         amp=dataclasses.replace(cfg.amp, mini_batch_size=128, num_mini_batches=2, replay_size=2048),
         cassi=dataclasses.replace(cfg.cassi, classifier_mini_batches=2, classifier_batch_size=60,
@@ -205,3 +215,38 @@ def test_two_iterations_of_each_variant_write_a_checkpoint(name, cassi_motions, 
     again = build_runner(cfg, cassi_motions)
     again.load(str(last))
     assert again.current_learning_iteration == 2
+
+
+def test_best_command_skips_commands_without_trajectories():
+    """A z whose agents all fell has no DTW (NaN row): the nearest command of a clip is another z."""
+    from smsl_train.eval.dtw import correspondence
+
+    a, b = np.zeros((5, 2)), np.ones((5, 2))
+    corr = correspondence([[], [a + 0.1], [b]], [a, b], ["z=0", "z=1", "z=2"], ["A", "B"])
+    assert corr.best_command == [1, 2] and corr.best_clip == [-1, 0, 1]
+
+
+@pytest.mark.slow
+def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
+    from smsl_train.cli import main
+
+    out = tmp_path / "sta"
+    rc = main(["experiment", "sta", "--out", str(out), "--presets", "cassi-pos", "cassi-sta", "--iterations", "1",
+               "--num-envs", "4", "--agents", "1", "--steps", "12", "--dtw-agents", "1", "--dtw-steps", "6",
+               "--terrains", "flat"])
+    assert rc == 0
+    import json
+
+    report = json.loads((out / "report.json").read_text())
+    assert set(report["presets"]) == {"cassi-pos", "cassi-sta"}
+    surv = np.array(report["presets"]["cassi-sta"]["survival_flat"]["mean"])
+    assert surv.shape == (6, 6) and ((surv >= 0) & (surv <= 1)).all()
+    dtw = np.array(report["presets"]["cassi-pos"]["correspondence"]["mean_dtw"], dtype=float)
+    assert dtw.shape == (6, 6)
+    assert set(report["presets"]["cassi-pos"]["noise_dtw"]) == {"clean", "joint_pos_0.3", "joint_vel_0.5", "both"}
+    text = (out / "report.md").read_text()
+    assert "## Survival on flat (Figure 5)" in text and "STA raises cassi-pos survival" in text
+    for name in ("survival_flat.png", "correspondence.png"):
+        assert (out / "figures" / name).stat().st_size > 5_000
+    for preset_name in ("cassi-pos", "cassi-sta"):
+        assert (out / "runs" / f"{preset_name}-seed0" / "model_0.pt").is_file()

@@ -1,0 +1,179 @@
+"""``smsl-train experiment sta``: the SMSL paper's first experiment (section 5.1). Train cassi,
+cassi-pos and cassi-sta over seeds on the six gaits, evaluate each (``evaluate.py``) and write one
+report: survival heatmaps over all ordered skill pairs (Figure 5), the command-skill
+correspondence matrices (Figure 6), DTW to the expert under observation noise (Tables 3-4), mean
+and spread over seeds, and whether the paper's two claims hold in this run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dataset_tools.atomic_files import write_text_atomic
+from smsl_train.cassi.evaluate import CassiEvalConfig, evaluate_cassi
+from smsl_train.cassi.presets import CASSI_PRESETS
+
+
+@dataclass(frozen=True)
+class StaExperimentConfig:
+    presets: tuple[str, ...] = CASSI_PRESETS
+    seeds: tuple[int, ...] = (0,)
+    iterations: int = 200  # per run; the cpu size's 60-minute limit still applies (time_limit_min)
+    num_envs: int | None = None  # None: the preset size's
+    size: str = "cpu"
+    time_limit_min: float | None = None  # None: the preset's
+    eval: CassiEvalConfig = field(default_factory=lambda: CassiEvalConfig(agents=50, dtw_agents=8))
+
+
+@dataclass
+class StaExperimentPaths:
+    markdown: Path
+    json: Path
+    figures: list[Path]
+
+
+def _train_config(name: str, seed: int, cfg: StaExperimentConfig):
+    from smsl_train.trainer.config import preset
+
+    train_cfg = preset(name, cfg.size, seed=seed)
+    if cfg.num_envs is not None:
+        train_cfg = dataclasses.replace(train_cfg, env=dataclasses.replace(train_cfg.env, num_envs=cfg.num_envs))
+    if cfg.time_limit_min is not None:
+        train_cfg = dataclasses.replace(train_cfg, time_limit_min=cfg.time_limit_min)
+    return dataclasses.replace(train_cfg, save_interval=max(cfg.iterations, 1))
+
+
+def run_sta_experiment(cfg: StaExperimentConfig, motion_paths: Sequence[str | Path], out_dir: str | Path,
+                       progress: bool = False) -> StaExperimentPaths:
+    from smsl_train.cassi.setup import clip_labels
+    from smsl_train.trainer.runner import build_runner, load_motions, train
+
+    out = Path(out_dir)
+    motions = load_motions(motion_paths, unlabelled=True)
+    labels = clip_labels(motion_paths)
+    results: dict[str, list[dict]] = {}
+    runs: dict[str, list[str]] = {}
+    for name in cfg.presets:
+        for seed in cfg.seeds:
+            train_cfg = _train_config(name, seed, cfg)
+            run_dir = out / "runs" / f"{name}-seed{seed}"
+            runner = build_runner(train_cfg, motions, log_dir=run_dir, motion_paths=motion_paths)
+            limit = None if train_cfg.time_limit_min is None else 60.0 * train_cfg.time_limit_min
+            checkpoint = train(runner, cfg.iterations, progress=progress, time_limit_s=limit)
+            actor = runner.alg.actor
+            actor.eval()
+            res = evaluate_cassi(actor, train_cfg, motions, labels,
+                                 dataclasses.replace(cfg.eval, seed=seed))
+            data = res.to_json()
+            data["checkpoint"] = str(checkpoint)
+            write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
+            results.setdefault(name, []).append(data)
+            runs.setdefault(name, []).append(str(run_dir))
+    return write_sta_report(cfg, results, runs, out)
+
+
+def _mean_std(mats: list) -> tuple[np.ndarray, np.ndarray]:
+    a = np.array([[[np.nan if v is None else v for v in row] for row in m] for m in mats], dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.nanmean(a, axis=0), np.nanstd(a, axis=0)
+
+
+def _heatmaps(matrices: dict[str, np.ndarray], rows, cols, path: Path, title: str, cmap: str, fmt: str,
+              vmin=None, vmax=None) -> Path:
+    from smsl_train.eval.figures import _heatmap, _plt, _save
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(matrices), figsize=(1.5 + 4.2 * len(matrices), 4.0), squeeze=False)
+    for ax, (name, m) in zip(axes[0], matrices.items(), strict=True):
+        _heatmap(ax, m, rows, cols, cmap, fmt, vmin, vmax)
+        ax.set_title(name)
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _pm(mean: float, std: float) -> str:
+    return "n/a" if not np.isfinite(mean) else f"{mean:.2f} ± {std:.2f}"
+
+
+def write_sta_report(cfg: StaExperimentConfig, results: dict[str, list[dict]], runs: dict[str, list[str]],
+                     out: Path) -> StaExperimentPaths:
+    """report.md, report.json and the figures of the experiment from each run's evaluation."""
+    out.mkdir(parents=True, exist_ok=True)
+    first = next(iter(results.values()))[0]
+    commands, clips = first["commands"], first["clips"]
+    figures: list[Path] = []
+    summary: dict = {"presets": {}, "config": dataclasses.asdict(cfg), "runs": runs}
+    md = ["# Experiment sta: Cassi, Cassi (pos), Cassi (STA) (SMSL paper section 5.1)", "",
+          f"Presets {', '.join(cfg.presets)}; seeds {list(cfg.seeds)}; {cfg.iterations} iterations each "
+          f"({cfg.size} size); survival: {cfg.eval.agents} agents per ordered pair of z, "
+          f"{cfg.eval.steps} steps, z switches at step {cfg.eval.switch_step}; DTW: {cfg.eval.dtw_agents} agents "
+          f"per z, {cfg.eval.dtw_steps} steps. Values: mean ± std over seeds.", ""]
+    for terrain in cfg.eval.terrains:
+        mats = {}
+        for name, res in results.items():
+            mean, std = _mean_std([r["survival"][terrain] for r in res])
+            mats[name] = mean
+            summary["presets"].setdefault(name, {})[f"survival_{terrain}"] = {
+                "mean": mean.tolist(), "std": std.tolist(), "overall": float(np.nanmean(mean))}
+        path = _heatmaps(mats, commands, commands, out / "figures" / f"survival_{terrain}.png",
+                         f"Survival, {terrain} (row: first z, column: z after the switch)", "Blues", ".2f", 0, 1)
+        figures.append(path)
+        md += [f"## Survival on {terrain} (Figure 5)", "", f"![survival {terrain}](figures/{path.name})", "",
+               _table(["preset", "mean survival over all pairs"],
+                      [[n, f"{summary['presets'][n][f'survival_{terrain}']['overall']:.3f}"] for n in mats]), ""]
+    mats = {}
+    for name, res in results.items():
+        mean, std = _mean_std([r["correspondence"]["mean_dtw"] for r in res])
+        mats[name] = mean
+        one = [bool(r["correspondence"]["one_to_one"]) for r in res]
+        summary["presets"][name]["correspondence"] = {"mean_dtw": mean.tolist(), "std_dtw": std.tolist(),
+                                                      "one_to_one_per_seed": one}
+    path = _heatmaps(mats, commands, clips, out / "figures" / "correspondence.png",
+                     "Command-skill DTW (row: z, column: clip; lighter = closer)", "Blues", ".1f")
+    figures.append(path)
+    md += ["## Command-skill correspondence (Figure 6)", "", f"![correspondence](figures/{path.name})", "",
+           _table(["preset", "one-to-one (per seed)", "nearest clip per z (seed 0)"],
+                  [[n, ", ".join(str(v) for v in summary["presets"][n]["correspondence"]["one_to_one_per_seed"]),
+                    ", ".join(f"{c}: {b}" for c, b in zip(commands, results[n][0]["correspondence"]["best_clip"],
+                                                          strict=True))]
+                   for n in results]), ""]
+    md += ["## DTW to the expert under observation noise (Tables 3-4)", "",
+           "Per clip, the z nearest to it without noise, run under each noise condition (rad).", ""]
+    for name, res in results.items():
+        rows = []
+        summary["presets"][name]["noise_dtw"] = {}
+        for cond in cfg.eval.noise:
+            vals = np.array([[np.nan if v is None else v for v in r["noise_dtw"][cond.name]] for r in res], dtype=float)
+            with np.errstate(invalid="ignore"):
+                mean, std = np.nanmean(vals, axis=0), np.nanstd(vals, axis=0)
+            summary["presets"][name]["noise_dtw"][cond.name] = {"mean": mean.tolist(), "std": std.tolist()}
+            rows.append([cond.name, *(_pm(m, s) for m, s in zip(mean, std, strict=True))])
+        md += [f"### {name}", "", _table(["noise", *clips], rows), ""]
+    md += ["## The paper's claims here", ""]
+    rough = cfg.eval.terrains[0]
+    p = summary["presets"]
+    if "cassi-pos" in p and "cassi-sta" in p:
+        a, b = p["cassi-pos"][f"survival_{rough}"]["overall"], p["cassi-sta"][f"survival_{rough}"]["overall"]
+        md.append(f"- STA raises cassi-pos survival on {rough}: {'yes' if b > a else 'no'} ({a:.3f} -> {b:.3f}).")
+        o_pos = p["cassi-pos"]["correspondence"]["one_to_one_per_seed"]
+        o_sta = p["cassi-sta"]["correspondence"]["one_to_one_per_seed"]
+        md.append(f"- One-to-one command-skill correspondence: cassi-pos {sum(o_pos)}/{len(o_pos)} seeds, "
+                  f"cassi-sta {sum(o_sta)}/{len(o_sta)} seeds.")
+    else:
+        md.append("- Needs both cassi-pos and cassi-sta.")
+    md.append("")
+    md_path = write_text_atomic(out / "report.md", "\n".join(md))
+    json_path = write_text_atomic(out / "report.json", json.dumps(summary, indent=1))
+    return StaExperimentPaths(md_path, json_path, figures)
