@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,7 +81,13 @@ def run_sta_experiment(cfg: StaExperimentConfig, motion_paths: Sequence[str | Pa
 
 def _mean_std(mats: list) -> tuple[np.ndarray, np.ndarray]:
     a = np.array([[[np.nan if v is None else v for v in row] for row in m] for m in mats], dtype=float)
-    with np.errstate(invalid="ignore"):
+    return _nan_mean_std(a)
+
+
+def _nan_mean_std(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std over seeds (axis 0), NaN where no seed has a value (no warning for those)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmean(a, axis=0), np.nanstd(a, axis=0)
 
 
@@ -156,8 +163,7 @@ def write_sta_report(cfg: StaExperimentConfig, results: dict[str, list[dict]], r
         summary["presets"][name]["noise_dtw"] = {}
         for cond in cfg.eval.noise:
             vals = np.array([[np.nan if v is None else v for v in r["noise_dtw"][cond.name]] for r in res], dtype=float)
-            with np.errstate(invalid="ignore"):
-                mean, std = np.nanmean(vals, axis=0), np.nanstd(vals, axis=0)
+            mean, std = _nan_mean_std(vals)
             summary["presets"][name]["noise_dtw"][cond.name] = {"mean": mean.tolist(), "std": std.tolist()}
             rows.append([cond.name, *(_pm(m, s) for m, s in zip(mean, std, strict=True))])
         md += [f"### {name}", "", _table(["noise", *clips], rows), ""]

@@ -226,7 +226,6 @@ def test_best_command_skips_commands_without_trajectories():
     assert corr.best_command == [1, 2] and corr.best_clip == [-1, 0, 1]
 
 
-@pytest.mark.slow
 def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
     from smsl_train.cli import main
 
