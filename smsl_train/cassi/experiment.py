@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataset_tools.atomic_files import write_text_atomic
+from dataset_tools.files import write_text_atomic
 from smsl_train.cassi.evaluate import CassiEvalConfig, evaluate_cassi
 from smsl_train.cassi.presets import CASSI_PRESETS
 

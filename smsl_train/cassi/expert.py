@@ -1,7 +1,7 @@
 """The clips' phi by kinematic playback, expert transitions (phi(s), phi(s')) and expert resets.
 
 A clip carries joint positions and the base orientation only; the rest of Cassi's full features
-is derived from its kinematic playback (``dataset_tools.playback``: the base above the origin at
+is derived from its kinematic playback (``dataset_tools.render.playback``: the base above the origin at
 the height where the lowest foot touches the floor):
   - planted feet: a keyframe clip's stance schedule (``meta["gait"]``: period, per foot touchdown
     phase and duty), else the feet within 1 mm of the floor;

@@ -10,8 +10,8 @@ import pytest
 from conftest import REPO
 
 from dataset_tools import load_clip
-from dataset_tools.playback import foot_heights, playback_qpos
-from dataset_tools.validate import validate_file
+from dataset_tools.clips.validate import validate_file
+from dataset_tools.render.playback import foot_heights, playback_qpos
 
 FOLDER = REPO / "motions" / "cassi"
 GAITS = ("trot", "crawl", "walk", "leap", "stilt", "wave")  # the paper's Tables 3-4
