@@ -50,33 +50,65 @@ def _train_config(name: str, seed: int, cfg: StaExperimentConfig):
     return dataclasses.replace(train_cfg, save_interval=max(cfg.iterations, 1))
 
 
+def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str | Path | None = None) -> dict:
+    """Evaluate a Cassi run folder's checkpoint (its newest by default) on the run's clips; writes
+    ``<run>/cassi_eval.json`` and returns its contents (with "preset", "seed", "checkpoint")."""
+    from dataset_tools.files import InputError
+    from smsl_train.cassi.env import CassiEnv
+    from smsl_train.cassi.setup import clip_labels
+    from smsl_train.trainer.runner import load_actor, load_motions, read_run_config, resolve_checkpoint
+
+    run_dir = Path(run_dir)
+    train_cfg, paths = read_run_config(run_dir)
+    if not train_cfg.cassi.enabled:
+        raise InputError(f"not a Cassi baseline run (preset {train_cfg.name}); evaluate it with `smsl-train eval`",
+                         run_dir)
+    missing = [p for p in paths if not Path(p).is_file()]
+    if missing or not paths:
+        raise InputError("the run's expert clips are missing", missing[0] if missing else run_dir)
+    checkpoint = resolve_checkpoint(run_dir, checkpoint)
+    motions = load_motions(paths, unlabelled=True)
+    env = CassiEnv(dataclasses.replace(train_cfg.env, num_envs=2), train_cfg.cassi, expert=motions)
+    actor = load_actor(checkpoint, train_cfg, env)
+    res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths),
+                         dataclasses.replace(eval_cfg, seed=train_cfg.seed))
+    data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint), **res.to_json()}
+    write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
+    return data
+
+
 def run_sta_experiment(cfg: StaExperimentConfig, motion_paths: Sequence[str | Path], out_dir: str | Path,
                        progress: bool = False) -> StaExperimentPaths:
-    from smsl_train.cassi.setup import clip_labels
+    """Train every preset x seed into ``out_dir/runs/<preset>-seed<seed>``, evaluate each, report."""
     from smsl_train.trainer.runner import build_runner, load_motions, train
 
     out = Path(out_dir)
     motions = load_motions(motion_paths, unlabelled=True)
-    labels = clip_labels(motion_paths)
-    results: dict[str, list[dict]] = {}
-    runs: dict[str, list[str]] = {}
+    run_dirs = []
     for name in cfg.presets:
         for seed in cfg.seeds:
             train_cfg = _train_config(name, seed, cfg)
             run_dir = out / "runs" / f"{name}-seed{seed}"
             runner = build_runner(train_cfg, motions, log_dir=run_dir, motion_paths=motion_paths)
             limit = None if train_cfg.time_limit_min is None else 60.0 * train_cfg.time_limit_min
-            checkpoint = train(runner, cfg.iterations, progress=progress, time_limit_s=limit)
-            actor = runner.alg.actor
-            actor.eval()
-            res = evaluate_cassi(actor, train_cfg, motions, labels,
-                                 dataclasses.replace(cfg.eval, seed=seed))
-            data = res.to_json()
-            data["checkpoint"] = str(checkpoint)
-            write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
-            results.setdefault(name, []).append(data)
-            runs.setdefault(name, []).append(str(run_dir))
-    return write_sta_report(cfg, results, runs, out)
+            train(runner, cfg.iterations, progress=progress, time_limit_s=limit)
+            run_dirs.append(run_dir)
+    return report_runs(cfg, run_dirs, out)
+
+
+def report_runs(cfg: StaExperimentConfig, run_dirs: Sequence[str | Path], out_dir: str | Path) -> StaExperimentPaths:
+    """Evaluate trained Cassi runs (newest checkpoint each) and write the report over them,
+    grouped by preset (the seeds of a preset give the spread)."""
+    results: dict[str, list[dict]] = {}
+    runs: dict[str, list[str]] = {}
+    for run_dir in run_dirs:
+        data = evaluate_run(run_dir, cfg.eval)
+        results.setdefault(data["preset"], []).append(data)
+        runs.setdefault(data["preset"], []).append(str(run_dir))
+    order = [p for p in CASSI_PRESETS if p in results]
+    cfg = dataclasses.replace(cfg, presets=tuple(order),
+                              seeds=tuple(sorted({d["seed"] for r in results.values() for d in r})))
+    return write_sta_report(cfg, {p: results[p] for p in order}, runs, Path(out_dir))
 
 
 def _mean_std(mats: list) -> tuple[np.ndarray, np.ndarray]:

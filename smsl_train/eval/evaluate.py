@@ -124,6 +124,8 @@ def evaluate_checkpoint(target: str | Path, out_dir: str | Path | None = None, c
     cfg = cfg or EvalConfig()
     run_dir, checkpoint = resolve_eval_target(target)
     train_cfg, paths = read_run_config(run_dir, need_clips=motion_paths is None)
+    if train_cfg.cassi.enabled:  # its env adds z to the observation; this evaluation knows only the SMSL skills
+        raise InputError("a Cassi baseline run: evaluate it with `smsl-train experiment sta --runs RUN` (docs/cassi.md)", run_dir)
     if motion_paths is not None:
         paths = [Path(p) for p in motion_paths]
     missing = [p for p in paths if not Path(p).is_file()]

@@ -70,11 +70,13 @@ def add_sta_parser(kinds) -> None:
     s.add_argument("--dtw-agents", type=int, default=d.eval.dtw_agents, help="agents per z for DTW")
     s.add_argument("--dtw-steps", type=int, default=d.eval.dtw_steps)
     s.add_argument("--terrains", nargs="+", choices=("rough", "flat"), default=list(d.eval.terrains))
+    s.add_argument("--runs", nargs="+", default=None, metavar="RUN",
+                   help="evaluate these trained Cassi run folders (smsl-train train --preset cassi*) instead of training")
     s.set_defaults(func=run_sta)
 
 
 def run_sta(args: argparse.Namespace) -> int:
-    from smsl_train.cassi.experiment import StaExperimentConfig, run_sta_experiment
+    from smsl_train.cassi.experiment import StaExperimentConfig, report_runs, run_sta_experiment
     from smsl_train.trainer.runner import find_motions
 
     if args.iterations < 1 or args.agents < 1 or args.dtw_agents < 1 or args.steps < 2 or args.dtw_steps < 2:
@@ -87,7 +89,10 @@ def run_sta(args: argparse.Namespace) -> int:
                                  dtw_agents=args.dtw_agents, dtw_steps=args.dtw_steps, terrains=tuple(args.terrains)),
     )
     out = args.out or f"runs/sta-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
-    paths = run_sta_experiment(cfg, find_motions(args.motions), out, progress=True)
+    if args.runs:
+        paths = report_runs(cfg, args.runs, out)
+    else:
+        paths = run_sta_experiment(cfg, find_motions(args.motions), out, progress=True)
     print(f"experiment sta: wrote {paths.markdown} and {paths.json}")
     return 0
 

@@ -22,12 +22,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataset_tools.files import InputError
     from smsl_train.env import SkillEnv
     from smsl_train.trainer.play import parse_schedule, play, play_env_config
     from smsl_train.trainer.runner import load_actor, load_motions, read_run_config, resolve_checkpoint
 
     schedule = parse_schedule(args.schedule)
     cfg, paths = read_run_config(args.run, need_clips=False)
+    if cfg.cassi.enabled:  # its env adds z to the observation; this evaluation knows only the SMSL skills
+        raise InputError("a Cassi baseline run: evaluate it with `smsl-train experiment sta --runs RUN` (docs/cassi.md)", args.run)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
     existing = [p for p in paths if p.is_file()]
     env_cfg = play_env_config(cfg.env, args.num_envs, schedule, 0.02)

@@ -249,3 +249,10 @@ def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
         assert (out / "figures" / name).stat().st_size > 5_000
     for preset_name in ("cassi-pos", "cassi-sta"):
         assert (out / "runs" / f"{preset_name}-seed0" / "model_0.pt").is_file()
+        assert json.loads((out / "runs" / f"{preset_name}-seed0" / "cassi_eval.json").read_text())["preset"] == preset_name
+    # a trained run evaluated on its own (--runs), and the SMSL evaluation refusing it in one line
+    again = tmp_path / "again"
+    rc = main(["experiment", "sta", "--out", str(again), "--runs", str(out / "runs" / "cassi-sta-seed0"), "--agents", "1",
+               "--steps", "12", "--dtw-agents", "1", "--dtw-steps", "6", "--terrains", "flat"])
+    assert rc == 0 and set(json.loads((again / "report.json").read_text())["presets"]) == {"cassi-sta"}
+    assert main(["eval", str(out / "runs" / "cassi-sta-seed0")]) == 2
