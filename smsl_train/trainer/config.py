@@ -141,7 +141,9 @@ class TrainConfig:
     device: str = "cpu"
 
 
-PRESETS = ("smsl", "no-sta", "no-acsm", "amp", "cassi", "cassi-pos", "cassi-sta")
+SMSL_PRESETS = ("smsl", "no-sta", "no-acsm", "amp")  # the SMSL method and its ablations (section 5.3)
+# and the section 5.1 baseline family (smsl_train/cassi/presets.py)
+PRESETS = (*SMSL_PRESETS, "cassi", "cassi-pos", "cassi-sta")
 SIZES = ("cpu", "paper")
 # One line per preset and size, for `smsl-train train --help`.
 PRESET_HELP = {

@@ -113,7 +113,7 @@ def slurm_parameters(items: list[str]) -> dict:
 def run(args: argparse.Namespace) -> int:
     from smsl_train.eval.ablation import run_ablation
     from smsl_train.eval.fanout import Launcher
-    from smsl_train.trainer.config import PRESETS
+    from smsl_train.trainer.config import SMSL_PRESETS as PRESETS
     from smsl_train.trainer.runner import find_motions
 
     unknown = [p for p in args.presets if p not in PRESETS]

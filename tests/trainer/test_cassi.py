@@ -120,6 +120,30 @@ def test_class_balanced_batches_draw_every_skill_equally():
     assert (y == 0).sum() == 30 and (y == 2).sum() == 30 and (x[y == 2] == 1).all()
 
 
+@pytest.mark.parametrize("size", ("cpu", "paper"))
+@pytest.mark.parametrize("name", CASSI_PRESETS)
+def test_cassi_presets_and_config_round_trip(name, size):
+    from smsl_train.trainer.config import from_dict, to_dict, with_overrides
+
+    cfg = preset(name, size)
+    assert from_dict(to_dict(cfg)) == cfg and cfg.cassi.enabled and cfg.name == name
+    assert cfg.env.num_envs == (4096 if size == "paper" else 1024)
+    assert cfg.sta.enabled == (name == "cassi-sta") and not cfg.acsm.enabled
+    resets = cfg.env.resets
+    assert resets.p_random == 0.15 and resets.p_state_sampler == (0.15 if name == "cassi-sta" else 0.0)
+    assert cfg.amp.w_style == 0.02 and cfg.env.rewards.w_goal == 0.02  # 1 x Cassi's 0.02 reward scale
+    assert cfg.env.rewards.w_quad_gait == 0 and cfg.env.rewards.w_foot_lift == 0  # v_x tracking only
+    assert cfg.cassi.num_skills == 6 and cfg.cassi.window == 8 and cfg.cassi.ensemble_size == 5
+    assert (cfg.cassi.w_skill, cfg.cassi.w_disdain) == (1.0, 10.0)
+    assert cfg.env.commands.velocity_range == (0.0, 1.0)
+    if size == "paper":
+        assert cfg.amp.hidden_dims == (512, 256) and cfg.cassi.classifier_mini_batches == 80
+        assert cfg.ppo.activation == "elu" and cfg.time_limit_min is None
+    assert with_overrides(cfg, ["cassi.w_disdain=5"]).cassi.w_disdain == 5
+    with pytest.raises(ValueError, match="cassi.features"):
+        with_overrides(cfg, ["cassi.features=vel"])
+
+
 @pytest.fixture(scope="module")
 def cassi_motions():
     return load_motions(find_motions(CASSI_MOTIONS), unlabelled=True)

@@ -12,7 +12,7 @@ from dataset_tools.files import InputError
 from smsl_train.env.config import BIPED, QUADRUPED, EnvConfig, GoalRewardConfig
 from smsl_train.env.resets import ExpertMotion
 from smsl_train.trainer.acsm import ACSMSampler, optimal_goal_rewards, skill_weights
-from smsl_train.trainer.config import PRESETS, SIZES, from_dict, preset, to_dict, with_overrides
+from smsl_train.trainer.config import SIZES, SMSL_PRESETS, from_dict, preset, to_dict, with_overrides
 from smsl_train.trainer.discriminator import Discriminator, lsgan_loss, style_reward
 from smsl_train.trainer.expert_data import ExpertTransitions
 from smsl_train.trainer.replay import TransitionReplay
@@ -317,7 +317,7 @@ def test_acsm_step_share_gives_short_halves_their_share_of_steps():
     torch.testing.assert_close(resumed.half_length, torch.tensor([10.0, 100.0]))
 
 
-@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("name", SMSL_PRESETS)
 @pytest.mark.parametrize("size", SIZES)
 def test_presets_and_config_round_trip(name, size):
     cfg = preset(name, size)
