@@ -80,6 +80,7 @@ nav:
       - The trainer: trainer.md
       - Evaluation: evaluation.md
       - Decisions on the paper's ambiguities: decisions.md
+      - The Cassi baseline: cassi.md
   - Robot:
       - Robots: robots.md
       - The hardware bridge: hardware-bridge.md
