@@ -280,3 +280,17 @@ def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
                "--steps", "12", "--dtw-agents", "1", "--dtw-steps", "6", "--terrains", "flat"])
     assert rc == 0 and set(json.loads((again / "report.json").read_text())["presets"]) == {"cassi-sta"}
     assert main(["eval", str(out / "runs" / "cassi-sta-seed0")]) == 2
+
+
+def test_heading_free_quaternion_forgets_the_yaw_and_keeps_roll_and_pitch():
+    from smsl_train.cassi.features import heading_free_quat
+    from smsl_train.env.rotations import quat_mul, yaw_quat
+
+    gen = torch.Generator().manual_seed(3)
+    half = 0.5 * (torch.rand(64, 2, generator=gen) - 0.5)  # roll, pitch up to +-0.25 rad
+    roll = torch.stack((torch.cos(half[:, 0]), torch.sin(half[:, 0]), torch.zeros(64), torch.zeros(64)), -1)
+    pitch = torch.stack((torch.cos(half[:, 1]), torch.zeros(64), torch.sin(half[:, 1]), torch.zeros(64)), -1)
+    level_heading = quat_mul(roll, pitch)  # wxyz: the base y axis has no x part, heading +x
+    yawed = quat_mul(yaw_quat(2 * torch.pi * torch.rand(64, generator=gen)), level_heading)
+    assert torch.allclose(heading_free_quat(yawed), heading_free_quat(level_heading), atol=1e-5)
+    assert torch.allclose(heading_free_quat(level_heading), level_heading * torch.sign(level_heading[:, :1]), atol=1e-5)
