@@ -7,9 +7,12 @@ Sources (shared notes CASSI.md): [C] martius-lab/cassi@a762cf5, the released cod
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from smsl_train.eval.config import PAPER_NOISE, NoiseCondition
 
 FEATURE_SETS = ("full", "pos")
+CASSI_PRESETS = ("cassi", "cassi-pos", "cassi-sta")  # smsl_train/cassi/presets.py
 
 
 @dataclass(frozen=True)
@@ -59,3 +62,31 @@ class CassiConfig:
             raise ValueError("cassi: num_skills >= 2, window >= 1 and ensemble_size >= 1 are required")
         if self.discriminator_optimizer not in ("sgd", "adamw"):
             raise ValueError(f"cassi.discriminator_optimizer must be 'sgd' or 'adamw', got {self.discriminator_optimizer!r}")
+
+
+@dataclass(frozen=True)
+class CassiEvalConfig:
+    """The section 5.1 evaluation of a Cassi policy (smsl_train/cassi/evaluate.py)."""
+
+    agents: int = 500  # per ordered pair of z [S]
+    steps: int = 1000  # [S]
+    switch_step: int = 500  # [S]
+    terrains: tuple[str, ...] = ("rough", "flat")  # rough: our stand-in for Isaac Gym's trimesh
+    dtw_agents: int = 16
+    dtw_steps: int = 500  # "recording 500 timesteps for each skill" [S]
+    settle_steps: int = 50  # 1 s after the start left out of the DTW trajectories
+    noise: tuple[NoiseCondition, ...] = field(default_factory=lambda: PAPER_NOISE)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StaExperimentConfig:
+    """``smsl-train experiment sta`` (smsl_train/cassi/experiment.py)."""
+
+    presets: tuple[str, ...] = CASSI_PRESETS
+    seeds: tuple[int, ...] = (0,)
+    iterations: int = 200  # per run
+    num_envs: int | None = None  # None: the preset size's
+    size: str = "cpu"
+    time_limit_min: float | None = None  # None: the preset's
+    eval: CassiEvalConfig = field(default_factory=lambda: CassiEvalConfig(agents=50, dtw_agents=8))

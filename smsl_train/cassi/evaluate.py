@@ -16,32 +16,20 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from smsl_train.cassi.config import CassiEvalConfig
 from smsl_train.cassi.env import CassiEnv
 from smsl_train.env.config import ObservationNoise, ResetConfig
 from smsl_train.env.resets import ExpertMotion
-from smsl_train.eval.config import PAPER_NOISE, NoiseCondition
+from smsl_train.eval.config import NoiseCondition
 from smsl_train.eval.dtw import Correspondence, correspondence, dtw_distance, resample
 from smsl_train.eval.rollout import FixedStartSampler, standing_start
 
 Policy = Callable[[object], torch.Tensor]
-
-
-@dataclass(frozen=True)
-class CassiEvalConfig:
-    agents: int = 500  # per ordered pair [S]
-    steps: int = 1000  # [S]
-    switch_step: int = 500  # [S]
-    terrains: tuple[str, ...] = ("rough", "flat")  # rough: our stand-in for Isaac Gym's trimesh
-    dtw_agents: int = 16
-    dtw_steps: int = 500  # "recording 500 timesteps for each skill" [S]
-    settle_steps: int = 50  # 1 s after the start left out of the DTW trajectories
-    noise: tuple[NoiseCondition, ...] = field(default_factory=lambda: PAPER_NOISE)
-    seed: int = 0
 
 
 @dataclass

@@ -11,25 +11,14 @@ import dataclasses
 import json
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from dataset_tools.files import write_text_atomic
-from smsl_train.cassi.evaluate import CassiEvalConfig, evaluate_cassi
-from smsl_train.cassi.presets import CASSI_PRESETS
-
-
-@dataclass(frozen=True)
-class StaExperimentConfig:
-    presets: tuple[str, ...] = CASSI_PRESETS
-    seeds: tuple[int, ...] = (0,)
-    iterations: int = 200  # per run; the cpu size's 60-minute limit still applies (time_limit_min)
-    num_envs: int | None = None  # None: the preset size's
-    size: str = "cpu"
-    time_limit_min: float | None = None  # None: the preset's
-    eval: CassiEvalConfig = field(default_factory=lambda: CassiEvalConfig(agents=50, dtw_agents=8))
+from smsl_train.cassi.config import CASSI_PRESETS, CassiEvalConfig, StaExperimentConfig
+from smsl_train.cassi.evaluate import evaluate_cassi
 
 
 @dataclass

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from smsl_train.cassi.config import CassiConfig
+from smsl_train.cassi.config import CASSI_PRESETS, CassiConfig
 from smsl_train.env.config import (
     CommandConfig,
     EnvConfig,
@@ -18,7 +18,7 @@ from smsl_train.env.config import (
 )
 from smsl_train.trainer.config import CPU_ITERATIONS, AcsmConfig, AmpConfig, PpoConfig, StaConfig, TrainConfig
 
-CASSI_PRESETS = ("cassi", "cassi-pos", "cassi-sta")
+__all__ = ["CASSI_PRESETS", "cassi_env", "cassi_preset"]
 
 
 def cassi_env(num_envs: int) -> EnvConfig:

@@ -52,35 +52,40 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def add_sta_parser(kinds) -> None:
     """``experiment sta``: the section 5.1 experiment (smsl_train/cassi/experiment.py, docs/cassi.md)."""
-    from smsl_train.cassi.experiment import StaExperimentConfig
-    from smsl_train.cassi.presets import CASSI_PRESETS
+    from smsl_train.cassi.config import CASSI_PRESETS, StaExperimentConfig
 
     d = StaExperimentConfig()
     s = kinds.add_parser("sta", help="train cassi, cassi-pos, cassi-sta over seeds; survival, correspondence, DTW")
     s.add_argument("--motions", default="motions/cassi", help="folder of the six gaits' clips (*.mcap)")
     s.add_argument("--out", default=None, help="output folder (default runs/sta-<UTC time>)")
-    s.add_argument("--presets", nargs="+", choices=CASSI_PRESETS, default=list(d.presets))
-    s.add_argument("--seeds", nargs="+", type=int, default=list(d.seeds))
+    s.add_argument("--presets", nargs="+", choices=CASSI_PRESETS, default=list(d.presets),
+                   help="the variants trained (default: all three)")
+    s.add_argument("--seeds", nargs="+", type=int, default=list(d.seeds), help="seeds per preset (default 0)")
     s.add_argument("--iterations", type=int, default=d.iterations, help=f"per run (default {d.iterations})")
     s.add_argument("--num-envs", type=int, default=None, help="default: the preset size's")
-    s.add_argument("--size", choices=("cpu", "paper"), default=d.size)
+    s.add_argument("--size", choices=("cpu", "paper"), default=d.size,
+                   help="preset size (see smsl-train train --help; default cpu)")
     s.add_argument("--time-limit", type=float, default=None, metavar="MINUTES", help="per run (default: the preset's)")
     s.add_argument("--agents", type=int, default=d.eval.agents, help="survival agents per ordered pair of z")
     s.add_argument("--steps", type=int, default=d.eval.steps, help="survival steps (z switches halfway)")
     s.add_argument("--dtw-agents", type=int, default=d.eval.dtw_agents, help="agents per z for DTW")
-    s.add_argument("--dtw-steps", type=int, default=d.eval.dtw_steps)
-    s.add_argument("--terrains", nargs="+", choices=("rough", "flat"), default=list(d.eval.terrains))
+    s.add_argument("--dtw-steps", type=int, default=d.eval.dtw_steps,
+                   help=f"steps recorded per agent for DTW (default {d.eval.dtw_steps})")
+    s.add_argument("--terrains", nargs="+", choices=("rough", "flat"), default=list(d.eval.terrains),
+                   help="grounds of the survival runs (default rough flat)")
     s.add_argument("--runs", nargs="+", default=None, metavar="RUN",
                    help="evaluate these trained Cassi run folders (smsl-train train --preset cassi*) instead of training")
     s.set_defaults(func=run_sta)
 
 
 def run_sta(args: argparse.Namespace) -> int:
-    from smsl_train.cassi.experiment import StaExperimentConfig, report_runs, run_sta_experiment
+    from dataset_tools.files import InputError
+    from smsl_train.cassi.config import StaExperimentConfig
+    from smsl_train.cassi.experiment import report_runs, run_sta_experiment
     from smsl_train.trainer.runner import find_motions
 
     if args.iterations < 1 or args.agents < 1 or args.dtw_agents < 1 or args.steps < 2 or args.dtw_steps < 2:
-        raise ValueError("--iterations, --agents and --dtw-agents must be at least 1, --steps and --dtw-steps 2")
+        raise InputError("--iterations, --agents and --dtw-agents must be at least 1, --steps and --dtw-steps 2")
     d = StaExperimentConfig()
     cfg = StaExperimentConfig(
         presets=tuple(args.presets), seeds=tuple(args.seeds), iterations=args.iterations, num_envs=args.num_envs,
