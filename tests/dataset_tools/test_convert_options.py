@@ -24,11 +24,11 @@ def _convert_parser():
 def test_help_groups_every_option_by_the_kinds_it_applies_to():
     p = _convert_parser()
     options = [a for a in p._actions if a.option_strings and a.dest != "help"]
-    assert len(options) == 27
+    assert len(options) == 29
     assert all(a.help for a in options)
     grouped = {a.dest for g in p._action_groups for a in g._group_actions if "[" in (g.title or "")}
-    # every option but -o/--output and --format (which apply to every kind) names its kinds
-    assert grouped == {a.dest for a in options} - {"output", "format"}
+    # every option but -o/--output, --format and --no-link-tf (which apply to every kind) names its kinds
+    assert grouped == {a.dest for a in options} - {"output", "format", "no_link_tf"}
     kinds = {k for _, ks in convert.APPLIES_TO.values() for k in ks}
     assert kinds <= set(convert.KINDS) and "keyframes" not in kinds
     text = p.format_help()
