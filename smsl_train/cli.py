@@ -13,6 +13,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from dataset_tools.cli import run_verb, verb_parser
+from smsl_train.trainer.distributed import PEER_LOST_EXIT  # light: no torch at import
 
 # Verb modules, in the order `--help` lists them. Each has add_parser(subparsers).
 VERB_MODULES: list[str] = [
@@ -48,4 +49,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    if status == PEER_LOST_EXIT:
+        # A rank whose peer died cannot tear its process group down: at the interpreter's exit,
+        # gloo's threads abort the process ("terminate called without an active exception"), and
+        # the launcher would then name this rank as the cause. Its line is out: leave at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    sys.exit(status)
