@@ -71,7 +71,7 @@ def link_transforms(model, urdf_text: str, q: np.ndarray, joint_names: tuple[str
     frame from Pinocchio's forward kinematics at the zero configuration of the free-flyer model;
     a frame's pose is that placement moved by its joint's position about (revolute, continuous)
     or along (prismatic) the joint's axis, as the URDF defines a joint and Pinocchio applies it,
-    computed for all frames at once. ``tests/dataset_tools/test_link_tf.py`` checks the result
+    computed for all frames at once. ``tests/dataset_tools/clips/test_link_tf.py`` checks the result
     against Pinocchio's forward kinematics frame by frame.
     """
     import pinocchio as pin

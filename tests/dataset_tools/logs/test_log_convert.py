@@ -1,5 +1,5 @@
 """smsl-dataset convert: bags (MCAP, sqlite3, with/without metadata.yaml, split), CSV, NPZ,
-mapping files, and bad input, against the known truth of tests/dataset_tools/log_fixtures.py."""
+mapping files, and bad input, against the known truth of tests/helpers/log_fixtures.py."""
 
 from __future__ import annotations
 

@@ -15,7 +15,7 @@ from dataset_tools.render.playback import foot_heights, playback_qpos
 
 FOLDER = REPO / "motions" / "cassi"
 GAITS = ("trot", "crawl", "walk", "leap", "stilt", "wave")  # the paper's Tables 3-4
-CONTACT = 1e-3  # m, as tests/dataset_tools/test_motions.py
+CONTACT = 1e-3  # m, as tests/dataset_tools/keyframes/test_motions.py
 
 
 @pytest.fixture(scope="module")
