@@ -21,8 +21,13 @@ import numpy as np
 
 @dataclass(frozen=True)
 class HealthConfig:
-    min_inlier_share: float = 0.5  # issue 22: "inlier share < 50 %"
-    error_ratio: float = 5.0  # issue 22: "median error > 5x the others' median"
+    """When a camera disagrees with the rest of the rig."""
+
+    # Under half of its views among the inliers: the others out-vote it more often than not.
+    min_inlier_share: float = 0.5
+    # Its median reprojection error over 5x the other cameras' median: a good rig's cameras lie
+    # within 2x of each other; swapped or stale parameters give 10x or more.
+    error_ratio: float = 5.0
     floor_px: float = 2.0  # a median below this is never a disagreement (noise of good detections)
 
 

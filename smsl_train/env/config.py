@@ -38,12 +38,12 @@ class GoalRewardConfig:
     foot_lift_target: float = 0.03  # m, h*_foot: the paper prints "0.03cm", read as 0.03 m (DOMAIN.md s1)
     w_velocity: float = 1.0  # omega^v (Table 2), eq. 11 (quadruped)
     # omega^v of eq. 16 (biped). The paper has one omega^v = 1.0 for both skills (Table 2); a
-    # separate knob because the biped's velocity term is only ~6% of its optimum (see README).
+    # separate knob because the biped's velocity term is only ~6% of its optimum (docs/experiments/biped-stance.md).
     w_biped_velocity: float = 1.0
     # Eq. 16 pays only while eq. 13's top step is reached (both front feet above its last
     # threshold, 0.25 m), i.e. only an upright robot earns velocity reward. Not in the paper (off):
     # with it off and a larger w_biped_velocity, a CPU run learned to follow c_v on the biped
-    # command by rocking between upright and tilted (README "Learning so far").
+    # command by rocking between upright and tilted (docs/experiments/biped-stance.md).
     biped_velocity_upright_only: bool = False
     sigma_velocity: float = 0.25  # m/s, sigma^v (Table 2)
     # Not in the paper (off): pay each skill's r^G divided by its optimum r*_x (the ACSM's, from
@@ -51,7 +51,7 @@ class GoalRewardConfig:
     # weights the biped's optimum is 10.08 per step (13.08 with w_biped_velocity = 4), the
     # quadruped's 1.75. rsl-rl normalises the advantages over the whole batch and the critic's
     # loss is dominated by the larger returns, so the quadruped's learning signal shrinks as the
-    # biped gets steps (runs E and F: no trot after 1 hour), and eq. 8's threshold, k x the mean
+    # biped gets steps (no trot after 1 hour: docs/experiments/contact-grace.md), and eq. 8's threshold, k x the mean
     # mu over all environments, keeps only biped states in the STA buffer.
     scale_to_optimum: bool = False
     w_biped_base: float = 1.0  # omega^B_base (Table 2)
@@ -68,7 +68,7 @@ class GoalRewardConfig:
     # Not in the paper (off), per skill in SKILLS order (biped, quadruped): a phase that ends
     # after t <= t^g* pays t^2 / t^g* instead of eq. 9's min(t, t^g*). Eq. 9 pays a phase once, at
     # its end, so with it every cadence whose phases are shorter than t^g* earns the same per
-    # second (runs K and L: 12-14 touchdowns per second per foot). The ramp pays t / t^g* of
+    # second (the 1-hour policies step 12-14 times per second per foot). The ramp pays t / t^g* of
     # that, so phases of exactly t^g* pay best; 0.3 s is the shipped clips' half stride (1.67 Hz
     # in all 3 clips). The optimum r*_x is unchanged (a phase of t^g* pays t^g* either way), and
     # so is t^e.
@@ -107,7 +107,7 @@ class TerminationConfig:
     # Not in the paper (off): under the biped command, a front foot touching the ground ends the
     # episode once the robot has stood in this half (both front feet above stood_front_feet).
     # Without it every CPU policy "stands" by rearing up, tipping forward onto its front feet
-    # and pushing back up about once a second (README "Learning so far"); the rise from four
+    # and pushing back up about once a second (docs/experiments/biped-stance.md); the rise from four
     # feet stays free.
     biped_front_feet_end_after_standing: bool = False
     stood_front_feet: float = 0.25  # m, eq. 13's top threshold
@@ -115,15 +115,15 @@ class TerminationConfig:
     # half of the skill starts (episode start or skill switch), only contact of the
     # contact_grace_links ends the episode. A come-down from the bipedal stance lands hard and
     # often touches a knee or thigh on the way to four feet; with no grace every such landing
-    # ended the half within 0.3 s (README "Learning so far"), so the policy never practised
+    # ended the half within 0.3 s (docs/experiments/contact-grace.md), so the policy never practised
     # the recovery. After the grace the full terminating_links apply again, so kneeling is
     # never a way to live.
     contact_grace_s: tuple[float, ...] = (0.0, 0.0)
     contact_grace_links: tuple[str, ...] = ("base",)
     # Not in the paper (0 = off): per step in which the grace forgave a watched link's contact,
     # this much is taken from the env reward (in the units of w_goal r^G as paid). Without it the
-    # grace is a cliff: run H's bipeds rose resting on a hind thigh or shin, and the 13 of 64 that
-    # still touched when the grace ended died at 1.0-1.3 s (README "Learning so far").
+    # grace is a cliff: bipeds rose resting on a hind thigh or shin, and the 13 of 64 that still
+    # touched when the grace ended died at 1.0-1.3 s (docs/experiments/grace-penalty.md).
     contact_grace_penalty: float = 0.0
 
 

@@ -47,9 +47,10 @@ class AmpConfig:
     # Not in the paper (off: None): w_style becomes this once every skill's ACSM score (eq. 6)
     # has been at or above style_raise_scores (SKILLS order: biped, quadruped) for
     # style_raise_patience iterations in a row, and stays there (trainer/style_schedule.py).
-    # Run M (0.2 from the start) never reared; stage N (0.2 after run L's hour) kept every skill.
+    # 0.2 from the start: the biped never reared; 0.2 after an hour of 0.02: every skill kept
+    # (docs/experiments/style-weight.md).
     w_style_raised: float | None = None
-    # Run L: the biped's score passed 0.75 at iteration ~700, as it began to stand; the
+    # The biped's score passes 0.75 as it begins to stand (iteration ~700 of a 1-hour run); the
     # quadruped's was 0.43-0.79 throughout, so it sets no condition here.
     style_raise_scores: tuple[float, ...] = (0.75, 0.0)
     style_raise_patience: int = 20  # iterations; one iteration's score is noisy
@@ -73,9 +74,9 @@ class StaConfig:
     # (the transitions the buffer is for). match_skill=True draws only states of the same skill.
     match_skill: bool = False
     # Not in the paper (off): eq. 8's mean over the environments of the same commanded skill. With
-    # one mean over all, the skill with the larger mu fills the buffer: 100 % biped states in runs
-    # E and F (the biped's r^G per step is 5-7x the quadruped's), 98 % quadruped states in run H
-    # (scale_to_optimum), so one of the two switches gets no STA starts (README "Learning so far").
+    # one mean over all, the skill with the larger mu fills the buffer: 100 % biped states when the
+    # biped's r^G per step is 5-7x the quadruped's, 98 % quadruped states with scale_to_optimum,
+    # so one of the two switches gets no STA starts (docs/experiments/contact-grace.md).
     threshold_per_skill: bool = False
 
 
@@ -135,7 +136,7 @@ class TrainConfig:
     seed: int = 0
     # torch threads of the rollout (policy inference; env.step always runs on 1) and of the
     # learning update. With OMP_WAIT_POLICY=PASSIVE (the CLI sets it) idle OpenMP workers sleep
-    # instead of spinning on the cores MuJoCo needs; measured in README "The trainer".
+    # instead of spinning on the cores MuJoCo needs (measured: docs/benchmarks.md).
     rollout_threads: int = 1
     update_threads: int = 2
     device: str = "cpu"
@@ -155,8 +156,9 @@ PRESET_HELP = {
     "cassi-pos": "cassi on joint positions and base orientation only, resets without velocities",
     "cassi-sta": "cassi-pos with STA resets",
 }
-# The cpu size's iteration count: what the 1-hour 2-core runs reached (run T, the preset's
-# settings: 1,704 iterations in 59 min 45 s; runs Q and L were compared at 1,700).
+# The cpu size's iteration count: what one hour of an idle 2-core CPU trains with the preset's
+# settings (1,704 iterations in 59 min 45 s; docs/experiments/relu.md), and the iteration at which
+# the 1-hour runs were compared.
 CPU_ITERATIONS = 1700
 SIZE_HELP = {
     "cpu": f"1,024 envs, {CPU_ITERATIONS:,} iterations (about 1 hour on 2 cores); extra env options, smaller "
@@ -167,23 +169,24 @@ SIZE_HELP = {
 
 def cpu_env_recipe() -> EnvConfig:
     """The environment of the ``cpu`` size: the paper's, plus the options (all off by default,
-    each documented at its field) that gave run K, the first 1-hour 2-core policy here that
-    trots both ways, stands, walks on its hind legs and switches both ways (README "Learning so
-    far": K's 2 seeds and run L, this recipe with seed 2, all 3 with the biped up and down
-    100/100). The paper's values stay the field defaults and the ``paper`` size keeps them."""
+    each documented at its field) that gave the first 1-hour 2-core policy that trots both ways,
+    stands, walks on its hind legs and switches both ways (three seeds, all with the biped up and
+    down 100/100: docs/experiments/grace-penalty.md, preset-seeds.md). The paper's values stay
+    the field defaults and the ``paper`` size keeps them."""
     return EnvConfig(
         num_envs=1024,
-        policy_base_ang_vel=True,  # the IMU's gyro: balancing upright (run D)
+        policy_base_ang_vel=True,  # the IMU's gyro: balancing upright needs the pitch rate
         rewards=GoalRewardConfig(
-            w_biped_velocity=4.0,  # the biped's velocity term was ~6 % of its optimum (run A)
-            biped_velocity_upright_only=True,  # no velocity pay for rocking (run B)
-            scale_to_optimum=True,  # both skills pay at most ~1 per step (run H)
+            w_biped_velocity=4.0,  # the biped's velocity term was ~6 % of its optimum
+            biped_velocity_upright_only=True,  # no velocity pay for rocking between upright and tilted
+            scale_to_optimum=True,  # both skills pay at most ~1 per step (ACSM compares them)
         ),
         terminations=TerminationConfig(
-            biped_front_feet_end_after_standing=True,  # no tipping onto the front feet (run C)
-            contact_grace_s=(1.0, 1.0),  # s, practise the come-down and the rise (run H)
-            contact_grace_penalty=1.0,  # the grace is not a cliff (run K)
+            biped_front_feet_end_after_standing=True,  # no tipping onto the front feet
+            contact_grace_s=(1.0, 1.0),  # s, practise the come-down and the rise
+            contact_grace_penalty=1.0,  # the grace is not a cliff
         ),
+        # (each option's experiment: docs/experiments/biped-stance.md, contact-grace.md, grace-penalty.md)
     )
 
 
@@ -191,8 +194,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     """``smsl`` (AMP + STA + ACSM), ``no-sta``, ``no-acsm`` and ``amp`` (plain AMP with Cassi's
     resets: 85% expert, 15% random, uniform skills; the Cassi baseline itself is the ``cassi*``
     family, smsl_train/cassi/presets.py), each in the
-    ``cpu`` size (1,700 iterations, about 1 hour on 2 cores: the paper's method with run K's environment options, see
-    :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
+    ``cpu`` size (1,700 iterations, about 1 hour on 2 cores: the paper's method with the
+    environment options of :func:`cpu_env_recipe`, ACSM step shares, a raised style weight and ReLU networks) or the
     ``paper`` size (4,096 environments, the paper's values throughout). All four presets of a
     size share one environment, so the ablations compare the method alone."""
     if name not in PRESETS:
@@ -212,26 +215,26 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
     else:
         # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
         # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
-        # mini-batches keep the learning side near the collection time (figures in README "The
-        # trainer": 5 x 4 costs ~25% more update time).
+        # mini-batches keep the learning side near the collection time (docs/benchmarks.md:
+        # 5 x 4 costs ~25% more update time).
         env = cpu_env_recipe()
         # entropy_coef 0.001, not rsl-rl's usual 0.01: with 0.01 the action std grew from 1.0 to
         # 2.8 over 980 iterations of the smsl preset on the shipped clips (flailing, style reward
         # 0.65 -> 0.045, goal flat at ~1.75 per step after iteration 100); with 0.001 the std fell
         # to 0.27 and goal rose to 3.1 per step, episodes 780 steps long, by iteration 350
-        # (measured 2026-12-15, same seed; README "The trainer").
+        # (measured 2026-12-15, same seed; docs/experiments/entropy.md).
         # activation relu, not rsl-rl's usual elu: on a CPU without bf16 (AMD EPYC Zen 3) elu's exp costs
         # 24% of the fp32 PPO update and a share of the rollout; bench_trainer.py 0.51-0.52 of raw physics
-        # against 0.45-0.47 with elu (back to back, 2026-12-17, idle). Run T (relu, 1 hour) reached every
-        # part of the goal like run Q (elu): a more diagonal trot, a rise of ~0.7 against ~0.93 (one seed
-        # each; README "Learning so far").
+        # against 0.45-0.47 with elu (back to back, 2026-12-17, idle). A 1-hour relu run reached every
+        # part of the goal as the elu run did: a more diagonal trot, a rise of ~0.7 against ~0.93 (one seed
+        # each; docs/experiments/relu.md).
         ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001,
                         activation="relu")
         # w_style_raised: once the biped stands (its ACSM score holds 0.75), the style weight goes
-        # from Table 2's 0.02 to 0.2. Run Q against run L (same seed, identical up to the raise at
+        # from Table 2's 0.02 to 0.2. Against the same seed without the raise (identical up to it at
         # iteration 766), both at iteration 1,700: DTW to the clips 7.4 / 10.5 / 14.0 against
         # 23.7 / 17.3 / 22.1, 8.0 touchdowns per foot per second against 11-12, every skill kept
-        # (README "Learning so far").
+        # (docs/experiments/style-weight.md).
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
                         w_style_raised=0.2)
         sta = StaConfig()
@@ -239,7 +242,8 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # which would give a slower machine a shorter, different policy). Every schedule of this
         # size counts iterations: w_style_raised's patience, save_interval (1,700 = 34 x 50).
         iterations = CPU_ITERATIONS
-    # Not in the paper: each skill's share of simulated steps, not of draws (run E onwards).
+    # Not in the paper: each skill's share of simulated steps, not of draws: an episode the biped
+    # falls in early is short, so equal draws give it few steps (docs/experiments/biped-stance.md).
     acsm = AcsmConfig(step_share=size == "cpu")
     if name in ("no-sta", "amp"):
         sta = dataclasses.replace(sta, enabled=False)
