@@ -25,8 +25,8 @@ class HealthConfig:
 
     # Under half of its views among the inliers: the others out-vote it more often than not.
     min_inlier_share: float = 0.5
-    # Its median reprojection error over 5x the other cameras' median: a good rig's cameras lie
-    # within 2x of each other; swapped or stale parameters give 10x or more.
+    # Its median reprojection error over 5x the other cameras' median: a camera given another
+    # camera's parameters reads about 10x the others (90 px against 5-10 px in a 4-camera rig).
     error_ratio: float = 5.0
     floor_px: float = 2.0  # a median below this is never a disagreement (noise of good detections)
 
