@@ -138,7 +138,11 @@ class ResetConfig:
     random_yaw: bool = True
     # Rough terrain: spawn xy uniform in +-spawn_half_range m (the patch is 10 m wide).
     spawn_half_range: float = 3.0
-    ground_clearance: float = 0.0  # m, added to the lowest-foot height rule
+    # m, added to the lowest-foot height rule. Not 0: a foot at exactly zero distance is in
+    # contact or not by rounding (float32 MJX and float64 mujoco.batch decided differently in
+    # ~1/3 of the clip states, 6.5e-2 rad apart after one policy step); 1 um above the ground
+    # every backend starts without that foot contact and lands it in the first substep.
+    ground_clearance: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -200,7 +204,11 @@ class EnvConfig:
     num_envs: int = 1024
     terrain: str = "flat"  # "flat" or "rough" (robots.mjcf.TERRAINS)
     seed: int = 0
-    nthread: int = 0  # physics threads, 0 = all cores
+    nthread: int = 0  # physics threads, 0 = all cores (cpu backend)
+    # Physics backend (env.backends): "cpu" = mujoco.batch on C threads, "mjx" = MuJoCo MJX on
+    # JAX; device "cpu" or "cuda" (mjx only) is where the physics and the env's tensors live.
+    backend: str = "cpu"
+    device: str = "cpu"
     action_clip: float = 10.0  # |action| bound: the target range is then default +- 5 rad (beyond the joint range)
     commands: CommandConfig = field(default_factory=CommandConfig)
     rewards: GoalRewardConfig = field(default_factory=GoalRewardConfig)

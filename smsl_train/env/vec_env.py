@@ -32,7 +32,8 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 import robots
-from smsl_train.env.backend import MujocoBatchBackend, PhysicsBackend
+from smsl_train.env.backend import PhysicsBackend
+from smsl_train.env.backends import make_backend
 from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations
@@ -72,7 +73,7 @@ class SkillEnv(VecEnv):
     ):
         self.cfg = cfg = cfg or EnvConfig()
         self.robot = robots.load(cfg.robot)
-        self.backend = backend or MujocoBatchBackend(self.robot, cfg.num_envs, cfg.terrain, cfg.nthread)
+        self.backend = backend or make_backend(self.robot, cfg)
         self.device = self.backend.device
         self.num_envs = cfg.num_envs
         self.num_actions = self.robot.num_joints

@@ -118,12 +118,16 @@ def evaluate_checkpoint(target: str | Path, out_dir: str | Path | None = None, c
                         video_schedule: str | None = None, progress: bool = True):
     """Evaluate a checkpoint (or a run folder's newest), write the report; returns ReportPaths."""
     from smsl_train.env import SkillEnv
+    from smsl_train.env.backends import on_cpu_physics
     from smsl_train.eval.report import write_report
     from smsl_train.trainer.runner import load_actor, load_motions, read_run_config
 
     cfg = cfg or EvalConfig()
     run_dir, checkpoint = resolve_eval_target(target)
     train_cfg, paths = read_run_config(run_dir, need_clips=motion_paths is None)
+    # The evaluation runs on the reference CPU physics (flat and rough) whatever the policy was
+    # trained on: the backends simulate the same physics and only the CPU one has the rough terrain.
+    train_cfg = dataclasses.replace(train_cfg, env=on_cpu_physics(train_cfg.env), device="cpu")
     if motion_paths is not None:
         paths = [Path(p) for p in motion_paths]
     missing = [p for p in paths if not Path(p).is_file()]

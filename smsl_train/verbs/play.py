@@ -23,6 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from smsl_train.env import SkillEnv
+    from smsl_train.env.backends import on_cpu_physics
     from smsl_train.trainer.play import parse_schedule, play, play_env_config
     from smsl_train.trainer.runner import load_actor, load_motions, read_run_config, resolve_checkpoint
 
@@ -30,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     cfg, paths = read_run_config(args.run, need_clips=False)
     checkpoint = resolve_checkpoint(args.run, args.checkpoint)
     existing = [p for p in paths if p.is_file()]
-    env_cfg = play_env_config(cfg.env, args.num_envs, schedule, 0.02)
+    env_cfg = play_env_config(on_cpu_physics(cfg.env), args.num_envs, schedule, 0.02)  # videos: CPU physics
     env = SkillEnv(env_cfg, expert=load_motions(existing) if existing else None)
     actor = load_actor(checkpoint, cfg, env)
     path = play(actor, env, schedule, args.out, env_ids=args.envs, width=args.width, height=args.height)

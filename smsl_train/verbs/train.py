@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from dataset_tools.files import InputError
+from smsl_train.env.backends import BACKENDS
 from smsl_train.trainer.config import PRESET_HELP, PRESETS, SIZE_HELP, SIZES, preset, with_overrides
 
 
@@ -31,6 +32,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of torch and of the environments (default 0)")
     p.add_argument("--save-interval", type=int, default=None, help="iterations between checkpoints")
     p.add_argument("--update-threads", type=int, default=None, help="torch threads of the learning update")
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="physics: cpu = mujoco.batch on C threads (default), mjx = MuJoCo MJX on JAX (docs/gpu.md)")
+    p.add_argument("--device", default=None, metavar="cpu|cuda",
+                   help="where physics, env tensors and networks run (default cpu; cuda runs the physics on MJX)")
     p.add_argument("--time-limit", type=float, default=None, metavar="MINUTES",
                    help="also stop after the iteration that passes this wall-clock budget, saving a checkpoint "
                         "(default: none; the policy then depends on the machine's speed)")
@@ -55,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, save_interval=args.save_interval)
     if args.update_threads is not None:
         cfg = dataclasses.replace(cfg, update_threads=args.update_threads)
+    cfg = with_physics(cfg, args.backend, args.device)
     paths = find_motions(args.motions)
     out = Path(args.out or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}")
     info = distributed.rank_info()
@@ -77,3 +83,16 @@ def run(args: argparse.Namespace) -> int:
     if info.is_main:
         print(f"train: wrote {last} (run folder {out})")
     return 0
+
+
+def with_physics(cfg, backend: str | None, device: str | None):
+    """``cfg`` with the physics backend and device of the options (``--device cuda`` alone
+    means MJX: the CPU backend has no GPU), checked here so that a missing GPU or package is
+    one line before anything is written."""
+    from smsl_train.env.backends import check_backend
+
+    device = device or cfg.env.device
+    backend = backend or ("mjx" if device.startswith("cuda") else cfg.env.backend)
+    check_backend(backend, device)
+    env = dataclasses.replace(cfg.env, backend=backend, device=device)
+    return dataclasses.replace(cfg, env=env, device=device)
