@@ -83,3 +83,22 @@ def test_bench_output_goes_into_the_docs_table(tmp_path):
 def test_cli_help_benchmark_reports_both_clis_against_a_bare_interpreter():
     names = run_bench("bench_cli_help.py", "--repeat", "1", "--verbs", "train", "convert")
     assert names == ["help_smsl_train", "help_smsl_train_train", "help_smsl_dataset", "help_smsl_dataset_convert"]
+
+
+def test_gpu_benchmark_says_no_gpu_where_there_is_none():
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("a CUDA GPU is present: the full benchmark would run")
+    proc = subprocess.run([sys.executable, str(REPO / "bench" / "bench_gpu.py")], capture_output=True, text=True,
+                          timeout=120, cwd=REPO)
+    assert proc.returncode == 0 and proc.stdout.strip() == "no GPU", proc.stderr
+
+
+@pytest.mark.slow
+def test_gpu_benchmark_runs_small_on_jax_cpu():
+    pytest.importorskip("jax")
+    names = run_bench("bench_gpu.py", "--platform", "cpu", "--envs", "8", "--steps", "3", "--iterations", "1",
+                      timeout=900)
+    assert names[:3] == ["mjx_raw_policy_steps_per_s_8envs", "mjx_env_policy_steps_per_s_8envs",
+                         "mjx_trainer_steps_per_s_8envs"]

@@ -24,11 +24,17 @@ JAX is imported only when this module is, so the CPU install does not need it.
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import importlib.metadata
 import io
 import os
+import tempfile
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import torch
@@ -36,9 +42,6 @@ import torch
 from robots.mjcf import cache_dir as model_cache_dir
 from robots.spec import RobotSpec
 from smsl_train.env.backend import LINK_GROUPS, RESET_TIME, TerrainHeight, build_env_model
-
-import jax
-import jax.numpy as jnp
 
 # mujoco.mjx tries to import MuJoCo Warp and prints a line when it is not installed; the JAX
 # implementation used here does not need it.
@@ -90,7 +93,6 @@ def _bad(x: jax.Array) -> jax.Array:
     return ~jnp.all(jnp.isfinite(x) & (jnp.abs(x) < BAD_VALUE), axis=-1)
 
 
-@partial(jax.jit, static_argnames=("substeps",))
 def _policy_step(mx: mjx.Model, dx: mjx.Data, fresh: mjx.Data, ctrl: jax.Array, substeps: int):
     """All substeps of every simulation; failed ones go back to the model's defaults (time 0)."""
     step = jax.vmap(mjx.step, in_axes=(None, 0))
@@ -99,7 +101,6 @@ def _policy_step(mx: mjx.Model, dx: mjx.Data, fresh: mjx.Data, ctrl: jax.Array, 
     return _where_rows(failed, fresh, dx), failed
 
 
-@jax.jit
 def _set_state(dx: mjx.Data, fresh: mjx.Data, mask: jax.Array, qpos: jax.Array, qvel: jax.Array):
     """mj_resetData of the masked rows (warm starts, forces, activations), then their state."""
     n = qpos.shape[0]
@@ -108,16 +109,89 @@ def _set_state(dx: mjx.Data, fresh: mjx.Data, mask: jax.Array, qpos: jax.Array, 
     return _where_rows(mask, new, dx)
 
 
-@partial(jax.jit, static_argnames=("positions_only",))
 def _forward(mx: mjx.Model, dx: mjx.Data, mask: jax.Array, positions_only: bool):
     """Derived quantities of the masked rows: kinematics only, or mj_forward (contacts, sensors)."""
     fn = mjx.kinematics if positions_only else mjx.forward
     return _where_rows(mask, jax.vmap(fn, in_axes=(None, 0))(mx, dx), dx)
 
 
-@jax.jit
 def _add_base_velocity(dx: mjx.Data, dv: jax.Array):
     return dx.replace(qvel=dx.qvel.at[:, :3].add(dv))
+
+
+def model_key(model: mujoco.MjModel) -> str:
+    """Hash of the compiled model (mjx.Model's static fields, e.g. geom types, shape the code)."""
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    return hashlib.sha256(buffer.tobytes()).hexdigest()
+
+
+_SOURCE = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+_MJX_VERSION = importlib.metadata.version("mujoco-mjx")
+
+
+def compiled(name: str, fn: Callable, args: tuple, key: str) -> Callable:
+    """``fn`` jitted for arguments shaped like ``args`` (pytrees of arrays; the result has the
+    structure of ``fn``'s), traced once and kept on disk as a ``jax.export`` artifact.
+
+    Tracing mjx.step through vmap and the solver's loops is Python work of ~20-60 s per function
+    on a CPU core, paid again by every process even when XLA's persistent cache has the compiled
+    code; the exported StableHLO skips it (then XLA's cache skips the compile). The file name
+    hashes everything the trace depends on: the model, the shapes, jax, mujoco-mjx and this file."""
+    leaves, treedef = jax.tree.flatten(args)
+    platform = leaves[0].devices().pop().platform
+    # (str(treedef) is not stable across processes: the model's static fields are in it)
+    signature = repr((name, key, treedef.num_leaves, [(x.shape, str(x.dtype)) for x in leaves], platform,
+                      jax.__version__, mujoco.__version__, _MJX_VERSION, _SOURCE))
+    path = jax_cache_dir() / "exported" / f"{name}-{hashlib.sha256(signature.encode()).hexdigest()[:24]}.bin"
+    out_treedef = None
+
+    def flat(*flat_args):
+        nonlocal out_treedef
+        out, out_treedef_traced = jax.tree.flatten(fn(*jax.tree.unflatten(treedef, flat_args)))
+        out_treedef = out_treedef_traced
+        return out
+
+    exported = None
+    if path.is_file():
+        try:
+            exported = jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a damaged or foreign entry is traced again, never trusted
+            path.unlink(missing_ok=True)
+    if exported is None:
+        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
+        exported = jax.export.export(jax.jit(flat))(*specs)
+        _write_atomically(path, exported.serialize())
+    call = jax.jit(exported.call)
+    if out_treedef is None:  # read from disk: the structure of the result without tracing fn
+        out_treedef = _result_structure(name, args)
+
+    def run(*run_args):
+        return jax.tree.unflatten(out_treedef, call(*jax.tree.leaves(run_args)))
+
+    return run
+
+
+def _result_structure(name: str, args: tuple):
+    """The pytree structure of each compiled function's result, from its arguments."""
+    dx = args[1] if name.startswith(("policy_step", "forward")) else args[0]
+    if name.startswith("policy_step"):
+        return jax.tree.structure((dx, 0))
+    return jax.tree.structure(dx)
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    """A missing entry only costs the trace next time: any failure to write is ignored."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
 
 
 class MjxBackend:
@@ -147,6 +221,8 @@ class MjxBackend:
         self.jax_device = jax_device(device)
         m = self.model
         self.mx = mjx.put_model(m, device=self.jax_device)
+        self._model_key = model_key(m)
+        self._compiled: dict[str, Callable] = {}
         # One default data (mj_resetData); rows are reset to it. The stand keyframe starts all.
         self._fresh = mjx.make_data(self.mx, device=self.jax_device)
         key = mujoco.MjData(m)
@@ -220,8 +296,15 @@ class MjxBackend:
     def step(self) -> torch.Tensor:
         """All substeps. A simulation fails when its state became non-finite or huge (it is then
         back at the model's defaults, as mj_step leaves it)."""
-        self.dx, failed = _policy_step(self.mx, self.dx, self._fresh, self.dx.ctrl, self.substeps)
+        self.dx, failed = self._call(f"policy_step_{self.substeps}", partial(_policy_step, substeps=self.substeps),
+                                     self.mx, self.dx, self._fresh, self.dx.ctrl)
         return self._view(failed)
+
+    def _call(self, name: str, fn: Callable, *args):
+        run = self._compiled.get(name)
+        if run is None:
+            run = self._compiled[name] = compiled(name, fn, args, self._model_key)
+        return run(*args)
 
     def _mask(self, ids: torch.Tensor) -> jax.Array:
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
@@ -237,19 +320,20 @@ class MjxBackend:
     def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         if len(ids) == 0:
             return
-        self.dx = _set_state(
-            self.dx, self._fresh, self._mask(ids), self._scatter(ids, qpos, self.dx.qpos),
+        self.dx = self._call(
+            "set_state", _set_state, self.dx, self._fresh, self._mask(ids), self._scatter(ids, qpos, self.dx.qpos),
             self._scatter(ids, qvel, self.dx.qvel),
         )
 
     def forward(self, ids: torch.Tensor, positions_only: bool = False) -> None:
         if len(ids) == 0:
             return
-        self.dx = _forward(self.mx, self.dx, self._mask(ids), positions_only)
+        name = "forward_positions" if positions_only else "forward"
+        self.dx = self._call(name, partial(_forward, positions_only=positions_only), self.mx, self.dx, self._mask(ids))
 
     def add_base_velocity(self, ids: torch.Tensor, dv: torch.Tensor) -> None:
         """Push: add a world-frame linear velocity (n, 3) m/s to the bases of ids."""
-        self.dx = _add_base_velocity(self.dx, self._scatter(ids, dv, self.dx.qvel))
+        self.dx = self._call("add_base_velocity", _add_base_velocity, self.dx, self._scatter(ids, dv, self.dx.qvel))
 
     # --- per-simulation model parameters (domain randomisation): not implemented ---
     def _no_randomization(self, what: str):

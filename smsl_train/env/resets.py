@@ -292,6 +292,7 @@ def place_on_ground(
     backend.forward(ids, positions_only=True)
     feet = backend.foot_pos[ids].double()  # (n, 4, 3)
     ground = backend.ground_height(feet[..., :2]).double()
-    qpos[:, 2] = PROBE_HEIGHT + (ground + backend.foot_radius - feet[..., 2]).max(-1).values + clearance
+    lift = (ground + backend.foot_radius - feet[..., 2]).max(-1).values.to(qpos.device)
+    qpos[:, 2] = PROBE_HEIGHT + lift + clearance
     backend.set_state(ids, qpos, qvel)
     backend.forward(ids)

@@ -95,7 +95,7 @@ class SkillEnv(VecEnv):
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
-        self.reset_source = torch.zeros(self.num_envs, dtype=torch.long)  # resets.SOURCE_* of each episode
+        self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
         self.obs = self.reset()
 
     # --- hooks for the trainer ---
@@ -216,7 +216,7 @@ class SkillEnv(VecEnv):
         self._randomize(ids)
         states, source = self.resets.draw(self.commands.skill[ids], self.generator)
         self.resets.apply(self.backend, ids, states, self.generator, self.backend.terrain_half_size())
-        self.reset_source[ids] = source
+        self.reset_source[ids] = source.to(self.device)
         self.episode_length_buf[ids] = 0
         self.last_action[ids] = 0.0
         self.goal_rewards.reset(ids)
@@ -246,8 +246,8 @@ class SkillEnv(VecEnv):
         due = torch.nonzero((self.episode_length_buf % self.push_steps == 0) & (self.episode_length_buf > 0)).flatten()
         if len(due):
             v = self.cfg.randomization.push_max_velocity
-            dv = torch.zeros(len(due), 3)
-            dv[:, :2] = (2 * torch.rand(len(due), 2, generator=self.generator) - 1) * v
+            dv = torch.zeros(len(due), 3, device=self.device)
+            dv[:, :2] = ((2 * torch.rand(len(due), 2, generator=self.generator) - 1) * v).to(self.device)
             self.backend.add_base_velocity(due, dv)
 
     def _log(self, terms: dict[str, torch.Tensor], skill: torch.Tensor, ends) -> dict[str, torch.Tensor]:
