@@ -39,7 +39,6 @@ import mujoco
 import numpy as np
 import torch
 
-from robots.mjcf import cache_dir as model_cache_dir
 from robots.spec import RobotSpec
 from smsl_train.env.backend import LINK_GROUPS, RESET_TIME, TerrainHeight, build_env_model
 
@@ -56,10 +55,11 @@ ROUGH_TERRAIN = False
 
 
 def jax_cache_dir() -> Path:
-    """Persistent compilation cache: ``$SMSL_JAX_CACHE_DIR`` or ``~/.cache/smsl/jax`` (beside
-    the compiled models); a cold compile of one policy step takes ~1-2 minutes on 2 CPU cores."""
+    """Persistent compilation cache: ``$SMSL_JAX_CACHE_DIR`` or ``~/.cache/smsl/jax``. Not under
+    ``$SMSL_CACHE_DIR`` (the tests point that at a fresh folder per run): the entries are keyed by
+    everything that shapes the code, and a cold compile costs minutes on a 2-core CPU."""
     env = os.environ.get("SMSL_JAX_CACHE_DIR")
-    return Path(env) if env else model_cache_dir().parent / "jax"
+    return Path(env) if env else Path.home() / ".cache" / "smsl" / "jax"
 
 
 def configure_jax() -> None:

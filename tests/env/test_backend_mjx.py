@@ -7,6 +7,7 @@ session (and read from JAX's persistent cache on later runs)."""
 
 import contextlib
 import io
+import json
 import subprocess
 import sys
 
@@ -138,9 +139,8 @@ def test_cli_trains_two_iterations_on_mjx_and_eval_reads_the_checkpoint(tmp_path
     with contextlib.redirect_stdout(io.StringIO()) as text, contextlib.redirect_stderr(io.StringIO()):
         rc = cli_main(["eval", str(run), "--out", str(out), "--agents", "2", "--steps", "20", "--switch-step", "10",
                        "--dtw-agents", "2", "--dtw-steps", "20", "--tsne-agents", "0", "--terrains", "flat"])
-    assert rc == 0 and (out / "report.json").is_file() and "model_1" in text.getvalue() + str(out)
-    import json
-
+    assert rc == 0 and str(out / "report.json") in text.getvalue()
+    assert json.loads((out / "report.json").read_text())["info"]["iteration"] == 1  # model_1.pt, the newest
     data = json.loads((run / "config.json").read_text())
     assert data["train"]["env"]["backend"] == "mjx" and data["train"]["env"]["device"] == "cpu"
 
