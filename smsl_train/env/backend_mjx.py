@@ -48,9 +48,10 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
 BAD_VALUE = 1e10  # mjMAXVAL: mj_step resets a simulation whose qpos, qvel or qacc leaves +-1e10 (mju_isBad)
-# Not accepted: MJX's height-field contacts differ from C MuJoCo's (measured in docs/gpu.md), so
-# training on the rough terrain with this backend would not be the physics the CPU backend and
-# the evaluation use. The rough terrain needs the CPU backend.
+# Not accepted: MJX's height-field contacts differ from C MuJoCo's (one policy step from 200 clip
+# states on the rough patch: 30 % of them more than 1e-4 rad apart, the worst 7.4e-2 rad; flat:
+# none of 1,000), so training there would not be the physics that the CPU backend and the
+# evaluation use. True only for measuring that difference.
 ROUGH_TERRAIN = False
 
 

@@ -61,18 +61,23 @@ def on_cpu_physics(env_cfg):
     return dataclasses.replace(env_cfg, backend="cpu", device="cpu")
 
 
+def check_physics(cfg) -> None:
+    """Raise InputError when an ``EnvConfig`` asks for physics that cannot run here."""
+    check_backend(cfg.backend, cfg.device)
+    if cfg.backend == "mjx" and cfg.randomization.enabled:
+        raise InputError("domain randomisation is not implemented on MJX; use --backend cpu", "--backend mjx")
+    if cfg.backend == "mjx" and cfg.terrain == "rough":
+        raise InputError("the rough terrain needs --backend cpu: MJX's height-field contacts differ from "
+                         "MuJoCo's (docs/gpu.md)", "--backend mjx")
+
+
 def make_backend(robot: RobotSpec, cfg):
     """The physics of an ``EnvConfig``: its backend on its device."""
-    check_backend(cfg.backend, cfg.device)
+    check_physics(cfg)
     if cfg.backend == "cpu":
         from smsl_train.env.backend import MujocoBatchBackend
 
         return MujocoBatchBackend(robot, cfg.num_envs, cfg.terrain, cfg.nthread)
-    if cfg.randomization.enabled:
-        raise InputError("domain randomisation is not implemented on MJX; use --backend cpu", "--backend mjx")
-    if cfg.terrain == "rough":
-        raise InputError("the rough terrain needs --backend cpu: MJX's height-field contacts differ from "
-                         "MuJoCo's (docs/gpu.md)", "--backend mjx")
     from smsl_train.env.backend_mjx import MjxBackend
 
     return MjxBackend(robot, cfg.num_envs, cfg.terrain, cfg.device)

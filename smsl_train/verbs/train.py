@@ -89,10 +89,10 @@ def with_physics(cfg, backend: str | None, device: str | None):
     """``cfg`` with the physics backend and device of the options (``--device cuda`` alone
     means MJX: the CPU backend has no GPU), checked here so that a missing GPU or package is
     one line before anything is written."""
-    from smsl_train.env.backends import check_backend
+    from smsl_train.env.backends import check_physics
 
     device = device or cfg.env.device
     backend = backend or ("mjx" if device.startswith("cuda") else cfg.env.backend)
-    check_backend(backend, device)
     env = dataclasses.replace(cfg.env, backend=backend, device=device)
+    check_physics(env)
     return dataclasses.replace(cfg, env=env, device=device)
