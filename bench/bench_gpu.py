@@ -22,6 +22,7 @@ nothing about a GPU).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import sys
@@ -121,12 +122,13 @@ def trainer_rate(n: int, device: str, iterations: int, motions, small: bool) -> 
     if small:  # JAX-CPU check of the script: fewer steps and a small discriminator batch
         cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=4, num_mini_batches=1),
                                   amp=dataclasses.replace(cfg.amp, mini_batch_size=16, replay_size=256))
-    runner = build_runner(cfg, motions, log_dir=None)
-    runner.learn(1)  # warm-up: compilation, first buffers
-    runner.alg.timings.clear()
-    start = time.perf_counter()
-    runner.learn(iterations)
-    wall = time.perf_counter() - start
+    with contextlib.redirect_stdout(sys.stderr):  # rsl-rl prints its models and iterations; stdout has the figures
+        runner = build_runner(cfg, motions, log_dir=None)
+        runner.learn(1)  # warm-up: compilation, first buffers
+        runner.alg.timings.clear()
+        start = time.perf_counter()
+        runner.learn(iterations)
+        wall = time.perf_counter() - start
     parts = {k: float(np.mean([t[k] for t in runner.alg.timings])) for k in runner.alg.timings[0]}
     return n * cfg.ppo.num_steps_per_env * iterations / wall, parts, wall / iterations
 
