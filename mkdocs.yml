@@ -65,6 +65,7 @@ nav:
   - Project layout: project-layout.md
   - Guides:
       - Using the command-line tools: cli.md
+      - Physics on a GPU (MJX): gpu.md
       - Processes, GPUs, machines, Slurm: distributed.md
   - Clips:
       - The clip format: clips.md

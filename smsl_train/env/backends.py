@@ -12,7 +12,7 @@ import importlib
 
 import torch
 
-from dataset_tools.errors import InputError
+from dataset_tools.files import InputError
 from robots.spec import RobotSpec
 
 BACKENDS = ("cpu", "mjx")  # cpu: mujoco.batch on C threads; mjx: MuJoCo MJX on JAX

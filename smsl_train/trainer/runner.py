@@ -275,6 +275,8 @@ def rank_config(cfg: TrainConfig, info: distributed.RankInfo) -> TrainConfig:
     env = _replace(cfg.env, num_envs=distributed.envs_per_rank(cfg.env.num_envs, info.world_size, "WORLD_SIZE"),
                    seed=cfg.seed + info.rank)
     changes = {"seed": cfg.seed + info.rank, "device": distributed.rank_device(cfg.device, info)}
+    if env.device.startswith("cuda"):  # the rank's physics (MJX) on the rank's GPU
+        env = _replace(env, device=distributed.rank_device(env.device, info))
     if not cfg.device.startswith("cuda"):
         cores = os.cpu_count() or 1
         if env.nthread == 0:  # 0: all cores, now shared by the machine's ranks

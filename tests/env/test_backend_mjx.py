@@ -20,7 +20,7 @@ pytest.importorskip("jax")
 pytest.importorskip("mujoco.mjx")
 
 import robots  # noqa: E402
-from dataset_tools.errors import InputError  # noqa: E402
+from dataset_tools.files import InputError  # noqa: E402
 from smsl_train.cli import main as cli_main  # noqa: E402
 from smsl_train.env.backend import MujocoBatchBackend  # noqa: E402
 from smsl_train.env.backend_mjx import MjxBackend  # noqa: E402
