@@ -139,8 +139,8 @@ class ResetConfig:
     # Rough terrain: spawn xy uniform in +-spawn_half_range m (the patch is 10 m wide).
     spawn_half_range: float = 3.0
     # m, added to the lowest-foot height rule. Not 0: a foot at exactly zero distance is in
-    # contact or not by rounding (float32 MJX and float64 mujoco.batch decided differently in
-    # ~1/3 of the clip states, 6.5e-2 rad apart after one policy step); 1 um above the ground
+    # contact or not by rounding (float32 MJX and float64 mujoco.batch: half of 1,000 clip states
+    # more than 1e-4 rad apart after one policy step, up to 9e-2 rad); 1 um above the ground
     # every backend starts without that foot contact and lands it in the first substep.
     ground_clearance: float = 1e-6
 
