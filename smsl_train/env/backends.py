@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import importlib
 
-import torch
-
 from dataset_tools.files import InputError
-from robots.spec import RobotSpec
+
+# No torch, jax or mujoco at import: the CLI builds its parsers from BACKENDS without them.
 
 BACKENDS = ("cpu", "mjx")  # cpu: mujoco.batch on C threads; mjx: MuJoCo MJX on JAX
 DEVICES = ("cpu", "cuda")
@@ -21,6 +20,8 @@ DEVICES = ("cpu", "cuda")
 
 def check_backend(backend: str, device: str) -> None:
     """Raise InputError naming the option when this backend cannot run on this device here."""
+    import torch
+
     if backend not in BACKENDS:
         raise InputError(f"unknown backend '{backend}' (known: {', '.join(BACKENDS)})", "--backend")
     kind = device.partition(":")[0]
@@ -71,8 +72,8 @@ def check_physics(cfg) -> None:
                          "MuJoCo's (docs/gpu.md)", "--backend mjx")
 
 
-def make_backend(robot: RobotSpec, cfg):
-    """The physics of an ``EnvConfig``: its backend on its device."""
+def make_backend(robot, cfg):
+    """The physics of an ``EnvConfig`` for a ``robots.spec.RobotSpec``: its backend on its device."""
     check_physics(cfg)
     if cfg.backend == "cpu":
         from smsl_train.env.backend import MujocoBatchBackend
