@@ -32,7 +32,8 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 import robots
-from smsl_train.env.backend import MujocoBatchBackend, PhysicsBackend
+from smsl_train.env.backend import PhysicsBackend
+from smsl_train.env.backends import make_backend
 from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations
@@ -72,7 +73,7 @@ class SkillEnv(VecEnv):
     ):
         self.cfg = cfg = cfg or EnvConfig()
         self.robot = robots.load(cfg.robot)
-        self.backend = backend or MujocoBatchBackend(self.robot, cfg.num_envs, cfg.terrain, cfg.nthread)
+        self.backend = backend or make_backend(self.robot, cfg)
         self.device = self.backend.device
         self.num_envs = cfg.num_envs
         self.num_actions = self.robot.num_joints
@@ -94,7 +95,7 @@ class SkillEnv(VecEnv):
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
-        self.reset_source = torch.zeros(self.num_envs, dtype=torch.long)  # resets.SOURCE_* of each episode
+        self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
         self.obs = self.reset()
 
     # --- hooks for the trainer ---
@@ -215,7 +216,7 @@ class SkillEnv(VecEnv):
         self._randomize(ids)
         states, source = self.resets.draw(self.commands.skill[ids], self.generator)
         self.resets.apply(self.backend, ids, states, self.generator, self.backend.terrain_half_size())
-        self.reset_source[ids] = source
+        self.reset_source[ids] = source.to(self.device)
         self.episode_length_buf[ids] = 0
         self.last_action[ids] = 0.0
         self.goal_rewards.reset(ids)
@@ -245,8 +246,8 @@ class SkillEnv(VecEnv):
         due = torch.nonzero((self.episode_length_buf % self.push_steps == 0) & (self.episode_length_buf > 0)).flatten()
         if len(due):
             v = self.cfg.randomization.push_max_velocity
-            dv = torch.zeros(len(due), 3)
-            dv[:, :2] = (2 * torch.rand(len(due), 2, generator=self.generator) - 1) * v
+            dv = torch.zeros(len(due), 3, device=self.device)
+            dv[:, :2] = ((2 * torch.rand(len(due), 2, generator=self.generator) - 1) * v).to(self.device)
             self.backend.add_base_velocity(due, dv)
 
     def _log(self, terms: dict[str, torch.Tensor], skill: torch.Tensor, ends) -> dict[str, torch.Tensor]:
