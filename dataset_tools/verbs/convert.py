@@ -28,10 +28,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"bytes (or --format): {', '.join(KINDS)}. Options are grouped by the kinds they apply to; an option "
         "given for an input kind it does not apply to is refused.",
     )
-    # Kind-specific options default to SUPPRESS: an option left out is absent from the parsed
-    # arguments, so that run() can tell a given option from a default and refuse one that does
-    # not apply; OPTION_DEFAULTS fills in the rest.
-    S = argparse.SUPPRESS
+    _common_options(p)
+    _clip_options(p, d)
+    _log_options(p, d)
+    _motion_options(p)
+    p.set_defaults(func=run)
+
+
+# Kind-specific options default to SUPPRESS: an option left out is absent from the parsed
+# arguments, so that run() can tell a given option from a default and refuse one that does
+# not apply; OPTION_DEFAULTS fills in the rest.
+S = argparse.SUPPRESS
+
+
+def _common_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("all input kinds")
     g.add_argument(
         "log",
@@ -49,6 +59,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--no-link-tf", action="store_true",
                    help="leave the per-link transforms out of /tf (a viewer then needs robot_state_publisher)")
 
+
+
+def _clip_options(p: argparse.ArgumentParser, d) -> None:
+    """What every converted clip is: robot, mapping, rate, segments and labels."""
     g = _group(p, "every kind but keyframes (a keyframe file sets these itself)", (*LOG_KINDS, *MOTION_KINDS))
     g.add_argument("--robot", default=S, help="robot name (default solo8)")
     g.add_argument(
@@ -76,6 +90,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--fps", type=float, dest="fps_in", metavar="HZ", default=S,
                    help="sample rate of an input without a time column")
 
+
+
+def _log_options(p: argparse.ArgumentParser, d) -> None:
+    """Robot logs: where the joints are in the file, and how the log is cleaned."""
     g = _group(p, "ROS 2 bags", ("rosbag",))
     g.add_argument("--topic", default=S, help="sensor_msgs/JointState topic (needed when the bag has several)")
     g.add_argument("--orientation", default=S,
@@ -100,6 +118,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--min-clip", type=float, default=S, metavar="S",
                    help=f"drop pieces shorter than this (default {d.min_clip_s} s)")
 
+
+
+def _motion_options(p: argparse.ArgumentParser) -> None:
+    """Motion capture and keypoints: retargeting and its quality gates."""
     g = _group(p, "3D motion retargeting (motion capture, 3D keypoints)", MOTION_3D_KINDS)
     g.add_argument("--ik", choices=("auto", "analytic", "body"), default=S,
                    help="analytic planar-leg IK or Pinocchio whole-body damped least squares; auto (default): "
@@ -120,7 +142,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
     g = _group(p, "2D keypoints (monocular fit)", ("keypoints2d",))
     g.add_argument("--camera", metavar="CAL.toml[:NAME]", default=S, help="the calibrated camera")
-    p.set_defaults(func=run)
 
 
 # Option (argparse dest) -> (its flag, the input kinds it applies to); filled by _group from the

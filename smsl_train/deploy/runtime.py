@@ -168,6 +168,23 @@ class Runtime:
             signal.signal(s, handler)
         return previous
 
+    def _mode(self, t: float, stopping: bool) -> str:
+        """This cycle's mode: damping wins over everything, then a dry run, the start-up ramp, the policy."""
+        if self.safety.damping or stopping:
+            return "damp"
+        if self.cfg.dry_run:
+            return "dry-run"
+        return "startup" if t < self.cfg.safety.startup_s else "policy"
+
+    def _send(self, mode: str, target: np.ndarray | None) -> None:
+        """One packet per cycle: a dry run sends only keep-alives, so the robot never gets a target."""
+        if mode == "damp" and not self.cfg.dry_run:
+            self.link.damp(self.cfg.safety.damping_kd)
+        elif mode in ("damp", "dry-run"):
+            self.link.hello()
+        else:
+            self.link.pd(target, self.kp, self.kd, self.tau_max)
+
     def run(self) -> DeploySummary:
         """Connect (before any target), then the loop until the command source ends, a stop, or
         max_cycles; every stop ends with stop_damping_s of damping lines (none in a dry run)."""
@@ -212,14 +229,7 @@ class Runtime:
                     self.request_stop("max cycles")
                 if self.stop_requested is not None and stopping_since is None:
                     stopping_since = k
-                if safety.damping or stopping_since is not None:
-                    mode = "damp"
-                elif cfg.dry_run:
-                    mode = "dry-run"
-                elif t < cfg.safety.startup_s:
-                    mode = "startup"
-                else:
-                    mode = "policy"
+                mode = self._mode(t, stopping=stopping_since is not None)
                 obs = self.builder(s, last_action, skill, velocity)
                 c1 = time.perf_counter()
                 raw = self.policy(obs)
@@ -231,17 +241,9 @@ class Runtime:
                     last_action = action
                 elif mode == "startup":
                     target = safety.startup_target(start_pose, t)
-                if mode == "damp":
-                    if not cfg.dry_run:
-                        link.damp(cfg.safety.damping_kd)
-                    else:
-                        link.hello()
-                    if summary.first_damp_cycle is None:
-                        summary.first_damp_cycle = k
-                elif mode == "dry-run":
-                    link.hello()
-                else:
-                    link.pd(target, self.kp, self.kd, self.tau_max)
+                self._send(mode, target)
+                if mode == "damp" and summary.first_damp_cycle is None:
+                    summary.first_damp_cycle = k
                 c3 = time.perf_counter()
                 summary.cycles += 1
                 summary.modes[mode] = summary.modes.get(mode, 0) + 1
