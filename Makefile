@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed-stamp
 TORCH_SPEC ?= torch==2.13.0
 export MUJOCO_GL ?= egl
 
-.PHONY: demo test test-all bench docs lint setup clean
+.PHONY: demo test test-all bench docs lint setup clean policy
 
 setup: $(STAMP)
 
@@ -37,6 +37,14 @@ bench: $(STAMP)
 	@for script in bench/bench_*.py; do echo "== $$script"; out=runs/bench/$$(basename $$script .py).txt; \
 	  $(PY) $$script > $$out || exit 1; cat $$out; done
 	$(PY) bench/write_docs_table.py runs/bench docs/benchmarks.md
+
+# The shipped policy (policies/solo8_smsl): the smsl preset's own command (1,700 iterations, about
+# an hour on 2 cores), then packaged with its report, check, exports and videos (tools/ship_policy.py).
+POLICY_TRAIN := smsl-train train --preset smsl --size cpu --seed 0
+policy: $(STAMP)
+	rm -rf runs/policy-solo8_smsl
+	$(VENV)/bin/$(POLICY_TRAIN) --out runs/policy-solo8_smsl
+	$(PY) tools/ship_policy.py runs/policy-solo8_smsl policies/solo8_smsl --command "$(POLICY_TRAIN)"
 
 # The user documentation (mkdocs.yml, docs/) into site/; --strict: a warning or broken link fails.
 docs: $(STAMP)

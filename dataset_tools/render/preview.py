@@ -14,7 +14,7 @@ Files are written to a temporary name in the same folder and renamed when comple
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,7 +130,7 @@ def render_clip(
         if suffix == ".mp4":
             _write_mp4(frames, tmp, play_fps, (cfg.width, cfg.height))
         elif suffix == ".gif":
-            _write_gif(frames, tmp, play_fps)
+            write_gif(frames, tmp, play_fps)
         else:
             _write_png_strip(frames, tmp)
 
@@ -153,7 +153,8 @@ def _write_mp4(frames: Iterator[np.ndarray], path: Path, fps: float, size: tuple
         writer.release()
 
 
-def _write_gif(frames: Iterator[np.ndarray], path: Path, fps: float) -> None:
+def write_gif(frames: Iterable[np.ndarray], path: Path, fps: float) -> None:
+    """An endlessly looping GIF of RGB frames, 128 colours each: a few MB for a 10-s robot video at 320 x 240."""
     from PIL import Image
 
     images = [Image.fromarray(rgb).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for rgb in frames]

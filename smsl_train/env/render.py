@@ -3,8 +3,9 @@
 The training model has no visual meshes, so frames are drawn from the robot's visual model (same
 joints, same terrain) with the chosen environments' states copied in; several environments are
 tiled side by side, each with a camera that follows its base. Encoding: OpenCV's VideoWriter
-("mp4v", a project dependency; it works offline). The file is written to a temporary name in the
-same folder and renamed when complete, so an interrupted recording leaves no half-written MP4.
+("mp4v", a project dependency; it works offline) for ``.mp4``, Pillow for ``.gif`` (frames held in
+memory until the end). The file is written to a temporary name in the same folder and renamed
+when complete, so an interrupted recording leaves no half-written video.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ CAMERA_ELEVATION = -15.0  # deg
 
 
 class VideoRecorder:
-    """Records frames of ``env_ids`` of a SkillEnv; call ``capture()`` after each step, then ``close()``."""
+    """Records frames of ``env_ids`` of a SkillEnv; call ``capture()`` after each step, then ``close()``.
+    ``every``: keep one frame in that many (a GIF at half the control rate is half the size)."""
 
     def __init__(
         self,
@@ -36,6 +38,7 @@ class VideoRecorder:
         height: int = 360,
         fps: float | None = None,
         shadows: bool = False,
+        every: int = 1,
     ):
         import cv2
 
@@ -57,13 +60,18 @@ class VideoRecorder:
             CAMERA_ELEVATION,
         )
         self.shadows = shadows  # shadows and reflections cost 5x per frame with CPU (Mesa) rendering
-        self.fps = fps or 1.0 / env.dt
+        self.every = max(1, int(every))
+        self.fps = fps or 1.0 / (env.dt * self.every)
         self.size = (width * len(self.ids), height)
         self.tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix or '.mp4'}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, self.size)
-        if not self.writer.isOpened():
-            raise OSError(f"{self.path}: OpenCV cannot open an MP4 writer")
+        self.gif_frames: list[np.ndarray] | None = [] if self.path.suffix.lower() == ".gif" else None
+        self.writer = None
+        if self.gif_frames is None:
+            self.writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, self.size)
+            if not self.writer.isOpened():
+                raise OSError(f"{self.path}: OpenCV cannot open an MP4 writer")
+        self.calls = 0
         self.frames = 0
 
     def render_frame(self) -> np.ndarray:
@@ -81,22 +89,36 @@ class VideoRecorder:
         return np.concatenate(tiles, axis=1)
 
     def capture(self) -> None:
-        self.writer.write(np.ascontiguousarray(self.render_frame()[:, :, ::-1]))  # RGB -> BGR
+        self.calls += 1
+        if (self.calls - 1) % self.every:
+            return
+        if self.gif_frames is not None:
+            self.gif_frames.append(self.render_frame())
+        else:
+            self.writer.write(np.ascontiguousarray(self.render_frame()[:, :, ::-1]))  # RGB -> BGR
         self.frames += 1
 
     def close(self) -> Path:
-        self.writer.release()
-        self.renderer.close()
+        self._release()
         if self.frames == 0:
             self.tmp.unlink(missing_ok=True)
             raise ValueError(f"{self.path}: no frames captured")
+        if self.gif_frames is not None:
+            from dataset_tools.render.preview import write_gif
+
+            write_gif(self.gif_frames, self.tmp, self.fps)
+            self.gif_frames = None
         os.replace(self.tmp, self.path)
         return self.path
 
     def abort(self) -> None:
-        self.writer.release()
-        self.renderer.close()
+        self._release()
         self.tmp.unlink(missing_ok=True)
+
+    def _release(self) -> None:
+        if self.writer is not None:
+            self.writer.release()
+        self.renderer.close()
 
 
 def record(
@@ -108,11 +130,13 @@ def record(
     width: int = 480,
     height: int = 360,
     progress: bool = True,
+    every: int = 1,
 ) -> Path:
-    """Run ``policy(obs) -> actions`` for ``steps`` policy steps and save the chosen environments."""
+    """Run ``policy(obs) -> actions`` for ``steps`` policy steps and save the chosen environments
+    (every ``every``-th frame)."""
     from tqdm import tqdm
 
-    recorder = VideoRecorder(env, env_ids, path, width, height)
+    recorder = VideoRecorder(env, env_ids, path, width, height, every=every)
     try:
         obs = env.get_observations()
         recorder.capture()

@@ -56,3 +56,21 @@ def read_checkpoint(path: str | Path, map_location: str | None = "cpu") -> dict:
 
 def _first_line(exc: Exception) -> str:
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+# What a checkpoint holds only for resuming the training: the replay of policy transitions and the
+# STA buffer of states (9/10 of a `cpu`-size checkpoint's bytes).
+RESUME_ONLY_KEYS = ("replay", "sta_buffer")
+
+
+def write_weights_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Copy a checkpoint without its resume-only buffers: what ``play``, ``eval`` and ``export``
+    read (networks, optimiser states, ACSM and the style weight) stays, so the copy is a few MB
+    where the original is tens. ``resume`` from the copy starts with empty buffers, as a new run does."""
+    import torch
+
+    from dataset_tools.files import write_atomic
+
+    data = {k: v for k, v in read_checkpoint(src).items() if k not in RESUME_ONLY_KEYS}
+    data["resume_only_removed"] = list(RESUME_ONLY_KEYS)
+    return write_atomic(Path(dst), lambda tmp: torch.save(data, tmp), suffix=".pt")

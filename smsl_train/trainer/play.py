@@ -65,8 +65,9 @@ def command_steps(schedule: Sequence[Segment], dt: float) -> list[Segment]:
 
 
 def play(actor, env: SkillEnv, schedule: Sequence[Segment], out: str | Path, env_ids: Sequence[int] = (0,),
-         width: int = 480, height: int = 360, progress: bool = True) -> Path:
-    """Record the actor (rsl-rl MLPModel) following the schedule; returns the MP4 path."""
+         width: int = 480, height: int = 360, progress: bool = True, every: int = 1) -> Path:
+    """Record the actor (rsl-rl MLPModel) following the schedule (every ``every``-th frame); returns
+    the video's path (.mp4 or .gif)."""
     per_step = command_steps(schedule, env.dt)
     env.set_skill_sampler(FixedSkillSampler(per_step[0].skill))
     step = [0]
@@ -80,4 +81,4 @@ def play(actor, env: SkillEnv, schedule: Sequence[Segment], out: str | Path, env
     env.reset()
     with torch.inference_mode():
         return record(env, policy, len(per_step), out, env_ids=env_ids, width=width, height=height,
-                      progress=progress)
+                      progress=progress, every=every)

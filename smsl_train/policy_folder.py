@@ -1,0 +1,45 @@
+"""The shipped policy folder (``policies/solo8_smsl``): where it is, and the small evaluation that
+is stored in it and repeated by the tests to show that the folder still gives its figures.
+
+The folder is a run folder (``config.json`` + a checkpoint), so ``smsl-train play``, ``eval`` and
+``export`` take it as they take any run; ``tools/ship_policy.py`` writes it (``make policy``).
+"""
+
+from __future__ import annotations
+
+import platform
+from pathlib import Path
+
+POLICY_DIR = Path(__file__).resolve().parents[1] / "policies" / "solo8_smsl"
+CHECK_AGENTS = 16  # per skill pair: about a minute on 2 cores, enough to see a changed policy
+
+
+def check_config():
+    """The stored check's evaluation: survival (and gait, velocity) on flat ground; one DTW agent
+    because the evaluation asks for one, no t-SNE."""
+    import dataclasses
+
+    from smsl_train.eval.config import EvalConfig
+
+    return dataclasses.replace(EvalConfig(), agents=CHECK_AGENTS, terrains=("flat",), dtw_agents=1,
+                               dtw_steps=100, tsne_agents=0)
+
+
+def cpu_name() -> str:
+    """The CPU's model name and a hash of its instruction-set flags: the check's numbers are equal
+    only on the same kind of CPU (the vector kernels of matrix products differ between CPUs, and
+    1,000 steps of contact amplify the last bit). Generic names ("Intel Xeon Processor") hide the
+    generation, the flags do not."""
+    import hashlib
+
+    name, flags = platform.processor() or platform.machine(), ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and name == (platform.processor() or platform.machine()):
+                name = value.strip()
+            elif key.strip() == "flags" and not flags:
+                flags = value.strip()
+    except OSError:
+        pass
+    return f"{name} [flags {hashlib.sha256(flags.encode()).hexdigest()[:8]}]" if flags else name

@@ -1,0 +1,82 @@
+"""The shipped policy (policies/solo8_smsl) still gives its figures: its stored 16-agent check is
+repeated (equal on the CPU that made it, within sampling error of the 500-agent report anywhere),
+and its exported TorchScript and ONNX files give its checkpoint's actions on real observations."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from smsl_train.policy_folder import CHECK_AGENTS, POLICY_DIR, check_config, cpu_name
+
+pytestmark = pytest.mark.skipif(not (POLICY_DIR / "config.json").is_file(), reason="no shipped policy folder")
+
+
+def _flat(report: dict) -> dict:
+    return next(s for s in report["survival"] if s["terrain"] == "flat")
+
+
+def _read(name: str) -> dict:
+    return json.loads((POLICY_DIR / name).read_text())
+
+
+@pytest.fixture(scope="module")
+def repeated(tmp_path_factory):
+    from smsl_train.eval.evaluate import evaluate_checkpoint
+
+    paths = evaluate_checkpoint(POLICY_DIR, tmp_path_factory.mktemp("check") / "check", check_config(),
+                                progress=False)
+    return json.loads(paths.json.read_text())
+
+
+def test_repeated_check_is_within_sampling_error_of_the_report(repeated):
+    shipped = _flat(_read("report/report.json"))
+    got = _flat(repeated)
+    assert got["agents_per_pair"] == CHECK_AGENTS
+    assert got["rows_first_skill"] == shipped["rows_first_skill"]
+    for row_got, row_ref in zip(got["rate"], shipped["rate"], strict=True):
+        for p, p_ref in zip(row_got, row_ref, strict=True):
+            # three binomial standard deviations of a 16-agent rate, plus one agent: with p_ref = 1
+            # one death in 16 passes, two do not
+            bound = 3 * math.sqrt(p_ref * (1 - p_ref) / CHECK_AGENTS) + 1 / CHECK_AGENTS
+            assert abs(p - p_ref) <= bound, (got["rate"], shipped["rate"])
+
+
+def test_repeated_check_equals_the_stored_one_on_the_same_cpu(repeated):
+    stored = _read("check/report.json")
+    if cpu_name() != _read("shipped.json")["cpu"]:
+        pytest.skip(f"another CPU ({cpu_name()}) than the one that stored the check: only the sampling-error test applies")
+    assert _flat(repeated)["rate"] == _flat(stored)["rate"]
+    assert _flat(repeated)["velocity_abs_error_mps"] == _flat(stored)["velocity_abs_error_mps"]
+
+
+def test_exported_files_give_the_checkpoint_actions():
+    import onnxruntime as ort
+    from tensordict import TensorDict
+
+    from smsl_train.env import SkillEnv
+    from smsl_train.trainer.export import load_metadata
+    from smsl_train.trainer.runner import latest_checkpoint, load_actor, read_run_config
+
+    cfg, _ = read_run_config(POLICY_DIR, need_clips=False)
+    env = SkillEnv(dataclasses.replace(cfg.env, num_envs=32))
+    checkpoint = latest_checkpoint(POLICY_DIR)
+    actor = load_actor(checkpoint, cfg, env)
+    obs = env.get_observations()["policy"]
+    with torch.no_grad():
+        want = actor(TensorDict({actor.obs_groups[0]: obs}, batch_size=[len(obs)])).numpy()
+        scripted = torch.jit.load(str(POLICY_DIR / "exported" / "policy.pt"))(obs).numpy()
+    session = ort.InferenceSession(str(POLICY_DIR / "exported" / "policy.onnx"), providers=["CPUExecutionProvider"])
+    onnx_actions = session.run(["actions"], {"obs": obs.numpy().astype(np.float32)})[0]
+    assert np.abs(want).max() > 0.01  # a trained actor moves the joints
+    assert np.abs(scripted - want).max() <= 1e-5
+    assert np.abs(onnx_actions - want).max() <= 1e-5
+    assert load_metadata(POLICY_DIR / "exported" / "policy.onnx")["checkpoint"] == checkpoint.name
+
+
+def test_folder_is_small():
+    size = sum(p.stat().st_size for p in POLICY_DIR.rglob("*") if p.is_file())
+    assert size < 10e6, f"{size / 1e6:.1f} MB"
