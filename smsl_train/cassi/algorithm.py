@@ -20,6 +20,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from dataset_tools.files import InputError
 from smsl_train.cassi.config import CassiConfig
 from smsl_train.cassi.expert import ExpertFeatureTransitions
 from smsl_train.cassi.skills import (
@@ -36,6 +37,9 @@ from smsl_train.trainer.amp_ppo import AMPPPO, _cfg
 class CassiPPO(AMPPPO):
     def __init__(self, actor, critic, storage, cassi: dict | None = None, **kwargs):
         super().__init__(actor, critic, storage, **kwargs)
+        if self.amp_cfg.history != 1:  # its expert pairs (expert.py) are (phi(s), phi(s')) only
+            raise InputError(f"the Cassi baseline's discriminator takes pairs: amp.history must be 1, is "
+                             f"{self.amp_cfg.history}")
         self.cassi_cfg: CassiConfig = _cfg(CassiConfig, cassi)
         c = self.cassi_cfg
         feature_dim = storage.observations["amp"].shape[-1]

@@ -8,6 +8,9 @@ expert clips (the runner calls it right after construction).
 Per rollout step (``process_env_step``, under ``torch.inference_mode``):
   - the discriminator scores the transition (s, s') of joint positions, with s' the pre-reset
     state the step reached (``extras["next_obs"]``), so terminal transitions are true ones;
+    with ``AmpConfig.history`` H > 1, s is the H frames before s' in the episode (a window
+    tracker per env; a window not yet full repeats the episode's first frame, is scored but
+    kept out of the replay);
   - reward (eq. 3): r = w^I r^I + (env reward = w^G r^G), r^I from eq. 2;
   - (s, s') go into the policy replay ring; s' with r^G and the episode end into the STA record;
   - r^G per skill into ACSM.
@@ -32,6 +35,7 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.utils.utils import reduce_gradients_in_buckets
 from tensordict import TensorDict
 
+from smsl_train.cassi.skills import WindowTracker
 from smsl_train.env.config import SKILLS
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion
 from smsl_train.env.rewards import optimal_goal_rewards
@@ -63,12 +67,14 @@ class AMPPPO(PPO):
         state_dim = storage.observations["amp"].shape[-1]
         a = self.amp_cfg
         self.discriminator = Discriminator(
-            state_dim, a.hidden_dims, a.activation, a.normalize_input, num_skills=len(SKILLS) if a.condition_on_skill else 0
+            state_dim, a.hidden_dims, a.activation, a.normalize_input, num_skills=len(SKILLS) if a.condition_on_skill else 0,
+            frames=a.history + 1,
         ).to(self.device)
         self.disc_optimizer = torch.optim.AdamW(
             self.discriminator.parameter_groups(a.weight_decay_trunk, a.weight_decay_head), lr=a.learning_rate
         )
-        self.replay = TransitionReplay(a.replay_size, state_dim, self.device)
+        self.replay = TransitionReplay(a.replay_size, state_dim, self.device, history=a.history)
+        self.amp_windows: WindowTracker | None = None  # the policy's last H + 1 frames (history > 1)
         self.generator = torch.Generator().manual_seed(seed)
         self.expert: ExpertTransitions | None = None
         self.env = None
@@ -91,7 +97,11 @@ class AMPPPO(PPO):
     def attach(self, env, motions: Sequence[ExpertMotion]) -> None:
         """Connect to the env (STA state sampler, ACSM skill sampler) and the expert clips."""
         self.env = env
-        self.expert = ExpertTransitions(motions, env.dt, self.amp_cfg.clip_weights)
+        self.expert = ExpertTransitions(motions, env.dt, self.amp_cfg.clip_weights, self.amp_cfg.history)
+        if self.amp_cfg.history > 1:
+            amp = env.get_observations()["amp"].to(self.device)
+            self.amp_windows = WindowTracker(env.num_envs, self.amp_cfg.history + 1, amp.shape[-1], self.device)
+            self.amp_windows.restart(amp)
         num_steps = self.storage.num_transitions_per_env
         self.acsm = ACSMSampler(
             optimal_goal_rewards(env.cfg.rewards, env.dt), self.acsm_cfg.weight_floor, self.acsm_cfg.smoothing,
@@ -115,11 +125,15 @@ class AMPPPO(PPO):
         s = self.transition.observations["amp"]
         s_next = extras["next_obs"]["amp"].to(self.device)
         skill = extras["skill"].to(self.device)  # the transition's commanded skill (before any switch)
+        s, full = self.policy_window(s, s_next)
         d = self.discriminator(s, s_next, skill if self.amp_cfg.condition_on_skill else None)
         r_style = style_reward(d)
         w_style = self.style_weight.weight
         total = self.total_reward(rewards, w_style * r_style, extras)
-        self.replay.insert(s, s_next, skill)
+        if full is None:
+            self.replay.insert(s, s_next, skill)
+        else:
+            self.replay.insert(s[full], s_next[full], skill[full])
         if self.rollout_states is not None:
             self.rollout_states.write(step, extras, dones)
         if self.acsm is not None:
@@ -140,6 +154,20 @@ class AMPPPO(PPO):
         log["/reward/total"] = total.mean()
         log["/amp/d_policy_rollout"] = d.mean()
         super().process_env_step(obs, total, dones, extras)
+        if self.amp_windows is not None:  # a new episode's window starts at its first frame
+            ended = torch.nonzero(dones.bool()).flatten()
+            if len(ended):
+                self.amp_windows.restart(obs["amp"][ended].to(self.device), ended)
+
+    def policy_window(self, s: torch.Tensor, s_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The discriminator's s for this step: the observation's s itself (history 1, the paper's
+        pair; no mask), or the H frames before s' of each episode and the mask of the windows
+        that hold H + 1 real frames (only those train the discriminator: the expert's never
+        repeat a frame)."""
+        if self.amp_windows is None:
+            return s, None
+        window = self.amp_windows.push(s_next)
+        return window[:, : -s_next.shape[-1]], self.amp_windows.full
 
     def total_reward(self, env_reward: torch.Tensor, style: torch.Tensor, extras: dict) -> torch.Tensor:
         """The PPO reward of a step (eq. 3): the env's w^G r^G plus the weighted style reward. A
@@ -227,7 +255,8 @@ class AMPPPO(PPO):
         if policy_states is not None:
             disc.update_normalization(policy_states)
             e_s, _ = self.expert.sample(len(policy_states), self.generator)
-            disc.update_normalization(e_s.to(self.device))
+            # one frame per expert sample (a window's first), as many as the policy's frames
+            disc.update_normalization(e_s[:, : disc.state_dim].to(self.device))
         sums = torch.zeros(7)
         steps = a.num_epochs * a.num_mini_batches
         conditioned = a.condition_on_skill

@@ -54,6 +54,15 @@ class AmpConfig:
     # quadruped's was 0.43-0.79 throughout, so it sets no condition here.
     style_raise_scores: tuple[float, ...] = (0.75, 0.0)
     style_raise_patience: int = 20  # iterations; one iteration's score is noisy
+    # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
+    # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
+    # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
+    # several frames shows the cadence (AMP variants with short state histories do this).
+    history: int = 1
+
+    def __post_init__(self):
+        if not isinstance(self.history, int) or self.history < 1:
+            raise InputError(f"amp.history must be an integer >= 1 (1: the paper's pair), is {self.history!r}")
 
 
 @dataclass(frozen=True)
@@ -287,6 +296,10 @@ def with_overrides(cfg: TrainConfig, assignments: list[str]) -> TrainConfig:
             node[name] = _checked(hints[name], value, text)
         except _Mismatch:
             raise InputError(f"--set {item}: {key} expects {_type_name(hints[name])}, got {text!r}") from None
+        try:  # a value of the right type that the section itself refuses (its __post_init__)
+            _build(cls, node)
+        except InputError as exc:
+            raise InputError(f"--set {item}: {exc.problem}") from None
     return from_dict(data)
 
 

@@ -19,22 +19,25 @@ from smsl_train.env.resets import ExpertMotion, skill_index
 
 
 class ExpertTransitions:
-    def __init__(self, motions: Sequence[ExpertMotion], dt: float, weights: Sequence[float] | None = None):
+    def __init__(self, motions: Sequence[ExpertMotion], dt: float, weights: Sequence[float] | None = None,
+                 history: int = 1):
         if not motions:
             raise ValueError("expert transitions: no clips")
         if weights is not None and len(weights) != len(motions):
             raise InputError(f"expert transitions: {len(weights)} clip weights for {len(motions)} clips")
+        if history < 1:
+            raise InputError(f"expert transitions: history must be at least 1 frame, is {history}")
         self.dt = dt
+        self.history = history
         self.q: list[torch.Tensor] = []  # per clip (T, n) rad
         self.fps: list[float] = []
         durations = []
         for k, m in enumerate(motions):
             q = torch.as_tensor(np.asarray(m.q), dtype=torch.float32)
             duration = (len(q) - 1) / float(m.fps)
-            if duration <= dt:
-                raise ValueError(
-                    f"clip {m.name or k}: {duration:.3f} s long, shorter than one policy step ({dt} s)"
-                )
+            if duration <= history * dt:
+                span = "one policy step" if history == 1 else f"{history} policy steps"
+                raise ValueError(f"clip {m.name or k}: {duration:.3f} s long, shorter than {span} ({history * dt:g} s)")
             self.q.append(q)
             self.fps.append(float(m.fps))
             durations.append(duration)
@@ -61,14 +64,18 @@ class ExpertTransitions:
 
     def sample_labeled(self, n: int, generator: torch.Generator | None = None
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(n, joints) s and s' rad, and (n,) long the skill of each transition's clip."""
+        """(n, H joints) s and (n, joints) s' rad, and (n,) long the skill of each transition's clip."""
         clips = torch.multinomial(self.weights, n, replacement=True, generator=generator)
         u = torch.rand(n, generator=generator)
-        s = torch.empty(n, self.state_dim)
+        h = self.history
+        s = torch.empty(n, h * self.state_dim)
         s_next = torch.empty(n, self.state_dim)
         for c in torch.unique(clips).tolist():
             rows = torch.nonzero(clips == c).flatten()
-            t = u[rows] * (self.durations[c] - self.dt)
-            s[rows] = self._at(c, t)
-            s_next[rows] = self._at(c, t + self.dt)
+            t = u[rows] * (self.durations[c] - h * self.dt)
+            if h == 1:
+                s[rows] = self._at(c, t)
+            else:
+                s[rows] = torch.cat([self._at(c, t + k * self.dt) for k in range(h)], dim=-1)
+            s_next[rows] = self._at(c, t + h * self.dt)
         return s, s_next, self.skills[clips]

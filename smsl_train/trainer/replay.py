@@ -1,4 +1,6 @@
-"""A fixed-size ring of policy transitions (s, s') for the discriminator, each with its commanded skill."""
+"""A fixed-size ring of policy transitions (s, s') for the discriminator, each with its commanded skill.
+
+With ``history`` H > 1 (AmpConfig.history) s is the H frames before s' (oldest first, flattened)."""
 
 from __future__ import annotations
 
@@ -14,11 +16,11 @@ class TransitionReplay:
     the rollout can insert under inference mode and the discriminator can train on samples later.
     """
 
-    def __init__(self, capacity: int, state_dim: int, device: str | torch.device = "cpu"):
+    def __init__(self, capacity: int, state_dim: int, device: str | torch.device = "cpu", history: int = 1):
         if capacity < 1:
             raise InputError(f"replay capacity must be positive, is {capacity}")
         self.capacity = capacity
-        self.states = torch.zeros(capacity, state_dim, device=device)
+        self.states = torch.zeros(capacity, history * state_dim, device=device)
         self.next_states = torch.zeros(capacity, state_dim, device=device)
         self.skills = torch.zeros(capacity, dtype=torch.long, device=device)
         self.position = 0  # next row to write
@@ -60,6 +62,9 @@ class TransitionReplay:
         }
 
     def load_state_dict(self, data: dict) -> None:
+        if data["states"].shape[1:] != self.states.shape[1:]:
+            raise InputError(f"the checkpoint's replay holds windows of {data['states'].shape[-1]} columns before s', "
+                             f"this run's {self.states.shape[-1]} (amp.history differs)")
         n = min(len(data["states"]), self.capacity)
         self.states[:n] = data["states"][:n]
         self.next_states[:n] = data["next_states"][:n]
