@@ -79,6 +79,15 @@ class GoalRewardConfig:
     quad_gaits: tuple[tuple[bool, ...], ...] = ((True, False, False, True), (False, True, True, False))
     biped_gaits: tuple[tuple[bool, ...], ...] = ((False, False, True, False), (False, False, False, True))
     contact_force_threshold: float = 1.0  # N, a foot is in contact when its touch sensor reads more
+    # Not in the paper (0 = off): smoothness penalties taken from the env reward each step, the
+    # action rate w x sum_j (a_t - a_{t-1})^2 (a: the clipped action, a_{-1} = 0 at an episode
+    # start) and the joint acceleration w x sum_j ((qd_t - qd_{t-1}) / dt)^2 rad^2/s^4. The idea
+    # is legged_gym's (action_rate and dof_acc). Its scales, -0.01 and -2.5e-7 against a velocity
+    # tracking scale of 1.0 (all three times its dt), are the usual magnitudes: 0.01 and 2.5e-7
+    # here keep the same ratio to eq. 11's velocity term, whose weight is also 1.0 per step.
+    # Neither enters r^G: ACSM and STA see the goal reward alone.
+    w_action_rate: float = 0.0
+    w_joint_acceleration: float = 0.0
 
 
 @dataclass(frozen=True)

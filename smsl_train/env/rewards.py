@@ -30,6 +30,8 @@ Decisions where the paper is ambiguous (DOMAIN.md section 1):
 - Not in the paper, off by default: ``w_biped_velocity`` (eq. 16's omega^v apart from eq. 11's),
   ``biped_velocity_upright_only`` (eq. 16 pays only while eq. 13's top step is reached) and
   ``scale_to_optimum`` (the reward paid is r^G / r*_x, r*_x = :func:`optimal_goal_rewards`).
+- Not in the paper, off by default: the smoothness penalties ``w_action_rate`` and
+  ``w_joint_acceleration`` (legged_gym's), taken from the env reward, outside r^G.
 """
 
 from __future__ import annotations
@@ -133,6 +135,17 @@ def front_feet_height(front_foot_height: torch.Tensor, pitch: torch.Tensor, cfg:
 def base_height(height: torch.Tensor, cfg: GoalRewardConfig) -> torch.Tensor:
     """Eq. 17: w^B_base exp(-|h - 0.45| / sigma^base), m."""
     return cfg.w_biped_base * torch.exp(-(height - cfg.biped_base_target).abs() / cfg.sigma_biped_base)
+
+
+def action_rate_penalty(action: torch.Tensor, previous: torch.Tensor, weight: float) -> torch.Tensor:
+    """w sum_j (a_t - a_{t-1})^2 (N,), actions (N, J) as the env applied them."""
+    return weight * (action - previous).square().sum(-1)
+
+
+def joint_acceleration_penalty(joint_vel: torch.Tensor, previous: torch.Tensor, dt: float,
+                               weight: float) -> torch.Tensor:
+    """w sum_j ((qd_t - qd_{t-1}) / dt)^2 (N,), joint velocities (N, J) rad/s one policy step dt apart."""
+    return weight * ((joint_vel - previous) / dt).square().sum(-1)
 
 
 def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:

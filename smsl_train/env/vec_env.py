@@ -19,7 +19,8 @@ at the switch step -> subset resets -> observations. No per-environment Python l
   "graced_contact" (N,) bool  a watched link touched in the contact grace (TerminationConfig);
                            the reward is w_goal r^G as paid minus contact_grace_penalty for these
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
-                           term's skill, "/termination/<cause>" fraction of environments per step
+                           term's skill, "/termination/<cause>" fraction of environments per step,
+                           "/penalty/<name>" mean of each enabled smoothness penalty (GoalRewardConfig)
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSa
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, ResetStates, StateSampler
-from smsl_train.env.rewards import TERMS, GoalRewards
+from smsl_train.env.rewards import TERMS, GoalRewards, action_rate_penalty, joint_acceleration_penalty
 from smsl_train.env.state import RobotState
 from smsl_train.env.terminations import TerminationRule
 
@@ -93,6 +94,8 @@ class SkillEnv(VecEnv):
         self.default_pose = torch.as_tensor(self.robot.default_pose, dtype=torch.float32, device=self.device)
         self.action_scale = self.robot.control.action_scale
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
+        # joint velocities the last step ended with (a reset's own): the joint-acceleration penalty's qd_{t-1}
+        self.last_joint_vel = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
         self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
@@ -137,6 +140,7 @@ class SkillEnv(VecEnv):
     def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         clip = self.cfg.action_clip
         actions = torch.nan_to_num(actions.to(self.device, torch.float32), nan=0.0).clamp(-clip, clip)
+        previous_action = self.last_action
         self.last_action = actions
         self.backend.set_targets(self.default_pose + self.action_scale * actions)
         if self.push_steps is not None:
@@ -153,6 +157,7 @@ class SkillEnv(VecEnv):
         )
         dones = ends.done
         next_obs = self._observe(state)
+        penalties = self._smoothness_penalties(actions, previous_action, state.joint_vel)
 
         switch = (self.episode_length_buf == self.cfg.commands.switch_step) & ~dones
         switch_ids = torch.nonzero(switch).flatten()
@@ -190,7 +195,25 @@ class SkillEnv(VecEnv):
         reward = self.cfg.rewards.w_goal * terms["goal_paid"]
         if self.cfg.terminations.contact_grace_penalty:
             reward = reward - self.cfg.terminations.contact_grace_penalty * ends.graced_contact.float()
+        for name, penalty in penalties.items():
+            reward = reward - penalty
+            extras["log"][f"/penalty/{name}"] = penalty.mean()
         return obs, reward, dones, extras
+
+    def _smoothness_penalties(self, actions: torch.Tensor, previous_action: torch.Tensor,
+                              joint_vel: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The enabled smoothness penalties (N,) of this step (GoalRewardConfig.w_action_rate,
+        w_joint_acceleration), and this step's joint velocities kept for the next (before resets,
+        which put their own start velocities there)."""
+        r = self.cfg.rewards
+        out = {}
+        if r.w_action_rate:
+            out["action_rate"] = action_rate_penalty(actions, previous_action, r.w_action_rate)
+        if r.w_joint_acceleration:
+            out["joint_acceleration"] = joint_acceleration_penalty(joint_vel, self.last_joint_vel, self.dt,
+                                                                   r.w_joint_acceleration)
+        self.last_joint_vel = joint_vel.clone()
+        return out
 
     # --- internals ---
     def _observe(self, state: RobotState | None = None, rows: torch.Tensor | None = None) -> TensorDict:
@@ -219,6 +242,7 @@ class SkillEnv(VecEnv):
         self.reset_source[ids] = source.to(self.device)
         self.episode_length_buf[ids] = 0
         self.last_action[ids] = 0.0
+        self.last_joint_vel[ids] = self.backend.qvel[ids, 6:].to(self.last_joint_vel.dtype)
         self.goal_rewards.reset(ids)
         self.terminations.reset(ids)
 
