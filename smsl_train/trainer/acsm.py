@@ -3,6 +3,12 @@
 Eq. 5: rbar_x = mean over the steps of environments commanded skill x of r^G (one rollout).
 Eq. 6: score_x = rbar_x / r*_x, r*_x the goal reward per step of an optimal state of skill x
        (:func:`optimal_goal_rewards`, derived from the reward definitions and their config).
+The score is capped at 1: r*_x is the reward of the skill done as intended (the quadruped's is a
+trot's: two stance feet on the ground), and eq. 10's mean over the four feet pays a flight phase
+more (all four feet at h*: 1.0 against the trot's 0.65), so a rollout with flight phases (the
+hopping the paper's section 4.4.1 calls undesired) can average above r*_x. Above 1 the weight
+is at its floor either way; the cap keeps the score a share of the optimum (docs/decisions.md).
+The unclipped ratio is mean_goal / r*_x.
 Weights: w_x = clip(1 - score_x, floor, 1); sampling probability p_x = w_x / sum(w) (the
 paper's "minimum sampling probability of 50%" read as the floor of w, DOMAIN.md s1). Until a
 skill has been seen its score is 0 (weight 1).
@@ -82,7 +88,8 @@ class ACSMSampler:
         blend = torch.where(self.seen, (1 - a) * self.mean_goal + a * mean, mean)
         self.mean_goal = torch.where(have, blend, self.mean_goal)
         self.seen |= have
-        self.score = torch.where(self.seen, self.mean_goal / self.optimal, torch.zeros_like(self.optimal))
+        ratio = (self.mean_goal / self.optimal).clamp(max=1.0)  # see the module docstring
+        self.score = torch.where(self.seen, ratio, torch.zeros_like(self.optimal))
         self.weights = skill_weights(self.score, self.floor)
         self._update_lengths()
         share = self.weights
