@@ -12,7 +12,8 @@ Per rollout step (``process_env_step``, under ``torch.inference_mode``):
     tracker per env; a window not yet full repeats the episode's first frame, is scored but
     kept out of the replay);
   - reward (eq. 3): r = w^I r^I + (env reward = w^G r^G), r^I from eq. 2;
-  - (s, s') go into the policy replay ring; s' with r^G and the episode end into the STA record;
+  - (s, s') go into the policy replay ring; s' (or s_t, ``StaConfig.stored_state``) with r^G and
+    the episode end into the STA record;
   - r^G per skill into ACSM.
 After the rollout (``compute_returns``): PPO's returns, then STA's eqs. 7-8 on the rollout and
 ACSM's weight update (both before ``update()``, which clears the storage).
@@ -37,7 +38,7 @@ from tensordict import TensorDict
 
 from smsl_train.cassi.skills import WindowTracker
 from smsl_train.env.config import SKILLS
-from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion
+from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion, ResetStates
 from smsl_train.env.rewards import optimal_goal_rewards
 from smsl_train.trainer.acsm import ACSMSampler
 from smsl_train.trainer.config import AcsmConfig, AmpConfig, StaConfig
@@ -111,7 +112,11 @@ class AMPPPO(PPO):
             env.set_skill_sampler(self.acsm)
         if self.sta_cfg.enabled:
             self.sta_buffer = STABuffer(self.sta_cfg.capacity, env.num_actions, self.sta_cfg.match_skill)
-            self.rollout_states = RolloutStates(num_steps, env.num_envs, env.num_actions)
+            self.rollout_states = RolloutStates(num_steps, env.num_envs, env.num_actions,
+                                                stored_state=self.sta_cfg.stored_state)
+            if self.sta_cfg.stored_state == "current":
+                state = env.robot_state()
+                self.rollout_states.begin(ResetStates.from_robot_state(state), state.base_pos)
             env.set_state_sampler(self.sta_buffer)
 
     # --- rollout ---
@@ -135,7 +140,7 @@ class AMPPPO(PPO):
         else:
             self.replay.insert(s[full], s_next[full], skill[full])
         if self.rollout_states is not None:
-            self.rollout_states.write(step, extras, dones)
+            self.rollout_states.write(step, extras, dones, self._restarts(dones))
         if self.acsm is not None:
             self.acsm.record(extras["goal"], extras["skill"])
         resets = dones.bool().cpu()
@@ -158,6 +163,17 @@ class AMPPPO(PPO):
             ended = torch.nonzero(dones.bool()).flatten()
             if len(ended):
                 self.amp_windows.restart(obs["amp"][ended].to(self.device), ended)
+
+    def _restarts(self, dones: torch.Tensor) -> tuple[torch.Tensor, ResetStates, torch.Tensor] | None:
+        """The rows reset by this step and their start states (s_t of their next step), for STA's
+        "current" reading; None otherwise (the env's state is read only then)."""
+        if self.sta_cfg.stored_state != "current":
+            return None
+        ids = torch.nonzero(dones.bool()).flatten()
+        if not len(ids):
+            return None
+        state = self.env.robot_state(ids.to(self.env.device))
+        return ids, ResetStates.from_robot_state(state), state.base_pos
 
     def policy_window(self, s: torch.Tensor, s_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The discriminator's s for this step: the observation's s itself (history 1, the paper's

@@ -87,6 +87,14 @@ class StaConfig:
     # biped's r^G per step is 5-7x the quadruped's, 98 % quadruped states with scale_to_optimum,
     # so one of the two switches gets no STA starts (docs/experiments/contact-grace.md).
     threshold_per_skill: bool = False
+    # Which state eq. 7's mu_{t+1} puts in B_STA (docs/decisions.md): "next" s_{t+1}, the state whose
+    # V(s_{t+1}) mu holds; "current" s_t, as the paper's text words it ("the criterion for assessing
+    # the quality of the state s_t"), the state the step started from.
+    stored_state: str = "next"
+
+    def __post_init__(self):
+        if self.stored_state not in ("next", "current"):
+            raise InputError(f"sta.stored_state must be 'next' or 'current', is {self.stored_state!r}")
 
 
 @dataclass(frozen=True)

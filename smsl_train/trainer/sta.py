@@ -13,6 +13,9 @@ A state s_{t+1} enters B_STA when mu_{t+1} > threshold_{t+1}. Decisions:
   observation after the rollout), the values PPO's advantage estimate uses.
 - The stored state is the full simulator state of s_{t+1}: base position and quaternion, joint
   positions and velocities, base linear (world) and angular (base frame) velocity, the skill and c_v.
+  ``StaConfig.stored_state = "current"`` stores s_t instead, the state the step started from (the
+  previous step's end, or its reset's start state), the paper's text ("the quality of the state
+  s_t"); both readings are in docs/decisions.md.
   A reset writes all but the base position (the env places the lowest foot on the ground and
   draws the position and yaw itself).
 - Eviction: first in, first out; each iteration adds at most ``max_insert`` of its selected
@@ -60,27 +63,55 @@ def select_good_states(
     return valid & (mu > threshold), mu, threshold
 
 
-class RolloutStates:
-    """Per-step storage of one rollout's s_{t+1} states, r^G_t and episode ends, (T, N, ...).
-    Allocated outside inference mode, filled in place during the rollout."""
+STORED_STATES = ("next", "current")  # StaConfig.stored_state: s_{t+1} or s_t
 
-    def __init__(self, num_steps: int, num_envs: int, num_joints: int, device: str | torch.device = "cpu"):
+
+def _state_fields(state: ResetStates, base_pos: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {"base_pos": base_pos, "base_quat": state.base_quat, "joint_pos": state.joint_pos,
+            "joint_vel": state.joint_vel, "base_lin_vel": state.base_lin_vel, "base_ang_vel": state.base_ang_vel}
+
+
+class RolloutStates:
+    """Per-step storage of one rollout's candidate states (s_{t+1}, or s_t with ``stored_state``
+    "current"), r^G_t and episode ends, (T, N, ...). Allocated outside inference mode, filled in
+    place during the rollout."""
+
+    def __init__(self, num_steps: int, num_envs: int, num_joints: int, device: str | torch.device = "cpu",
+                 stored_state: str = "next"):
+        if stored_state not in STORED_STATES:
+            raise InputError(f"STA stored_state must be one of {', '.join(STORED_STATES)}, is {stored_state!r}")
         t, n, j = num_steps, num_envs, num_joints
         dims = {"base_pos": 3, "base_quat": 4, "joint_pos": j, "joint_vel": j, "base_lin_vel": 3, "base_ang_vel": 3}
+        self.stored_state = stored_state
         self.data = {name: torch.zeros(t, n, d, device=device) for name, d in dims.items()}
+        # "current": the state each environment's next step starts from (s_t), kept across rollouts
+        self.start = {name: torch.zeros(n, d, device=device) for name, d in dims.items()}
         self.skill = torch.zeros(t, n, dtype=torch.long, device=device)
         self.velocity_command = torch.zeros(t, n, device=device)
         self.goal = torch.zeros(t, n, device=device)
         self.valid = torch.zeros(t, n, dtype=torch.bool, device=device)
 
-    def write(self, step: int, extras: dict, dones: torch.Tensor) -> None:
-        state: ResetStates = extras["state"]
-        self.data["base_pos"][step] = extras["base_pos"]
-        self.data["base_quat"][step] = state.base_quat
-        self.data["joint_pos"][step] = state.joint_pos
-        self.data["joint_vel"][step] = state.joint_vel
-        self.data["base_lin_vel"][step] = state.base_lin_vel
-        self.data["base_ang_vel"][step] = state.base_ang_vel
+    def begin(self, state: ResetStates, base_pos: torch.Tensor) -> None:
+        """The states the next step starts from (the env's current states; "current" only)."""
+        for name, value in _state_fields(state, base_pos).items():
+            self.start[name][:] = value
+
+    def write(self, step: int, extras: dict, dones: torch.Tensor,
+              restarts: tuple[torch.Tensor, ResetStates, torch.Tensor] | None = None) -> None:
+        """One step's record. ``restarts`` ("current" only): the rows that reset after the step,
+        their start states and base positions, which their next step starts from."""
+        reached = _state_fields(extras["state"], extras["base_pos"])
+        if self.stored_state == "next":
+            for name, value in reached.items():
+                self.data[name][step] = value
+        else:
+            for name, value in reached.items():
+                self.data[name][step] = self.start[name]
+                self.start[name][:] = value
+            if restarts is not None:
+                ids, state, base_pos = restarts
+                for name, value in _state_fields(state, base_pos).items():
+                    self.start[name][ids.to(self.start[name].device)] = value.to(self.start[name].device)
         self.skill[step] = extras["skill"]
         self.velocity_command[step] = extras["velocity_command"]
         self.goal[step] = extras["goal_paid"]  # r^G in the units the critic's V is trained in
