@@ -79,6 +79,8 @@ def _run(argv, cli=train_cli):
     ("amp.w_style_raised=[1]", "amp.w_style_raised expects a number or null, got '[1]'"),
     ("amp.w_stile=0.2", "unknown key 'w_stile' in amp (known: w_style,"),
     ("ampp.w_style=0.2", "'ampp' is not a config section"),
+    ("amp.history=0", "amp.history must be an integer >= 1"),
+    ("sta.stored_state=s_t", "sta.stored_state must be 'next' or 'current'"),
 ])
 def test_set_is_checked_against_the_config_field_types(tmp_path, assignment, expected):
     rc, _, err = _run(["train", "--motions", str(tmp_path), "--out", str(tmp_path / "run"), "--set", assignment])
@@ -91,10 +93,14 @@ def test_set_converts_values_that_fit():
     from smsl_train.trainer.config import preset, with_overrides
 
     cfg = with_overrides(preset(), ["amp.w_style=1", "name=123", "amp.clip_weights=[1, 2]", "amp.w_style_raised=null",
-                                    "env.terminations.contact_grace_s=[0.5, 0.5]"])
+                                    "env.terminations.contact_grace_s=[0.5, 0.5]", "amp.history=4",
+                                    "sta.stored_state=current", "env.rewards.w_action_rate=0.01",
+                                    "env.rewards.w_joint_acceleration=2.5e-7"])
     assert cfg.amp.w_style == 1.0 and isinstance(cfg.amp.w_style, float) and cfg.name == "123"
     assert cfg.amp.clip_weights == (1.0, 2.0) and cfg.amp.w_style_raised is None
     assert cfg.env.terminations.contact_grace_s == (0.5, 0.5)
+    assert cfg.amp.history == 4 and cfg.sta.stored_state == "current"
+    assert cfg.env.rewards.w_action_rate == 0.01 and cfg.env.rewards.w_joint_acceleration == 2.5e-7
 
 
 @pytest.mark.parametrize("prog, module", [("smsl-train", train_cli), ("smsl-dataset", dataset_cli)])
