@@ -36,6 +36,7 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.utils.utils import reduce_gradients_in_buckets
 from tensordict import TensorDict
 
+from dataset_tools.files import InputError
 from smsl_train.cassi.skills import WindowTracker
 from smsl_train.env.config import SKILLS
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER, ExpertMotion, ResetStates
@@ -332,10 +333,21 @@ class AMPPPO(PPO):
         out["style_weight"] = self.style_weight.state_dict()
         return out
 
+    def _check_discriminator_shapes(self, saved: dict) -> None:
+        """A checkpoint whose discriminator has other layer shapes (a changed amp.history,
+        amp.condition_on_skill or amp.hidden_dims) is the user's input, not a bug: say which."""
+        own = self.discriminator.state_dict()
+        for name, tensor in saved.items():
+            if name in own and own[name].shape != tensor.shape:
+                raise InputError(f"the checkpoint's discriminator has {name} of shape {tuple(tensor.shape)}, this "
+                                 f"config's {tuple(own[name].shape)}: amp.history, amp.condition_on_skill or "
+                                 "amp.hidden_dims differ from the run's")
+
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:
         iteration = super().load(loaded_dict, load_cfg, strict)
         want = load_cfg or {"discriminator": True, "replay": True, "sta": True, "acsm": True}
         if want.get("discriminator") and "discriminator_state_dict" in loaded_dict:
+            self._check_discriminator_shapes(loaded_dict["discriminator_state_dict"])
             self.discriminator.load_state_dict(loaded_dict["discriminator_state_dict"], strict=strict)
             self.disc_optimizer.load_state_dict(loaded_dict["discriminator_optimizer_state_dict"])
         if want.get("replay") and "replay" in loaded_dict:

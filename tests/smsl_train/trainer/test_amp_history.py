@@ -181,3 +181,12 @@ def test_the_cassi_baseline_refuses_windows(motions):
                               amp=dataclasses.replace(cfg.amp, history=2))
     with pytest.raises(InputError, match="amp.history must be 1"):
         build_runner(cfg, motions)
+
+
+def test_a_checkpoint_of_another_history_is_refused_by_name(motions):
+    saved = _runner(motions, 1).alg.save()
+    other = _runner(motions, 2).alg
+    with pytest.raises(InputError, match="amp.history"):
+        other.load(saved, None, strict=True)
+    same = _runner(motions, 2).alg
+    same.load(other.save(), None, strict=True)  # the same history loads
