@@ -1,12 +1,16 @@
 """The whole chain on the embedded default (what ``make demo`` runs through ``smsl-train demo``):
 
 1. the robot stands under PD (from its default pose and after a 10 cm drop);
-2. the shipped clips are rebuilt from their keyframe sources, compared byte for byte with the
+2. the shipped policy (``policies/solo8_smsl``, an hour of training) is evaluated on a few agents
+   and rendered: what the method reaches;
+3. the shipped clips are rebuilt from their keyframe sources, compared byte for byte with the
    committed ones, and validated;
-3. a short CPU run of the ``smsl`` preset trains on the rebuilt clips;
-4. the policy is evaluated (survival, DTW, correspondence, t-SNE, curves) and rendered to a video;
-5. the policy is exported (TorchScript + ONNX, checked against torch);
-6. where the report, the video and the exported policy are.
+4. a short CPU run of the ``smsl`` preset trains on the rebuilt clips: by default as many
+   iterations (at most DEMO_ITERATIONS) as fit the demo's time budget on this machine, measured by
+   the shipped policy's evaluation, so a slow machine still finishes in about ten minutes;
+5. that policy is evaluated (survival, DTW, correspondence, t-SNE, curves) and rendered to a video;
+6. it is exported (TorchScript + ONNX, checked against torch);
+7. where the reports, the videos and the exported policy are.
 
 Everything goes into one folder (default ``runs/demo``), replaced by the next demo.
 """
@@ -24,10 +28,16 @@ from pathlib import Path
 from dataset_tools.files import InputError
 from smsl_train.eval.config import EvalConfig
 
-# Iterations of the demo's training run: ~1.3-2 s each on 2 cores (1,024 environments, docs/benchmarks.md), chosen so that the whole demo stays near 8-10 minutes on a shared 2-core machine.
+# The most iterations of the demo's training run: ~1.3-2 s each on an idle 2-core machine (1,024
+# environments, docs/benchmarks.md). A short run shows the chain, not the skills: those are the
+# shipped policy's.
 DEMO_ITERATIONS = 250
-# The demo's evaluation: the paper's protocol with fewer agents (the paper: 500 per pair).
-DEMO_EVAL = EvalConfig(agents=100, dtw_agents=32, tsne_agents=4)
+# The whole demo's wall-clock aim: the training gets what the other stages leave of it.
+DEMO_BUDGET_S = 540.0
+MIN_TRAIN_S = 60.0  # below this a run is only a few iterations on a slow machine
+# The demo's evaluations: the paper's protocol on flat ground with fewer agents (the paper: 500
+# per pair on two terrains); the shipped policy's full report is in its folder.
+DEMO_EVAL = EvalConfig(agents=32, terrains=("flat",), dtw_agents=8, tsne_agents=2)
 MARKER = "demo.json"  # written into the demo folder; a folder without it is never deleted
 
 
@@ -103,22 +113,55 @@ def rebuild_clips(motions: Path, out_dir: Path) -> tuple[list[Path], bool]:
     return written, valid
 
 
-def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", iterations: int = DEMO_ITERATIONS,
+def show_shipped(out: Path, eval_cfg: EvalConfig, video_schedule: str | None):
+    """Evaluate and render the shipped policy into ``out``; returns its ReportPaths or None
+    when the checkout has no shipped policy."""
+    from smsl_train.eval.evaluate import evaluate_checkpoint
+    from smsl_train.policy_folder import POLICY_DIR
+
+    if not (POLICY_DIR / "config.json").is_file():
+        print(f"      no shipped policy in {POLICY_DIR}: skipped")
+        return None
+    facts = json.loads((POLICY_DIR / "shipped.json").read_text())
+    paths = evaluate_checkpoint(POLICY_DIR, out, eval_cfg, video=True, video_schedule=video_schedule)
+    shipped = json.loads((POLICY_DIR / "report" / "report.json").read_text())
+    print(f"      the SHIPPED policy ({POLICY_DIR.name}: {facts['iterations']:,} iterations, seed {facts['seed']}):")
+    _print_survival(json.loads(paths.json.read_text()), f"here, {eval_cfg.agents} agents per pair")
+    _print_survival(shipped, f"its report, {facts['report_agents_per_pair']} agents per pair")
+    return paths
+
+
+def _print_survival(report: dict, label: str) -> None:
+    for s in report["survival"]:
+        names = s["rows_first_skill"]
+        pairs = ", ".join(f"{a}->{b} {s['rate'][i][j]:.2f}" for i, a in enumerate(names) for j, b in enumerate(names))
+        print(f"      survival on {s['terrain']} ({label}): {pairs}")
+
+
+def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", iterations: int | None = None,
              eval_cfg: EvalConfig = DEMO_EVAL, robot: str = "solo8", seconds: float = 5.0,
-             num_envs: int | None = None, video_schedule: str | None = None) -> DemoResult:
+             num_envs: int | None = None, video_schedule: str | None = None,
+             show_shipped_policy: bool = True) -> DemoResult:
+    """The demo's stages (module docstring). ``iterations``: a fixed training length; None sizes
+    it to the time budget."""
     from smsl_train.eval.evaluate import evaluate_checkpoint
     from smsl_train.trainer.config import preset
     from smsl_train.trainer.export import export_run
     from smsl_train.trainer.runner import build_runner, load_motions, train
 
-    n = 6
+    n = 7
     t0 = time.perf_counter()
     out, motions = Path(out), Path(motions)
     _stage(1, n, "standing checks under PD at the default pose")
     if not check_robot(robot, seconds):
         return DemoResult(False, out)
     prepare_folder(out)
-    _stage(2, n, f"rebuild and validate the shipped clips ({motions}/sources -> {out / 'motions'})")
+    _stage(2, n, f"evaluate and render the shipped policy ({time.perf_counter() - t0:.0f} s so far)")
+    t_shipped = time.perf_counter()
+    shipped = show_shipped(out / "shipped", eval_cfg, video_schedule) if show_shipped_policy else None
+    # The trained policy's evaluation, video and export repeat the shipped policy's work.
+    after_training_s = 1.2 * (time.perf_counter() - t_shipped) + 15.0
+    _stage(3, n, f"rebuild and validate the shipped clips ({motions}/sources -> {out / 'motions'})")
     clips, valid = rebuild_clips(motions, out / "motions")
     if not valid:
         print("demo: a rebuilt clip has validation errors")
@@ -127,27 +170,32 @@ def run_demo(out: str | Path = "runs/demo", motions: str | Path = "motions", ite
     cfg = preset("smsl", "cpu", seed=0)
     if num_envs is not None:
         cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=num_envs))
+    time_limit = None
+    if iterations is None:
+        iterations = DEMO_ITERATIONS
+        time_limit = max(MIN_TRAIN_S, DEMO_BUDGET_S - (time.perf_counter() - t0) - after_training_s)
     cfg = dataclasses.replace(cfg, save_interval=max(50, iterations))
-    _stage(3, n, f"train the smsl preset: {iterations} iterations x {cfg.env.num_envs} envs x "
-                 f"{cfg.ppo.num_steps_per_env} steps ({time.perf_counter() - t0:.0f} s so far; console log in "
-                 f"{run_dir / 'train.log'})")
+    size = f"{iterations} iterations" if time_limit is None else \
+        f"up to {iterations} iterations or {time_limit:.0f} s, what this machine's speed leaves of the demo's budget"
+    _stage(4, n, f"train the smsl preset: {size} x {cfg.env.num_envs} envs x {cfg.ppo.num_steps_per_env} steps "
+                 f"({time.perf_counter() - t0:.0f} s so far; console log in {run_dir / 'train.log'})")
     run_dir.mkdir(parents=True)
     with open(run_dir / "train.log", "a") as log, contextlib.redirect_stdout(log):  # rsl-rl's model printout
         runner = build_runner(cfg, load_motions(clips), log_dir=run_dir, motion_paths=clips)
-    checkpoint = train(runner, iterations, progress=True)
+    checkpoint = train(runner, iterations, progress=True, time_limit_s=time_limit)
     del runner
-    _stage(4, n, f"evaluate {checkpoint.name} and render a video ({time.perf_counter() - t0:.0f} s so far)")
+    _stage(5, n, f"evaluate {checkpoint.name} and render a video ({time.perf_counter() - t0:.0f} s so far)")
     paths = evaluate_checkpoint(checkpoint, out / "eval", eval_cfg, video=True, video_schedule=video_schedule)
-    _stage(5, n, f"export the policy ({time.perf_counter() - t0:.0f} s so far)")
+    _stage(6, n, f"export the policy ({time.perf_counter() - t0:.0f} s so far)")
     exported, diffs = export_run(run_dir, checkpoint)
     worst = max(diffs.values())
     print(f"      max |action diff| vs torch: TorchScript {diffs['torchscript_max_abs_diff']:.2e}, "
           f"ONNX Runtime {diffs['onnx_max_abs_diff']:.2e}")
     ok = worst <= 1e-5
-    _stage(6, n, f"done in {time.perf_counter() - t0:.0f} s")
-    summary = json.loads(paths.json.read_text())
-    for s in summary["survival"]:
-        print(f"      survival on {s['terrain']}: mean {s['mean_rate']:.2f} over the skill pairs")
+    _stage(7, n, f"done in {time.perf_counter() - t0:.0f} s")
+    if shipped is not None:
+        print(f"      the shipped policy: report {shipped.markdown}, video {shipped.video}")
+    _print_survival(json.loads(paths.json.read_text()), f"the demo's own {checkpoint.name}, a short run")
     print(f"      report:          {paths.markdown}")
     print(f"      numbers:         {paths.json}")
     print(f"      video:           {paths.video}")

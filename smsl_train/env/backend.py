@@ -57,6 +57,22 @@ def build_env_model(robot: RobotSpec, terrain: str) -> mujoco.MjModel:
     return spec.compile()
 
 
+
+def link_contact_layout(m, robot) -> tuple[list[str], dict[str, list[int]]]:
+    """The bodies whose ground contact the env reads (each leg's upper and lower link, then the
+    base) and, per LINK_GROUPS group, their indices in that list: the same for every backend,
+    since they all compile the model of robots.mjcf."""
+    names, groups = [], {g: [] for g in LINK_GROUPS}
+    for foot in robot.foot_frames:  # foot body -> shin (lower leg) -> upper leg, as robots.mjcf
+        lower = int(m.body_parentid[m.body(foot).id])
+        upper = int(m.body_parentid[lower])
+        for group, body in (("upper_legs", upper), ("lower_legs", lower)):
+            groups[group].append(len(names))
+            names.append(m.body(body).name)
+    groups["base"].append(len(names))
+    names.append("base")
+    return names, groups
+
 class PhysicsBackend(Protocol):
     """What the environment needs from a simulator. Tensors are (N, ...) on ``device``."""
 
@@ -170,15 +186,7 @@ class MujocoBatchBackend:
 
         self.foot_site_ids = torch.tensor([m.site(f).id for f in robot.foot_frames])
         self.touch_adr = torch.tensor([int(m.sensor_adr[m.sensor(f"{f}_touch").id]) for f in robot.foot_frames])
-        names, groups = [], {g: [] for g in LINK_GROUPS}
-        for foot in robot.foot_frames:  # foot body -> shin (lower leg) -> upper leg, as robots.mjcf
-            lower = int(m.body_parentid[m.body(foot).id])
-            upper = int(m.body_parentid[lower])
-            for group, body in (("upper_legs", upper), ("lower_legs", lower)):
-                groups[group].append(len(names))
-                names.append(m.body(body).name)
-        groups["base"].append(len(names))
-        names.append("base")
+        names, groups = link_contact_layout(m, robot)
         self.link_contact_names = names
         self.link_contact_groups = groups
         self.contact_adr = torch.tensor([int(m.sensor_adr[m.sensor(f"{n}_contact").id]) for n in names])

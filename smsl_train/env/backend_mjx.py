@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from robots.spec import RobotSpec
-from smsl_train.env.backend import LINK_GROUPS, RESET_TIME, TerrainHeight, build_env_model
+from smsl_train.env.backend import RESET_TIME, TerrainHeight, build_env_model, link_contact_layout
 
 # mujoco.mjx tries to import MuJoCo Warp and prints a line when it is not installed; the JAX
 # implementation used here does not need it.
@@ -239,15 +239,7 @@ class MjxBackend:
         self.touch_adr = torch.tensor(
             [int(m.sensor_adr[m.sensor(f"{f}_touch").id]) for f in robot.foot_frames], device=self.device
         )
-        names, groups = [], {g: [] for g in LINK_GROUPS}
-        for foot in robot.foot_frames:  # foot body -> shin (lower leg) -> upper leg, as robots.mjcf
-            lower = int(m.body_parentid[m.body(foot).id])
-            upper = int(m.body_parentid[lower])
-            for group, body in (("upper_legs", upper), ("lower_legs", lower)):
-                groups[group].append(len(names))
-                names.append(m.body(body).name)
-        groups["base"].append(len(names))
-        names.append("base")
+        names, groups = link_contact_layout(m, robot)
         self.link_contact_names = names
         self.link_contact_groups = groups
         self.contact_adr = torch.tensor(

@@ -302,8 +302,12 @@ def test_demo_chain_runs_small(tmp_path):
                           seconds=1.0, num_envs=16, video_schedule="quadruped:0.3:0.1,biped:0.2:0.1")
     log = text.getvalue()
     assert result.ok, log
-    for k in range(1, 7):
-        assert f"[{k}/6]" in log
+    for k in range(1, 8):
+        assert f"[{k}/7]" in log
+    from smsl_train.policy_folder import POLICY_DIR
+
+    if (POLICY_DIR / "config.json").is_file():  # the shipped policy's stage says whose figures it shows
+        assert "the SHIPPED policy" in log and (out / "shipped" / "report.json").is_file()
     assert log.count("identical to the shipped clip; validation clean") == 3
     assert result.report.is_file() and result.video.is_file() and (result.exported / "policy.onnx").is_file()
     assert str(result.report) in log and str(result.video) in log
