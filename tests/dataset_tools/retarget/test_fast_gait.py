@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from retarget_helpers import solo8_skeleton_map
 
 import robots
 from dataset_tools import load_clip
@@ -15,16 +16,7 @@ from dataset_tools.retarget.leg_ik import LegIK
 from dataset_tools.retarget.pipeline import speed_limited
 
 SOLO = robots.load("solo8")
-MAP = """robot = "solo8"
-units = "m"
-up = "z"
-[body]
-front = ["FL_HIP", "FR_HIP"]
-rear = ["HL_HIP", "HR_HIP"]
-[scale]
-mode = "fixed"
-value = 1.0
-""" + "".join(f'[legs.{leg}]\nhip = "{leg}_HIP"\nknee = "{leg}_KNEE"\nfoot = "{leg}_FOOT"\n' for leg in ("FL", "FR", "HL", "HR"))
+MAP = solo8_skeleton_map("m", "z")
 
 
 def fast_trot(period=0.3, stride=0.26, lift=0.1, duration=2.0, fps=200.0, height=0.24):

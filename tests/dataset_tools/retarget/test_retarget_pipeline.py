@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import REPO
+from retarget_helpers import solo8_skeleton_map
 
 import robots
 from dataset_tools import load_clip
@@ -132,16 +133,7 @@ def _points_csv(path, seq, scale=1000.0):
     path.write_text("\n".join(rows) + "\n")
 
 
-MAP = """robot = "solo8"
-units = "mm"
-up = "y"
-[body]
-front = ["FL_HIP", "FR_HIP"]
-rear = ["HL_HIP", "HR_HIP"]
-[scale]
-mode = "fixed"
-value = 1.0
-""" + "".join(f'[legs.{leg}]\nhip = "{leg}_HIP"\nknee = "{leg}_KNEE"\nfoot = "{leg}_FOOT"\n' for leg in ("FL", "FR", "HL", "HR"))
+MAP = solo8_skeleton_map("mm", "y")
 
 
 def test_cli_converts_a_points_csv_with_a_skeleton_map(known, tmp_path, capsys):
@@ -181,7 +173,7 @@ def test_keypoints_with_long_gaps_are_refused(known, tmp_path, capsys):
     pos = seq.positions.copy()
     pos[40:60, seq.index("FL_FOOT")] = np.nan  # 0.4 s of a foot missing
     KeypointSeq(seq.names, seq.t, pos, np.isfinite(pos).all(axis=2).astype(float)).save(tmp_path / "kp.npz")
-    (tmp_path / "map.toml").write_text(MAP.replace('units = "mm"', 'units = "m"').replace('up = "y"', 'up = "z"'))
+    (tmp_path / "map.toml").write_text(solo8_skeleton_map("m", "z"))
     rc = main(["convert", str(tmp_path / "kp.npz"), "--mapping", str(tmp_path / "map.toml"), "-o", str(tmp_path / "c.mcap")])
     err = capsys.readouterr().err
     assert rc == 2 and "'FL_FOOT' is missing for 0.4" in err and "kp.npz" in err
@@ -197,7 +189,7 @@ def test_quality_thresholds_refuse_unless_forced(known, tmp_path, capsys):
     rng = np.random.default_rng(3)
     noisy = KeypointSeq(seq.names, seq.t, seq.positions + rng.normal(0, 0.01, seq.positions.shape), seq.confidence)
     noisy.save(tmp_path / "kp.npz")
-    (tmp_path / "map.toml").write_text(MAP.replace('units = "mm"', 'units = "m"').replace('up = "y"', 'up = "z"'))
+    (tmp_path / "map.toml").write_text(solo8_skeleton_map("m", "z"))
     (tmp_path / "q.toml").write_text("max_foot_rmse_m = 0.0001\n")
     args = ["convert", str(tmp_path / "kp.npz"), "--mapping", str(tmp_path / "map.toml"), "-o", str(tmp_path / "c.mcap"),
             "--quality", str(tmp_path / "q.toml")]
@@ -240,7 +232,7 @@ def test_segments_make_one_clip_each_with_its_time_range(known, tmp_path):
 
 def test_cli_bvh_without_a_unit_is_a_one_line_error(tmp_path, capsys):
     _write_bvh(tmp_path / "chain.bvh", np.zeros((3, 9)))
-    (tmp_path / "map.toml").write_text(MAP.replace('units = "mm"\n', "").replace('"HL_HIP", "HR_HIP"', '"hip"'))
+    (tmp_path / "map.toml").write_text(solo8_skeleton_map(None, "y").replace('"HL_HIP", "HR_HIP"', '"hip"'))
     rc = main(["convert", str(tmp_path / "chain.bvh"), "--mapping", str(tmp_path / "map.toml"), "-o", str(tmp_path / "c.mcap")])
     err = capsys.readouterr().err
     assert rc == 2 and "chain.bvh" in err and "unit is unknown" in err and len(err.strip().splitlines()) == 1
