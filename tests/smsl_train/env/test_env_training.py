@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from conftest import REPO
 from rsl_rl.runners import OnPolicyRunner
-from rsl_rl.utils.log_writer import LogWriter
+from train_helpers import MemoryWriter
 
 from smsl_train.env import EnvConfig, SkillEnv
 from smsl_train.env.backend import build_env_model
@@ -18,16 +18,6 @@ from smsl_train.env.config import CommandConfig
 from smsl_train.env.render import record
 
 LINE = re.compile(r"^[\w.-]+: [\d,.]+ [\w/%]+ \(reference: .+\)$")
-
-
-class MemoryWriter(LogWriter):
-    scalars: dict[str, list[float]] = {}
-
-    def __init__(self, log_dir: str):
-        MemoryWriter.scalars = {}
-
-    def add_scalar(self, tag, scalar_value, global_step):
-        MemoryWriter.scalars.setdefault(tag, []).append(float(scalar_value))
 
 
 def train_cfg():

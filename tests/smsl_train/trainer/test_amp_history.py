@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from train_helpers import synthetic_motions
 
 from dataset_tools.files import InputError
 from smsl_train.env.config import CommandConfig
@@ -15,8 +16,7 @@ from smsl_train.trainer.config import preset, with_overrides
 from smsl_train.trainer.discriminator import Discriminator
 from smsl_train.trainer.expert_data import ExpertTransitions
 from smsl_train.trainer.replay import TransitionReplay
-from smsl_train.trainer.runner import build_runner, load_motions
-from smsl_train.trainer.synthetic_clips import write_synthetic_clips
+from smsl_train.trainer.runner import build_runner
 
 
 def _ramp_clip(fps: float, seconds: float = 2.0, rate: float = 1.0, name: str = "ramp") -> ExpertMotion:
@@ -106,9 +106,7 @@ def test_history_is_set_from_the_command_line_and_checked():
 
 @pytest.fixture(scope="module")
 def motions(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("clips")
-    write_synthetic_clips(folder)
-    return load_motions(sorted(folder.glob("*.mcap")))
+    return synthetic_motions(tmp_path_factory.mktemp("clips"))
 
 
 def _runner(motions, history: int):

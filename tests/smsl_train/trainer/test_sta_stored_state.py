@@ -5,14 +5,14 @@ import dataclasses
 
 import pytest
 import torch
+from train_helpers import synthetic_motions
 
 from dataset_tools.files import InputError
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import ResetStates
 from smsl_train.trainer.config import preset, with_overrides
-from smsl_train.trainer.runner import build_runner, load_motions
+from smsl_train.trainer.runner import build_runner
 from smsl_train.trainer.sta import FIELDS, RolloutStates
-from smsl_train.trainer.synthetic_clips import write_synthetic_clips
 
 
 def _state(value: float, n: int = 2) -> tuple[ResetStates, torch.Tensor]:
@@ -62,9 +62,7 @@ def test_stored_state_is_set_from_the_command_line_and_checked():
 
 @pytest.fixture(scope="module")
 def motions(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("clips")
-    write_synthetic_clips(folder)
-    return load_motions(sorted(folder.glob("*.mcap")))
+    return synthetic_motions(tmp_path_factory.mktemp("clips"))
 
 
 @pytest.mark.parametrize("stored_state", ["next", "current"])

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import REPO
-from rsl_rl.utils.log_writer import LogWriter
+from train_helpers import MemoryWriter
 
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, SKILLS
@@ -51,16 +51,6 @@ def small_cfg(name="smsl", num_envs=16, steps=8, episode=40, **changes):
     amp = dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096)
     return dataclasses.replace(cfg, env=env, amp=amp, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=steps),
                                save_interval=1, **changes)
-
-
-class MemoryWriter(LogWriter):
-    scalars: dict[str, list[float]] = {}
-
-    def __init__(self, log_dir: str):
-        MemoryWriter.scalars = {}
-
-    def add_scalar(self, tag, scalar_value, global_step):
-        MemoryWriter.scalars.setdefault(tag, []).append(float(scalar_value))
 
 
 def quiet_learn(runner, iterations):
