@@ -16,7 +16,6 @@ from clip_fixtures import PROVENANCE, trot_arrays, trot_clip
 from conftest import REPO, shared_path
 from mcap.reader import make_reader
 
-import robots
 from dataset_tools import Clip, load_clip, save_clip
 from dataset_tools.clips import cdr
 from dataset_tools.clips.mcap_io import (
@@ -30,11 +29,6 @@ from dataset_tools.clips.mcap_io import (
 from dataset_tools.files import InputError
 
 FIXTURES = "data/rosbag2_fixtures"
-
-
-@pytest.fixture(scope="module")
-def spec():
-    return robots.load("solo8")
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +67,7 @@ def test_fast_and_generic_paths_agree(clip_path):
     assert a.q.tobytes() == b.q.tobytes() and a.meta == b.meta
 
 
-def test_file_follows_the_ros2_profile(clip_path, spec):
+def test_file_follows_the_ros2_profile(clip_path, solo8):
     with open(clip_path, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True)
         assert reader.get_header().profile == "ros2"
@@ -94,13 +88,13 @@ def test_file_follows_the_ros2_profile(clip_path, spec):
         (record,) = [m.metadata for m in reader.iter_metadata() if m.name == METADATA_NAME]
         (urdf,) = list(reader.iter_attachments())
     assert record["robot"] == "solo8" and record["frame_count"] == "300" and record["quaternion_order"] == "xyzw"
-    assert json.loads(record["joint_names"]) == list(spec.joint_names)
-    assert record["urdf_sha256"] == spec.urdf_sha256 == hashlib.sha256(urdf.data).hexdigest()
+    assert json.loads(record["joint_names"]) == list(solo8.joint_names)
+    assert record["urdf_sha256"] == solo8.urdf_sha256 == hashlib.sha256(urdf.data).hexdigest()
     assert record["licence"] == "CC0-1.0" and json.loads(record["source"])["file"] == "trot.csv"
     assert "/" not in json.dumps(json.loads(record["source"])["file"])
 
 
-def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
+def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, solo8):
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
@@ -119,8 +113,8 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
                 r = tr.transform.rotation
                 quat.append([r.x, r.y, r.z, r.w])
             else:
-                assert dec.data == spec.urdf_text
-    assert names == {spec.joint_names}
+                assert dec.data == solo8.urdf_text
+    assert names == {solo8.joint_names}
     np.testing.assert_array_equal(np.array(pos), clip.q)
     np.testing.assert_array_equal(np.array(quat), clip.base_quat_xyzw)
     np.testing.assert_array_equal(np.array(stamps), clip.t_ns)
@@ -134,7 +128,7 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
         for con, t, raw in ar.messages(connections=[conns["/joint_states"], conns["/tf"]]):
             msg = ar.deserialize(raw, con.msgtype)
             if con.topic == "/joint_states":
-                assert tuple(msg.name) == spec.joint_names
+                assert tuple(msg.name) == solo8.joint_names
                 pos.append(msg.position)
                 logt.append(t)
             else:
@@ -145,7 +139,7 @@ def test_rosbags_and_mcap_ros2_decode_the_same_values(clip_path, spec):
     np.testing.assert_array_equal(np.array(logt), clip.t_ns)
 
 
-def test_save_is_atomic_and_checks_its_input(tmp_path, spec):
+def test_save_is_atomic_and_checks_its_input(tmp_path, solo8):
     path = tmp_path / "keep.mcap"
     save_clip(trot_clip(60), path)
     before = path.read_bytes()
@@ -172,9 +166,9 @@ def test_save_is_atomic_and_checks_its_input(tmp_path, spec):
         (dict(base_quat_xyzw=np.full((10, 4), np.nan)), "base_quat_xyzw is not finite at frame 0"),
     ],
 )
-def test_clip_invariants(change, problem, spec):
+def test_clip_invariants(change, problem, solo8):
     t_ns, q, quat = trot_arrays(10)
-    fields = dict(robot="solo8", joint_names=spec.joint_names, fps=50.0, t_ns=t_ns, q=q, base_quat_xyzw=quat)
+    fields = dict(robot="solo8", joint_names=solo8.joint_names, fps=50.0, t_ns=t_ns, q=q, base_quat_xyzw=quat)
     fields.update(change)
     with pytest.raises(InputError, match=problem):
         Clip(**fields)
@@ -201,8 +195,8 @@ def _write_foreign(path: Path, frames: list[tuple[int, list[str], list[float], l
         w.finish()
 
 
-def test_generic_reader_maps_foreign_joint_names(tmp_path, spec):
-    robot = list(spec.joint_names)
+def test_generic_reader_maps_foreign_joint_names(tmp_path, solo8):
+    robot = list(solo8.joint_names)
     rng = np.random.default_rng(3)
     q = rng.uniform(-1, 1, (40, 8))
     shuffled = [robot[i] for i in (7, 0, 5, 2, 4, 3, 6, 1)]
@@ -216,7 +210,7 @@ def test_generic_reader_maps_foreign_joint_names(tmp_path, spec):
     log = read_joint_states(path)
     assert log.topic == "/robot/joint_states" and log.reader == "generic" and not log.names_vary
     assert log.names == tuple(shuffled + ["head_pan"])
-    got, match = select_joints(log, spec.joint_names)
+    got, match = select_joints(log, solo8.joint_names)
     np.testing.assert_array_equal(got, q)
     assert match.extra == ("head_pan",) and match.reordered and match.complete
     assert "extra (ignored) head_pan" in match.describe()
@@ -230,7 +224,7 @@ def test_generic_reader_maps_foreign_joint_names(tmp_path, spec):
     _write_foreign(path, subset)
     log = read_joint_states(path)
     assert log.names_vary and log.first_name_change == 10 and log.velocity is None
-    got, match = select_joints(log, spec.joint_names)
+    got, match = select_joints(log, solo8.joint_names)
     assert np.isnan(got[10:, 7]).all() and np.array_equal(got[:10], q[:10])
     assert match_joint_names(robot[:7], robot).missing == ("HR_KFE",)
     with pytest.raises(InputError, match="not an smsl clip.*JointState topic"):
@@ -295,13 +289,13 @@ def test_mcap_ros2_parser_noise_is_silenced():
     assert out.getvalue() == ""
 
 
-def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, spec):
+def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, solo8):
     t_ns, q, quat = trot_arrays(5)
     with pytest.raises(InputError, match="int32 seconds"):
         write_clip(
             tmp_path / "x.mcap",
             robot="solo8",
-            joint_names=spec.joint_names,
+            joint_names=solo8.joint_names,
             fps=50.0,
             t_ns=t_ns - 10**9,
             q=q,
@@ -311,14 +305,14 @@ def test_write_clip_rejects_times_ros_cannot_carry(tmp_path, spec):
     assert not list(tmp_path.iterdir())
 
 
-def test_many_small_chunks_and_irregular_records(tmp_path, spec):
+def test_many_small_chunks_and_irregular_records(tmp_path, solo8):
     """Chunks that split the JointState/TF pattern anywhere still decode on the fast path."""
     from dataset_tools.clips.mcap_scan import record_offsets, scan
 
     t_ns, q, quat = trot_arrays(500)
     path = tmp_path / "small_chunks.mcap"
-    write_clip(path, robot="solo8", joint_names=spec.joint_names, fps=50.0, t_ns=t_ns, q=q, base_quat_xyzw=quat,
-               urdf_text=spec.urdf_text, chunk_size=3000)
+    write_clip(path, robot="solo8", joint_names=solo8.joint_names, fps=50.0, t_ns=t_ns, q=q, base_quat_xyzw=quat,
+               urdf_text=solo8.urdf_text, chunk_size=3000)
     s = scan(path)
     assert len(s.chunks) > 40 and not s.problems
     clip = load_clip(path)

@@ -11,7 +11,6 @@ import pytest
 from clip_fixtures import PROVENANCE, chunk_offset, flip_byte, rewrite_mcap, trot_arrays, trot_clip
 from conftest import REPO
 
-import robots
 from dataset_tools import load_clip, save_clip
 from dataset_tools.cli import main
 from dataset_tools.clips.mcap_io import write_clip
@@ -23,28 +22,23 @@ K = 60  # the frame the defects are put at
 
 
 @pytest.fixture(scope="module")
-def spec():
-    return robots.load("solo8")
-
-
-@pytest.fixture(scope="module")
 def good(tmp_path_factory):
     path = tmp_path_factory.mktemp("good") / "good.mcap"
     save_clip(trot_clip(FRAMES), path)
     return path
 
 
-def _write(path, spec, *, names=None, t_ns=None, q=None, quat=None, fps=50.0, meta=PROVENANCE):
+def _write(path, solo8, *, names=None, t_ns=None, q=None, quat=None, fps=50.0, meta=PROVENANCE):
     t0, q0, quat0 = trot_arrays(FRAMES)
     write_clip(
         path,
         robot="solo8",
-        joint_names=names or spec.joint_names,
+        joint_names=names or solo8.joint_names,
         fps=fps,
         t_ns=t0 if t_ns is None else t_ns,
         q=q0 if q is None else q,
         base_quat_xyzw=quat0 if quat is None else quat,
-        urdf_text=spec.urdf_text,
+        urdf_text=solo8.urdf_text,
         urdf_name="solo.urdf",
         meta=meta,
         skill="trot",
@@ -70,7 +64,7 @@ def test_clean_clip_has_no_findings(good, capsys):
     assert code == 0 and "clean" in out
 
 
-def _defect(spec, kind):
+def _defect(solo8, kind):
     t, q, quat = trot_arrays(FRAMES)
     j = 3  # FR_KFE
     if kind == "nan":
@@ -86,7 +80,7 @@ def _defect(spec, kind):
     elif kind == "jump":
         q[K, j] += 2.0
     elif kind == "limit":
-        q[K, 0] = spec.validation_limits.upper[0] + 0.05  # just past the validation limit (robots/solo8.toml)
+        q[K, 0] = solo8.validation_limits.upper[0] + 0.05  # just past the validation limit (robots/solo8.toml)
     elif kind == "gap":
         t[K:] += 200_000_000  # 10 frames missing
     elif kind == "quat_norm":
@@ -115,9 +109,9 @@ DEFECTS = [
 
 
 @pytest.mark.parametrize("kind, fid, severity, frame", DEFECTS, ids=[d[0] for d in DEFECTS])
-def test_data_defect_gives_its_finding_at_the_first_offending_frame(tmp_path, spec, kind, fid, severity, frame):
-    t, q, quat = _defect(spec, kind)
-    path = _write(tmp_path / f"{kind}.mcap", spec, t_ns=t, q=q, quat=quat)
+def test_data_defect_gives_its_finding_at_the_first_offending_frame(tmp_path, solo8, kind, fid, severity, frame):
+    t, q, quat = _defect(solo8, kind)
+    path = _write(tmp_path / f"{kind}.mcap", solo8, t_ns=t, q=q, quat=quat)
     found = _ids(validate_file(path))
     assert fid in found, found
     f = found[fid]
@@ -130,9 +124,9 @@ def test_data_defect_gives_its_finding_at_the_first_offending_frame(tmp_path, sp
         assert set(found) == {"base.quat_sign_flip"}  # nothing else is wrong with that clip
 
 
-def test_seven_joint_names(tmp_path, spec, capsys):
+def test_seven_joint_names(tmp_path, solo8, capsys):
     t, q, quat = trot_arrays(FRAMES)
-    path = _write(tmp_path / "seven.mcap", spec, names=spec.joint_names[:7], q=q[:, :7])
+    path = _write(tmp_path / "seven.mcap", solo8, names=solo8.joint_names[:7], q=q[:, :7])
     found = _ids(validate_file(path))
     assert "has 7 joint names, solo8 has 8: missing HR_KFE" in found["joints.count"].message
     code, out, err = _cli(path, capsys=capsys)
@@ -141,13 +135,13 @@ def test_seven_joint_names(tmp_path, spec, capsys):
         load_clip(path)
 
 
-def test_wrong_joint_order_and_fps(tmp_path, spec):
+def test_wrong_joint_order_and_fps(tmp_path, solo8):
     t, q, quat = trot_arrays(FRAMES)
-    names = list(spec.joint_names)
+    names = list(solo8.joint_names)
     names[0], names[1] = names[1], names[0]
-    found = _ids(validate_file(_write(tmp_path / "order.mcap", spec, names=names, q=q[:, [1, 0, 2, 3, 4, 5, 6, 7]])))
+    found = _ids(validate_file(_write(tmp_path / "order.mcap", solo8, names=names, q=q[:, [1, 0, 2, 3, 4, 5, 6, 7]])))
     assert "joints.order" in found
-    found = _ids(validate_file(_write(tmp_path / "fps.mcap", spec, fps=60.0)))
+    found = _ids(validate_file(_write(tmp_path / "fps.mcap", solo8, fps=60.0)))
     assert "time.fps_mismatch" in found
 
 
@@ -215,9 +209,9 @@ def test_wrong_profile_and_missing_topic(good, tmp_path, capsys):
     assert "no /joint_states topic" in _ids(validate_file(no_js))["topics.missing"].message
 
 
-def test_strict_json_and_exit_codes(tmp_path, spec, good, capsys):
-    t, q, quat = _defect(spec, "sign_flip")
-    warn = _write(tmp_path / "warn.mcap", spec, t_ns=t, q=q, quat=quat)
+def test_strict_json_and_exit_codes(tmp_path, solo8, good, capsys):
+    t, q, quat = _defect(solo8, "sign_flip")
+    warn = _write(tmp_path / "warn.mcap", solo8, t_ns=t, q=q, quat=quat)
     assert _cli(warn, capsys=capsys)[0] == 0  # warnings alone pass
     code, out, _ = _cli("--strict", "--json", warn, good, capsys=capsys)
     assert code == 1
@@ -236,15 +230,15 @@ def test_strict_json_and_exit_codes(tmp_path, spec, good, capsys):
     assert _cli(good, not_mcap, capsys=capsys)[0] == 2
 
 
-def test_metadata_inconsistent_with_the_data(tmp_path, spec):
+def test_metadata_inconsistent_with_the_data(tmp_path, solo8):
     meta = {k: v for k, v in PROVENANCE.items() if k != "licence"}
-    found = _ids(validate_file(_write(tmp_path / "nolicence.mcap", spec, meta=meta)))
+    found = _ids(validate_file(_write(tmp_path / "nolicence.mcap", solo8, meta=meta)))
     assert found["meta.provenance"].severity == WARNING and "licence" in found["meta.provenance"].message
     # rewrite the record with a wrong frame count and URDF hash, through the mcap library
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
-    src = _write(tmp_path / "src.mcap", spec)
+    src = _write(tmp_path / "src.mcap", solo8)
     dst = tmp_path / "badmeta.mcap"
     with open(src, "rb") as fh, open(dst, "wb") as out:
         r = make_reader(fh)

@@ -9,15 +9,9 @@ import numpy as np
 import pytest
 from clip_fixtures import trot_clip
 
-import robots
 from dataset_tools import load_clip, save_clip
 from dataset_tools.clips.link_poses import urdf_link_edges
 from dataset_tools.rotations import matrix_to_quat_vectorised
-
-
-@pytest.fixture(scope="module")
-def spec():
-    return robots.load("solo8")
 
 
 @pytest.fixture(scope="module")
@@ -58,26 +52,26 @@ def _rosbags_tf(path):
     return frames
 
 
-def test_link_poses_on_tf_equal_pinocchio_forward_kinematics(clip_path, clip, spec):
+def test_link_poses_on_tf_equal_pinocchio_forward_kinematics(clip_path, clip, solo8):
     import pinocchio as pin
 
     frames = _rosbags_tf(clip_path)
     assert len(frames) == clip.num_frames
-    edges = urdf_link_edges(spec.urdf_text)
+    edges = urdf_link_edges(solo8.urdf_text)
     links = {c for _, c in edges}
     assert {"FL_UPPER_LEG", "FL_LOWER_LEG", "FL_FOOT", "HR_FOOT"} <= links and len(edges) == 12
-    model = spec.pinocchio_model()
+    model = solo8.pinocchio_model()
     data = model.createData()
     worst = 0.0
     for k, transforms in enumerate(frames):
         parent, child, stamp, trans, quat = transforms[0]
-        assert (parent, child) == ("odom", spec.base_link) and not trans.any()
+        assert (parent, child) == ("odom", solo8.base_link) and not trans.any()
         np.testing.assert_array_equal(quat, clip.base_quat_xyzw[k])
         assert [(p, c) for p, c, *_ in transforms[1:]] == list(edges)
         assert all(s == clip.t_ns[k] for _, _, s, _, _ in transforms)
         # Pinocchio with the base at the origin: oMf is each link's pose in base_link.
         pin.framesForwardKinematics(model, data, np.concatenate([[0, 0, 0, 0, 0, 0, 1], clip.q[k]]))
-        in_base = {spec.base_link: np.eye(4)}
+        in_base = {solo8.base_link: np.eye(4)}
         for p, c, _, t, q in transforms[1:]:  # compose the tree from base_link outwards
             rel = np.eye(4)
             rel[:3, :3], rel[:3, 3] = _quat_matrix(q), t

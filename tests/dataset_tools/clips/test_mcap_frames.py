@@ -25,9 +25,8 @@ def _clip(spec, frames=700):
     return Clip("solo8", spec.joint_names, 50.0, np.round(t * 1e9).astype(np.int64) + 7, q, quat, "trot")
 
 
-def test_indexes_statistics_and_summary_offsets_point_at_the_right_records(tmp_path, solo8):
-    clip = _clip(solo8)
-    path = tmp_path / "c.mcap"
+def _write(path, clip, spec, chunk_size):
+    """The clip through write_clip with the given chunk size."""
     write_clip(
         path,
         robot="solo8",
@@ -36,9 +35,15 @@ def test_indexes_statistics_and_summary_offsets_point_at_the_right_records(tmp_p
         t_ns=clip.t_ns,
         q=clip.q,
         base_quat_xyzw=clip.base_quat_xyzw,
-        urdf_text=solo8.urdf_text,
-        chunk_size=20_000,
+        urdf_text=spec.urdf_text,
+        chunk_size=chunk_size,
     )
+
+
+def test_indexes_statistics_and_summary_offsets_point_at_the_right_records(tmp_path, solo8):
+    clip = _clip(solo8)
+    path = tmp_path / "c.mcap"
+    _write(path, clip, solo8, chunk_size=20_000)
     data = path.read_bytes()
     records = list(StreamReader(io.BytesIO(data), emit_chunks=True).records)
     chunks = [r for r in records if isinstance(r, Chunk)]
@@ -86,16 +91,6 @@ def test_same_clip_same_bytes_and_many_chunk_sizes_read_back(tmp_path, solo8):
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
     for size in (1, 500, 4096, 1 << 22):
         p = tmp_path / f"c{size}.mcap"
-        write_clip(
-            p,
-            robot="solo8",
-            joint_names=clip.joint_names,
-            fps=50.0,
-            t_ns=clip.t_ns,
-            q=clip.q,
-            base_quat_xyzw=clip.base_quat_xyzw,
-            urdf_text=solo8.urdf_text,
-            chunk_size=size,
-        )
+        _write(p, clip, solo8, chunk_size=size)
         back = load_clip(p)
         assert np.array_equal(back.q, clip.q) and np.array_equal(back.base_quat_xyzw, clip.base_quat_xyzw)
