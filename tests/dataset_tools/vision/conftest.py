@@ -29,9 +29,9 @@ def board():
     return Board("checkerboard", (10, 7), 0.05)
 
 
-@pytest.fixture(scope="session")
-def board_capture(cameras, board):
-    """(poses, images: camera -> list of RGB images); pose 0 is the floor view."""
+def render_board_capture(cameras, board):
+    """(poses, images: camera -> list of RGB images, corners: true inner corners per pose) of a
+    board's calibration capture; pose 0 is the floor view."""
     from dataset_tools.vision.render_rig import BoardScene, calibration_poses, floor_board_pose
 
     poses = [floor_board_pose(board, FLOOR_ORIGIN)] + calibration_poses(
@@ -39,7 +39,59 @@ def board_capture(cameras, board):
     )
     scene = BoardScene(cameras, board)
     images = scene.render(poses)
+    corners = [scene.corners_world(rot, trans) for rot, trans in poses]
     scene.close()
+    return poses, images, corners
+
+
+def relative_pose(a, b):
+    """Pose of camera b in camera a's frame: rotation, translation."""
+    rot = b.rotation @ a.rotation.T
+    return rot, b.tvec - rot @ a.tvec
+
+
+def assert_pairs_placed(got, cameras):
+    """Every pair of the true cameras sits in got (calibrated cameras by name) as in the truth:
+    relative translation within 1 cm, relative rotation within half a degree."""
+    from dataset_tools.vision.cameras import rotation_angle_deg
+
+    for i, a in enumerate(cameras):
+        for b in cameras[i + 1:]:
+            r_est, t_est = relative_pose(got[a.name], got[b.name])
+            r_true, t_true = relative_pose(a, b)
+            assert np.linalg.norm(t_est - t_true) < 0.01, (a.name, b.name, t_est, t_true)
+            assert rotation_angle_deg(r_est, r_true) < 0.5, (a.name, b.name)
+
+
+def write_view_folders(folder, cameras, images):
+    """Each camera's board images as PNGs in folder/<camera>/view_NNN.png; returns the calibrate
+    verb's CAMERA=FOLDER arguments."""
+    import cv2
+
+    args = []
+    for cam in cameras:
+        views = folder / cam.name
+        views.mkdir()
+        for k, img in enumerate(images[cam.name]):
+            cv2.imwrite(str(views / f"view_{k:03d}.png"), img[:, :, ::-1])
+        args.append(f"{cam.name}={views}")
+    return args
+
+
+def with_noisy_camera(views, index, sigma_px, seed=0):
+    """The board views with camera index's detections moved by Gaussian noise (sigma_px pixels)."""
+    rng = np.random.default_rng(seed)
+    src = views[index]
+    noisy = {k: type(d)(d.ids, d.xy + rng.normal(0, sigma_px, d.xy.shape)) for k, d in src.detections.items()}
+    views = list(views)
+    views[index] = type(src)(src.name, src.size, noisy, src.frames_seen, src.source)
+    return views
+
+
+@pytest.fixture(scope="session")
+def board_capture(cameras, board):
+    """(poses, images: camera -> list of RGB images); pose 0 is the floor view."""
+    poses, images, _ = render_board_capture(cameras, board)
     return poses, images
 
 

@@ -7,9 +7,8 @@ import pytest
 from dataset_tools.files import InputError
 from dataset_tools.vision.boards import Board, aruco_dictionaries, aruco_dictionary, dictionary_name
 from dataset_tools.vision.calibration import calibrate, views_from_images
-from dataset_tools.vision.cameras import rotation_angle_deg
 
-from .conftest import FLOOR_ORIGIN, TARGET
+from .conftest import FLOOR_ORIGIN, assert_pairs_placed, render_board_capture, write_view_folders
 
 
 @pytest.fixture(scope="module")
@@ -19,27 +18,13 @@ def odd_board():
 
 @pytest.fixture(scope="module")
 def odd_capture(cameras, odd_board):
-    from dataset_tools.vision.render_rig import BoardScene, calibration_poses, floor_board_pose
-
-    poses = [floor_board_pose(odd_board, FLOOR_ORIGIN)] + calibration_poses(
-        cameras, odd_board, per_camera=10, shared=8, seed=0, fill=0.6, target=TARGET, shared_at=(-0.05, 0.0, 0.08)
-    )
-    scene = BoardScene(cameras, odd_board)
-    images = scene.render(poses)
-    corners = [scene.corners_world(rot, trans) for rot, trans in poses]
-    scene.close()
-    return poses, images, corners
+    return render_board_capture(cameras, odd_board)
 
 
 @pytest.fixture(scope="module")
 def odd_views(cameras, odd_board, odd_capture):
     _, images, _ = odd_capture
     return [views_from_images(c.name, images[c.name], odd_board) for c in cameras]
-
-
-def _relative(a, b):
-    rot = b.rotation @ a.rotation.T
-    return rot, b.tvec - rot @ a.tvec
 
 
 def test_odd_by_odd_board_is_detected_up_to_the_turn_and_the_turn_differs_between_cameras(cameras, odd_views, odd_capture):
@@ -66,12 +51,7 @@ def test_odd_by_odd_checkerboard_calibrates_as_well_as_the_10_by_7(cameras, odd_
         for est, true in ((got.fx, cam.fx), (got.fy, cam.fy), (got.cx, cam.cx), (got.cy, cam.cy)):
             assert est == pytest.approx(true, rel=0.005), (cam.name, got.matrix, cam.matrix)
         assert got.error < 0.5, got.error
-    for i, a in enumerate(cameras):
-        for b in cameras[i + 1:]:
-            r_est, t_est = _relative(result.cameras[a.name], result.cameras[b.name])
-            r_true, t_true = _relative(a, b)
-            assert np.linalg.norm(t_est - t_true) < 0.01, (a.name, b.name, t_est, t_true)
-            assert rotation_angle_deg(r_est, r_true) < 0.5, (a.name, b.name)
+    assert_pairs_placed(result.cameras, cameras)
     # World: the floor board, z up; which of its two ends is the origin cannot be told from the
     # board, so the cameras sit where the truth says or turned by 180 degrees about its centre.
     cols, rows = odd_board.inner
@@ -178,21 +158,13 @@ def test_cli_bad_board_names_and_sizes_are_one_line_exit_2(tmp_path, capsys):
 
 
 def test_cli_calibrates_an_odd_board_from_an_anipose_config(tmp_path, cameras, odd_capture, capsys):
-    import cv2
-
     from dataset_tools.cli import main
     from dataset_tools.vision.cameras import CameraSet
 
     _, images, _ = odd_capture
     config = tmp_path / "config.toml"
     config.write_text('[calibration]\nboard_type = "checkerboard"\nboard_size = [8, 6]\nboard_square_side_length = 50\n')
-    args = []
-    for cam in cameras[:2]:
-        folder = tmp_path / cam.name
-        folder.mkdir()
-        for k, img in enumerate(images[cam.name]):
-            cv2.imwrite(str(folder / f"view_{k:03d}.png"), img[:, :, ::-1])
-        args.append(f"{cam.name}={folder}")
+    args = write_view_folders(tmp_path, cameras[:2], images)
     out = tmp_path / "calibration.toml"
     assert main(["calibrate", *args, "--board-file", str(config), "--world-view", "view_000", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
@@ -200,6 +172,4 @@ def test_cli_calibrates_an_odd_board_from_an_anipose_config(tmp_path, cameras, o
     got = CameraSet.load(out)
     for cam in cameras[:2]:
         assert got[cam.name].fx == pytest.approx(cam.fx, rel=0.005)
-    r_est, t_est = _relative(got[cameras[0].name], got[cameras[1].name])
-    r_true, t_true = _relative(cameras[0], cameras[1])
-    assert np.linalg.norm(t_est - t_true) < 0.01 and rotation_angle_deg(r_est, r_true) < 0.5
+    assert_pairs_placed(got, cameras[:2])

@@ -9,6 +9,8 @@ from dataset_tools.vision.cameras import CameraSet, rotation_angle_deg
 from dataset_tools.vision.render_rig import BoardScene, board_pose_facing, write_video
 from dataset_tools.vision.video import FrameSource, check_same_frame_count
 
+from .conftest import assert_pairs_placed, relative_pose, with_noisy_camera, write_view_folders
+
 
 def test_intrinsics_within_half_a_percent_and_no_distortion(calibration, cameras):
     for cam in cameras:
@@ -20,19 +22,8 @@ def test_intrinsics_within_half_a_percent_and_no_distortion(calibration, cameras
         assert got.error < 0.5, got.error
 
 
-def _relative(a, b):
-    """Pose of camera b in camera a's frame: rotation, translation."""
-    rot = b.rotation @ a.rotation.T
-    return rot, b.tvec - rot @ a.tvec
-
-
 def test_extrinsics_of_every_camera_pair_within_1cm_and_half_a_degree(calibration, cameras):
-    for i, a in enumerate(cameras):
-        for b in cameras[i + 1:]:
-            r_est, t_est = _relative(calibration.cameras[a.name], calibration.cameras[b.name])
-            r_true, t_true = _relative(a, b)
-            assert np.linalg.norm(t_est - t_true) < 0.01, (a.name, b.name, t_est, t_true)
-            assert rotation_angle_deg(r_est, r_true) < 0.5, (a.name, b.name)
+    assert_pairs_placed(calibration.cameras, cameras)
 
 
 def test_world_frame_is_the_floor_board_z_up(calibration, cameras, to_world):
@@ -68,11 +59,7 @@ def test_too_few_board_detections_names_the_camera(board_views, board):
 
 
 def test_camera_far_worse_than_the_others_is_refused_by_name(board_views, board):
-    rng = np.random.default_rng(0)
-    noisy_src = board_views[2]
-    noisy = {k: type(d)(d.ids, d.xy + rng.normal(0, 2.5, d.xy.shape)) for k, d in noisy_src.detections.items()}
-    views = list(board_views)
-    views[2] = type(noisy_src)(noisy_src.name, noisy_src.size, noisy, noisy_src.frames_seen, noisy_src.source)
+    views = with_noisy_camera(board_views, 2, sigma_px=2.5)
     with pytest.raises(InputError, match=r"camera 'right_front': reprojection error [\d.]+ px is [\d.]+x the other cameras' median"):
         calibrate(views, board, world_view="000000")
     # Allowed, it becomes a warning that still names the camera.
@@ -171,13 +158,7 @@ def test_cli_calibrate_from_image_folders_and_too_few_views(tmp_path, board_capt
     from dataset_tools.cli import main
 
     _, images = board_capture
-    args = []
-    for cam in cameras[:2]:
-        folder = tmp_path / cam.name
-        folder.mkdir()
-        for k, img in enumerate(images[cam.name]):
-            cv2.imwrite(str(folder / f"view_{k:03d}.png"), img[:, :, ::-1])
-        args.append(f"{cam.name}={folder}")
+    args = write_view_folders(tmp_path, cameras[:2], images)
     out = tmp_path / "calibration.toml"
     assert main(["calibrate", *args, "--world-view", "view_000", "-o", str(out)]) == 0
     cams = CameraSet.load(out)
@@ -204,6 +185,6 @@ def test_world_frame_of_the_first_camera(board_views, board, calibration):
     np.testing.assert_allclose(first.tvec, 0, atol=1e-12)
     # Same relative poses as the floor-board world.
     for name in ("left_rear", "right_rear"):
-        r_a, t_a = _relative(result.cameras["left_front"], result.cameras[name])
-        r_b, t_b = _relative(calibration.cameras["left_front"], calibration.cameras[name])
+        r_a, t_a = relative_pose(result.cameras["left_front"], result.cameras[name])
+        r_b, t_b = relative_pose(calibration.cameras["left_front"], calibration.cameras[name])
         assert np.linalg.norm(t_a - t_b) < 1e-6 and rotation_angle_deg(r_a, r_b) < 1e-4

@@ -10,6 +10,8 @@ from dataset_tools.retarget.keypoints import Keypoints2D
 from dataset_tools.vision.cameras import CameraSet
 from dataset_tools.vision.triangulation import triangulate
 
+from .conftest import with_noisy_camera
+
 NAMES = tuple(f"k{j}" for j in range(8))
 
 
@@ -102,11 +104,7 @@ def test_calibration_strict_refuses_a_camera_that_disagrees(board_views, board):
     from dataset_tools.files import InputError
     from dataset_tools.vision.calibration import CalibrationConfig, calibrate
 
-    rng = np.random.default_rng(0)
-    src = board_views[3]
-    noisy = {k: type(d)(d.ids, d.xy + rng.normal(0, 6.0, d.xy.shape)) for k, d in src.detections.items()}
-    views = list(board_views)
-    views[3] = type(src)(src.name, src.size, noisy, src.frames_seen, src.source)
+    views = with_noisy_camera(board_views, 3, sigma_px=6.0)
     cfg = CalibrationConfig(allow_outliers=True, refuse_px=1e3, warn_px=1e3)
     warned = calibrate(views, board, cfg, world_view="000000")
     assert any(w.startswith("camera 'right_rear' disagrees") for w in warned.warnings), warned.warnings
