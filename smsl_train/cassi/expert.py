@@ -28,6 +28,7 @@ import torch
 from smsl_train.cassi.features import features_from_parts
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource
 from smsl_train.env.rotations import angular_velocity_body, quat_rotate_inverse, xyzw_to_wxyz
+from smsl_train.trainer.expert_data import frames_at
 
 CONTACT_M = 1e-3  # a foot sphere's bottom this close to the floor is planted (clips put stance feet at 0)
 
@@ -181,11 +182,7 @@ class ExpertFeatureTransitions:
         self.state_dim = self.phi[0].shape[1]
 
     def _at(self, clip: int, t: torch.Tensor) -> torch.Tensor:
-        phi = self.phi[clip]
-        x = t * self.fps[clip]
-        i = x.floor().long().clamp(0, len(phi) - 2)
-        a = (x - i).clamp(0, 1)[:, None]
-        return (1 - a) * phi[i] + a * phi[i + 1]
+        return frames_at(self.phi[clip], self.fps[clip], t)
 
     def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         s, s_next, _ = self.sample_labeled(n, generator)

@@ -18,6 +18,14 @@ from dataset_tools.files import InputError
 from smsl_train.env.resets import ExpertMotion, skill_index
 
 
+def frames_at(frames: torch.Tensor, fps: float, t: torch.Tensor) -> torch.Tensor:
+    """(B, D) rows of ``frames`` (N, D), sampled at ``fps``, at times t (B,) s: linear between
+    frames, held at the ends."""
+    x = t * fps
+    i = x.floor().long().clamp(0, len(frames) - 2)
+    a = (x - i).clamp(0, 1)[:, None]
+    return (1 - a) * frames[i] + a * frames[i + 1]
+
 class ExpertTransitions:
     def __init__(self, motions: Sequence[ExpertMotion], dt: float, weights: Sequence[float] | None = None,
                  history: int = 1):
@@ -51,11 +59,7 @@ class ExpertTransitions:
 
     def _at(self, clip: int, t: torch.Tensor) -> torch.Tensor:
         """q of clip at times t (B,) s, linear between frames."""
-        q = self.q[clip]
-        x = t * self.fps[clip]
-        i = x.floor().long().clamp(0, len(q) - 2)
-        a = (x - i).clamp(0, 1)[:, None]
-        return (1 - a) * q[i] + a * q[i + 1]
+        return frames_at(self.q[clip], self.fps[clip], t)
 
     def sample(self, n: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """(n, joints) s and s' rad."""
