@@ -8,7 +8,9 @@ a missing package or device is a user error (one line, exit 2) raised before any
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
 
 from dataset_tools.files import InputError
 
@@ -35,7 +37,8 @@ def check_backend(backend: str, device: str) -> None:
     if backend == "mjx":
         try:
             importlib.import_module("jax")
-            importlib.import_module("mujoco.mjx")
+            with contextlib.redirect_stdout(io.StringIO()):  # its line about the optional MuJoCo Warp
+                importlib.import_module("mujoco.mjx")
         except ImportError as exc:
             raise InputError(f"mjx needs jax and mujoco-mjx ({exc}); install them with pip install 'smsl[gpu]'",
                              "--backend") from None
