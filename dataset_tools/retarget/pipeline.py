@@ -18,7 +18,9 @@ stage's parameters and figures in ``RetargetResult.steps`` (the clip's ``source.
 8. ``detect_contacts`` (height and speed with hysteresis, minimum stance) and ``lock_stance_feet``
    (each stance foot held at one ground point, blended in and out: no foot skate).
 9. IK: ``LegIK`` (analytic planar legs, knee branch from the robot config) or ``solve_body_ik``
-   (Pinocchio damped least squares on the whole body, for targets off the leg planes).
+   (Pinocchio damped least squares on the whole body, for targets off the leg planes); optionally
+   ``base_trajectory.optimise_base`` after it (stance feet as hard constraints, the base moved
+   and smoothed over a window or the whole clip, warm-started from the IK).
 10. ``clamp_limits``: joints clamped to the robot's validation limits; the frames are flagged.
 11. the base quaternion (x y z w, sign-continuous) from the fitted base orientation.
 12. ``limit_joint_speed``: where the peak joint speed is above the limit, "retime" slows the whole
@@ -35,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from dataset_tools.files import InputError
+from dataset_tools.retarget.base_trajectory import BaseOptConfig
 from dataset_tools.retarget.keypoints import KeypointSeq
 from dataset_tools.retarget.skeleton_map import SkeletonMap
 
@@ -97,6 +100,10 @@ class RetargetConfig:
     contact: ContactConfig = field(default_factory=ContactConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     body_ik: object = None  # body_ik.BodyIKConfig for ik.method = "body" (None: its defaults)
+    # After the IK: the base trajectory re-solved with the stance feet as hard constraints (off by
+    # default: the defaults already pass the gates on the Labrador capture and the tests; see
+    # docs/dataset/retargeting.md for the figures with it on).
+    base_opt: BaseOptConfig = field(default_factory=BaseOptConfig)
     speed: SpeedConfig = field(default_factory=SpeedConfig)
 
 
@@ -543,6 +550,12 @@ def limit_joint_speed(res: RetargetResult, cfg: SpeedConfig, fps: float) -> tupl
 
 # ----------------------------------------------------------------------------- all stages
 
+def _lateral_residual(feet: np.ndarray, pos: np.ndarray, rot: np.ndarray, legs) -> np.ndarray:
+    """(T, L) m: each target's signed distance from its leg's plane in the solved base."""
+    feet_base = np.einsum("tji,tlj->tli", rot, feet - pos[:, None])
+    return np.stack([feet_base[:, k, 1] - leg.hip[1] - leg.lateral_offset for k, leg in enumerate(legs)], 1)
+
+
 def resolved_choices(cfg: RetargetConfig, robot) -> tuple[str, str]:
     """(IK method, lateral mode) with "auto" resolved (see IKConfig.method, RetargetConfig.lateral)."""
     method = cfg.ik.method
@@ -587,19 +600,30 @@ def retarget(seq: KeypointSeq, smap: SkeletonMap, robot, config: RetargetConfig 
 
         bcfg = replace(cfg.body_ik or BodyIKConfig(), foot_radius=robot.foot_radius)
         res = solve_body_ik(kin, feet, pos, rot, q, stance, bcfg)
-        q, pos = res.q, res.base_pos
         from dataset_tools.retarget.kinematics import quat_to_matrix
 
-        rot = quat_to_matrix(res.base_quat_xyzw)
-        feet_base = np.einsum("tji,tlj->tli", rot, feet - pos[:, None])
-        lateral = np.stack([feet_base[:, k, 1] - leg.hip[1] - leg.lateral_offset for k, leg in enumerate(leg_ik.legs)], 1)
+        q, pos_ik, rot_ik = res.q, res.base_pos, quat_to_matrix(res.base_quat_xyzw)
+        lateral = _lateral_residual(feet, pos_ik, rot_ik, leg_ik.legs)
         s10 |= {"body_ik": asdict(bcfg), "mean_iterations": float(res.iterations.mean())}
-    elif method != "analytic":
+    elif method == "analytic":
+        pos_ik, rot_ik = pos, rot
+    else:
         raise InputError(f"unknown IK method '{cfg.ik.method}' (auto, analytic, body)")
+    steps = [s1, s2, s3, s4, s5, s6, s7, s8, s9, s10]
+    if cfg.base_opt.mode != "off":
+        from dataclasses import replace
+
+        from dataset_tools.retarget.base_trajectory import optimise_base
+
+        bo, s_bo = optimise_base(kin, robot.validation_limits, feet, stance, pos, rot, pos_ik, rot_ik, q, cfg.fps,
+                                 replace(cfg.base_opt, foot_radius=robot.foot_radius))
+        q, pos_ik, rot_ik = bo.q, bo.base_pos, bo.base_rot
+        lateral = _lateral_residual(feet, pos_ik, rot_ik, leg_ik.legs)
+        steps.append(s_bo | {"config": asdict(cfg.base_opt)})
+    pos, rot = pos_ik, rot_ik
     q, flags, s11 = clamp_limits(q, robot, cfg.ik.clamp_limits)
     quat = matrix_to_quat(rot)
-    steps = [s1, s2, s3, s4, s5, s6, s7, s8, s9, s10, s11,
-             {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
+    steps += [s11, {"stage": "base_quaternion", "order": "xyzw", "from": "fitted base orientation"}]
     res = RetargetResult(pts.t, q, pos, quat, feet, stance, flags, lateral, reach, rejected, steps, scale)
     res, s12 = limit_joint_speed(res, cfg.speed, cfg.fps)
     res.steps = steps + [s12]

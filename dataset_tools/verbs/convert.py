@@ -129,6 +129,10 @@ def _motion_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lateral", choices=("auto", "relative", "plane", "absolute"), default=S,
                    help="sideways foot offsets: keep their variation (relative), drop them (plane), keep them "
                         "(absolute); auto (default): plane for legs without a sideways joint (Solo8), else relative")
+    g.add_argument("--base-opt", choices=("off", "window", "clip"), default=S,
+                   help="after the IK, re-solve the base trajectory with the stance feet held exactly (hard "
+                        "constraints; base near its estimate and smooth; swing feet, ground and joint limits as "
+                        "soft terms), over 1-s sliding windows or the whole clip; off (default)")
     g.add_argument("--smooth", choices=("savgol", "gaussian", "none"), default=S,
                    help="point smoothing (default savgol)")
     g.add_argument("--no-lock", action="store_true", default=S, help="do not lock stance feet to the ground")
@@ -152,7 +156,7 @@ OPTION_DEFAULTS = {
     "robot": "solo8", "mapping": None, "segment": [], "skill": None, "licence": None, "force": False,
     "fps_in": None, "topic": None, "orientation": "auto", "time_column": None, "no_unwrap": False,
     "lowpass": None, "no_trim": False, "ik": "auto", "lateral": "auto", "smooth": "savgol", "no_lock": False,
-    "quality": None, "camera": None, "joint_speed": "retime",
+    "quality": None, "camera": None, "joint_speed": "retime", "base_opt": "off",
 }
 
 
@@ -222,6 +226,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
     from dataclasses import replace
 
     from dataset_tools.logs.processing import Segment
+    from dataset_tools.retarget.base_trajectory import BaseOptConfig
     from dataset_tools.retarget.metrics import QualityThresholds, format_metrics
     from dataset_tools.retarget.motion_to_clip import MotionOptions, convert_motion, load_thresholds
     from dataset_tools.retarget.pipeline import ContactConfig, IKConfig, RetargetConfig, SmoothConfig, SpeedConfig
@@ -232,6 +237,7 @@ def _run_motion(args: argparse.Namespace, fmt: str) -> int:
         smooth=SmoothConfig(method=args.smooth),
         contact=replace(ContactConfig(), lock=not args.no_lock),
         ik=IKConfig(method=args.ik),
+        base_opt=BaseOptConfig(mode=args.base_opt),
         speed=SpeedConfig(mode=args.joint_speed),
     )
     opts = MotionOptions(

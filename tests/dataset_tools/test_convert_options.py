@@ -24,7 +24,7 @@ def _convert_parser():
 def test_help_groups_every_option_by_the_kinds_it_applies_to():
     p = _convert_parser()
     options = [a for a in p._actions if a.option_strings and a.dest != "help"]
-    assert len(options) == 29
+    assert len(options) == 30
     assert all(a.help for a in options)
     grouped = {a.dest for g in p._action_groups for a in g._group_actions if "[" in (g.title or "")}
     # every option but -o/--output, --format and --no-link-tf (which apply to every kind) names its kinds
