@@ -6,43 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from retarget_helpers import solo8_skeleton_map
+from retarget_helpers import SOLO, solo8_skeleton_map, trot
 
-import robots
 from dataset_tools import load_clip
 from dataset_tools.cli import main
 from dataset_tools.retarget.kinematics import robot_keypoints
-from dataset_tools.retarget.leg_ik import LegIK
 from dataset_tools.retarget.pipeline import speed_limited
 
-SOLO = robots.load("solo8")
 MAP = solo8_skeleton_map("m", "z")
 
 
-def fast_trot(period=0.3, stride=0.26, lift=0.1, duration=2.0, fps=200.0, height=0.24):
-    """Trot at 3.3 Hz: diagonal pairs in stance half the period with their feet fixed on the
-    ground, the base at constant speed (a stride per stance), swing feet on a half-sine arc."""
-    leg_ik = LegIK.from_robot(SOLO)
-    t = np.arange(int(duration * fps)) / fps
-    v = stride / (period / 2)
-    base = np.c_[v * t, np.zeros_like(t), np.full_like(t, height)]
-    feet = np.empty((len(t), 4, 3))
-    stance = np.empty((len(t), 4), bool)
-    r = SOLO.foot_radius
-    for k, (leg, phase0) in enumerate(zip(leg_ik.legs, (0.0, 0.5, 0.5, 0.0), strict=True)):
-        ph = (t / period + phase0) % 1.0
-        cycle = np.floor(t / period + phase0)
-        swing = np.clip((ph - 0.5) / 0.5, 0, 1)
-        # Each stance holds the foot where the hip passes at mid-stance.
-        x_now = leg.hip[0] + v * (cycle + 0.25 - phase0) * period
-        x_next = leg.hip[0] + v * (cycle + 1.25 - phase0) * period
-        x = np.where(ph < 0.5, x_now, x_now + (x_next - x_now) * (1 - np.cos(np.pi * swing)) / 2)
-        z = np.where(ph < 0.5, r, r + lift * np.sin(np.pi * swing))
-        feet[:, k] = np.c_[x, np.full_like(x, leg.hip[1] + leg.lateral_offset), z]
-        stance[:, k] = ph < 0.5
-    q = leg_ik.solve(feet - base[:, None]).q
-    quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
-    return t, q, robot_keypoints(SOLO, t, base, quat, q)
+def fast_trot(**kw):
+    """Trot at 3.3 Hz (``retarget_helpers.trot``): t, joints and the keypoints of its forward kinematics."""
+    g = trot(**kw)
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(g.t), 1))
+    return g.t, g.q, robot_keypoints(SOLO, g.t, g.base, quat, g.q)
 
 
 @pytest.fixture(scope="module")
