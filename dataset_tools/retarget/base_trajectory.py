@@ -52,10 +52,11 @@ class BaseOptConfig:
     # set of locked feet (two planted feet closer than the legs' fixed stance width) gives a least-squares
     # compromise instead of a singular system; a consistent one is met to well under a micrometre
     damping: float = 1e-8  # Levenberg damping of the tangent step (keeps H positive definite)
-    iterations: int = 30  # Gauss-Newton steps per window at most (from the warm start, 3-6 suffice)
+    iterations: int = 50  # Gauss-Newton steps per window at most (4 on a robot gait, about 20 on the Labrador)
     tolerance_m: float = 1e-4  # stop when every stance foot is within 0.1 mm of its locked point ...
-    step_tol: float = 1e-7  # ... and the last step was below this (m or rad)
-    max_step: float = 0.05  # m or rad: a step is scaled down to this (trust region for the linearisation)
+    step_tol: float = 1e-5  # ... and the last step was below this (m or rad): 0.01 mm changes nothing a clip shows
+    max_step: float = 0.2  # m or rad: a longer step is scaled down to this (a linearisation that holds; without
+    # it the Labrador's first steps, up to 0.8 rad, diverged to 0.68 m of planted-foot motion)
     foot_radius: float = 0.016  # m, foot sphere centre height on the ground (set by retarget)
 
 
