@@ -100,7 +100,7 @@ class RetargetConfig:
     contact: ContactConfig = field(default_factory=ContactConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     body_ik: object = None  # body_ik.BodyIKConfig for ik.method = "body" (None: its defaults)
-    # After the IK: the base trajectory re-solved with the stance feet as hard constraints (off by
+    # After the IK: the base trajectory re-solved with planted feet held still as hard constraints (off by
     # default: the defaults already pass the gates on the Labrador capture and the tests; see
     # docs/dataset/retargeting.md for the figures with it on).
     base_opt: BaseOptConfig = field(default_factory=BaseOptConfig)
