@@ -37,6 +37,7 @@ from smsl_train.policy_folder import CHECK_AGENTS, check_config, cpu_name  # noq
 # The video: the three skills of the README's tour, at the commands the acceptance names
 # (trot +0.3 m/s, the biped walking backward, trot -0.2 m/s).
 SCHEDULE = "quadruped:0.3:4,biped:0.2:5,quadruped:-0.2:4"
+TRAINING_LOG_EVERY = 10  # iterations between the points of the report's training curves kept in report.json
 
 
 def training_seconds(run_dir: Path) -> float | None:
@@ -87,6 +88,7 @@ def package(run_dir: Path, out: Path, agents: int, command: str) -> Path:
     # checkpoint (the same actor weights as the shipped one).
     report = evaluate_checkpoint(checkpoint, tmp / "report",
                                  dataclasses.replace(EvalConfig(), agents=agents, terrains=("flat",)))
+    thin_training_logs(report.json)
     check = evaluate_checkpoint(tmp, tmp / "check", check_config(), progress=False)
     (check.folder / "report.md").unlink(missing_ok=True)  # the check's numbers are for the test only
     shutil.rmtree(check.folder / "figures", ignore_errors=True)
@@ -108,11 +110,25 @@ def package(run_dir: Path, out: Path, agents: int, command: str) -> Path:
     return out
 
 
+def thin_training_logs(report_json: Path, every: int = TRAINING_LOG_EVERY) -> None:
+    """Keep every ``every``-th iteration of the report's training curves (and the last): all 1,700
+    iterations of every scalar are 2/3 of the folder's size, and the report's figure of the
+    curves, drawn from all of them, stays."""
+    data = json.loads(report_json.read_text())
+    for curve in data.get("training_logs", {}).values():
+        keep = sorted(set(range(0, len(curve["iterations"]), every)) | {len(curve["iterations"]) - 1})
+        curve["iterations"] = [curve["iterations"][k] for k in keep if k >= 0]
+        curve["values"] = [curve["values"][k] for k in keep if k >= 0]
+    data["training_logs_every"] = every
+    write_text_atomic(report_json, json.dumps(data, indent=1, allow_nan=False))
+
+
 def _render(folder: Path) -> None:
     from smsl_train.cli import main as train_cli
 
-    for name, extra in (("solo8_smsl.gif", ["--width", "320", "--height", "240", "--every", "2"]),
-                        ("solo8_smsl.mp4", [])):
+    # Sizes that keep the folder at a few MB: the GIF at 240 x 180 and 16.7 frames/s, the MP4 at 320 x 240.
+    for name, extra in (("solo8_smsl.gif", ["--width", "240", "--height", "180", "--every", "3"]),
+                        ("solo8_smsl.mp4", ["--width", "320", "--height", "240"])):
         if train_cli(["play", str(folder), "--out", str(folder / name), "--schedule", SCHEDULE, *extra]) != 0:
             raise RuntimeError(f"rendering {name} failed")
 
