@@ -98,7 +98,8 @@ nav:
       - Style weight (I, J, M, N, Q): experiments/style-weight.md
       - Gait ramp, epochs (P, R): experiments/gait-ramp-and-epochs.md
       - ReLU (T): experiments/relu.md
-      - Gait quality (not yet measured): experiments/gait-quality.md
+      - The shipped policy (U): experiments/shipped-policy.md
+      - Gait quality: experiments/gait-quality.md
       - Entropy coefficient: experiments/entropy.md
       - The demo run: experiments/demo-runs.md
   - Benchmarks: benchmarks.md
