@@ -58,6 +58,17 @@ def build_env_model(robot: RobotSpec, terrain: str) -> mujoco.MjModel:
 
 
 
+def set_robot_fields(backend, robot: RobotSpec, num_envs: int, terrain: str, model: mujoco.MjModel | None) -> None:
+    """The fields of the PhysicsBackend protocol that come from the robot and the model, the same
+    for every backend: the compiled model (built here unless given), sizes, substeps, foot radius."""
+    backend.robot = robot
+    backend.model = model if model is not None else build_env_model(robot, terrain)
+    backend.num_envs = num_envs
+    backend.num_joints = robot.num_joints
+    backend.substeps = robot.control.substeps
+    backend.foot_radius = robot.foot_radius
+
+
 def link_contact_layout(m, robot) -> tuple[list[str], dict[str, list[int]]]:
     """The bodies whose ground contact the env reads (each leg's upper and lower link, then the
     base) and, per LINK_GROUPS group, their indices in that list: the same for every backend,
@@ -163,12 +174,7 @@ class MujocoBatchBackend:
         nthread: int = 0,
         model: mujoco.MjModel | None = None,
     ):
-        self.robot = robot
-        self.model = model if model is not None else build_env_model(robot, terrain)
-        self.num_envs = num_envs
-        self.num_joints = robot.num_joints
-        self.substeps = robot.control.substeps
-        self.foot_radius = robot.foot_radius
+        set_robot_fields(self, robot, num_envs, terrain, model)
         self.device = torch.device("cpu")
         self.nthread = nthread or os.cpu_count() or 1
         self.batch = mujoco.batch.Batch(self.model, nsim=num_envs, nthread=self.nthread)

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from robots.spec import RobotSpec
-from smsl_train.env.backend import RESET_TIME, TerrainHeight, build_env_model, link_contact_layout
+from smsl_train.env.backend import RESET_TIME, TerrainHeight, link_contact_layout, set_robot_fields
 
 # mujoco.mjx tries to import MuJoCo Warp and prints a line when it is not installed; the JAX
 # implementation used here does not need it.
@@ -212,12 +212,7 @@ class MjxBackend:
                 "MuJoCo's, docs/gpu.md); use --backend cpu for rough"
             )
         configure_jax()
-        self.robot = robot
-        self.model = model if model is not None else build_env_model(robot, terrain)
-        self.num_envs = num_envs
-        self.num_joints = robot.num_joints
-        self.substeps = robot.control.substeps
-        self.foot_radius = robot.foot_radius
+        set_robot_fields(self, robot, num_envs, terrain, model)
         self.device = torch.device(device)
         self.jax_device = jax_device(device)
         m = self.model
