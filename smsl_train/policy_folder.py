@@ -32,14 +32,13 @@ def cpu_name() -> str:
     generation, the flags do not."""
     import hashlib
 
-    name, flags = platform.processor() or platform.machine(), ""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             key, _, value = line.partition(":")
-            if key.strip() == "model name" and name == (platform.processor() or platform.machine()):
-                name = value.strip()
-            elif key.strip() == "flags" and not flags:
-                flags = value.strip()
+            fields.setdefault(key.strip(), value.strip())  # the first core's lines
     except OSError:
         pass
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    flags = fields.get("flags", "")
     return f"{name} [flags {hashlib.sha256(flags.encode()).hexdigest()[:8]}]" if flags else name

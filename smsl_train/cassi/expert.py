@@ -28,7 +28,7 @@ import torch
 from smsl_train.cassi.features import features_from_parts
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource
 from smsl_train.env.rotations import angular_velocity_body, quat_rotate_inverse, xyzw_to_wxyz
-from smsl_train.trainer.expert_data import frames_at
+from smsl_train.trainer.expert_data import frames_at, sampling_weights
 
 CONTACT_M = 1e-3  # a foot sphere's bottom this close to the floor is planted (clips put stance feet at 0)
 
@@ -177,8 +177,7 @@ class ExpertFeatureTransitions:
             self.fps.append(float(m.fps))
             durations.append(duration)
         self.durations = torch.tensor(durations)
-        w = torch.ones(len(motions)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
-        self.weights = w / w.sum()
+        self.weights = sampling_weights(weights, len(motions))
         self.state_dim = self.phi[0].shape[1]
 
     def _at(self, clip: int, t: torch.Tensor) -> torch.Tensor:

@@ -18,6 +18,14 @@ from dataset_tools.files import InputError
 from smsl_train.env.resets import ExpertMotion, skill_index
 
 
+def sampling_weights(weights: Sequence[float] | None, n: int) -> torch.Tensor:
+    """(n,) the clips' sampling probabilities: ``weights`` normalised, uniform when None."""
+    w = torch.ones(n) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
+    if (w < 0).any() or w.sum() <= 0:
+        raise InputError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
+    return w / w.sum()
+
+
 def frames_at(frames: torch.Tensor, fps: float, t: torch.Tensor) -> torch.Tensor:
     """(B, D) rows of ``frames`` (N, D), sampled at ``fps``, at times t (B,) s: linear between
     frames, held at the ends."""
@@ -50,10 +58,7 @@ class ExpertTransitions:
             self.fps.append(float(m.fps))
             durations.append(duration)
         self.durations = torch.tensor(durations)
-        w = torch.ones(len(motions)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
-        if (w < 0).any() or w.sum() <= 0:
-            raise InputError(f"expert transitions: clip weights {list(weights)} must be >= 0 with a positive sum")
-        self.weights = w / w.sum()
+        self.weights = sampling_weights(weights, len(motions))
         self.state_dim = self.q[0].shape[1]
         self.skills = torch.tensor([skill_index(m.skill, m.name or f"clip {k}") for k, m in enumerate(motions)])
 
