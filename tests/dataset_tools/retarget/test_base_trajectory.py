@@ -56,6 +56,43 @@ def test_an_offset_base_estimate_is_moved_back_under_the_planted_feet(walk, mode
     assert step["stance_move_max_m"] == res.stance_move_max_m and len(step["iterations"]) == (1 if mode == "clip" else 3)
 
 
+def _turned(g, axis: str, degrees: float):
+    """The estimate's orientation turned about one base axis; the legs solved from it."""
+    from scipy.spatial.transform import Rotation
+
+    rot = np.tile(Rotation.from_euler(axis, degrees, degrees=True).as_matrix(), (len(g.t), 1, 1))
+    local = np.einsum("tji,tlj->tli", rot, g.feet - g.base[:, None])
+    return rot, LegIK.from_robot(SOLO).solve(local).q
+
+
+@pytest.mark.parametrize("axis", ["z", "x", "y"])
+def test_an_orientation_error_in_the_estimate(walk, axis):
+    """Planar legs see the base's heading but not all of its tilt. Yaw turns the leg planes
+    away from the planted feet: the stage turns the base back. Roll moves the feet sideways
+    like a sideways shift of the base: the stage shifts the base (the orientation from the body
+    points is trusted more). Pitch keeps every foot in its leg's plane: nothing to correct."""
+    from scipy.spatial.transform import Rotation
+
+    g, kin = walk, RobotKinematics(SOLO)
+    rot, warm = _turned(g, axis, 4.0)
+    before = np.linalg.norm(kin.feet(g.base, matrix_to_quat(rot), warm) - g.feet, axis=-1)[g.stance].max()
+    res, _ = optimise_base(kin, SOLO.validation_limits, g.feet, g.stance, g.base, rot, g.base, rot, warm, FPS,
+                           BaseOptConfig(mode="clip", foot_radius=SOLO.foot_radius))
+    after = np.linalg.norm(kin.feet(res.base_pos, matrix_to_quat(res.base_rot), res.q) - g.feet, axis=-1)[g.stance]
+    left = np.degrees(np.linalg.norm(Rotation.from_matrix(res.base_rot).as_rotvec(), axis=1)).max()
+    shift = np.abs(res.base_pos - g.base).max()
+    print(f"{axis} 4 deg: stance feet {before * 1e3:.2f} -> {after.max() * 1e3:.3f} mm, {left:.2f} deg left, "
+          f"base moved {shift * 1e3:.2f} mm")
+    assert res.stance_move_max_m < 1e-6  # the hard constraint holds in every case
+    if axis == "z":  # 4 deg at the hips' 0.19 m: about 2 cm off. The pull to the locked points (3/m)
+        # against the pull to the estimate's orientation (0.3/rad) leaves about a tenth of the error.
+        assert before > 0.015 and after.max() < 0.15 * before and left < 0.15 * 4.0 and shift < 2e-3
+    elif axis == "x":  # the feet 0.25 m below the base move 1.7 cm sideways: fixed by a base shift
+        assert before > 0.01 and after.max() < 0.1 * before and left > 0.9 * 4.0 and shift > 0.01
+    else:
+        assert before < 1e-6 and after.max() < 1e-6 and abs(left - 4.0) < 1e-3 and shift < 1e-6
+
+
 def _shifted_keypoints(g):
     """Keypoints of the truth with the hip and knee points moved by the estimate's error."""
     seq = robot_keypoints(SOLO, g.t, g.base, np.tile([0.0, 0.0, 0.0, 1.0], (len(g.t), 1)), g.q)
