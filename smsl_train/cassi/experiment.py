@@ -20,6 +20,11 @@ from dataset_tools.files import write_text_atomic
 from smsl_train.cassi.config import CASSI_PRESETS, CassiEvalConfig, StaExperimentConfig
 from smsl_train.cassi.evaluate import evaluate_cassi
 
+# Training curves the report draws: episode length (survival while training), the imitation,
+# skill and velocity-tracking rewards (unweighted), the ensemble's accuracy on the policy's windows.
+CURVE_TAGS = ("Train/mean_episode_length", "/reward/style", "/reward/skill", "/reward/goal",
+              "Cassi/classifier_accuracy", "/reward/disdain")
+
 
 @dataclass
 class StaExperimentPaths:
@@ -61,7 +66,10 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
     actor = load_actor(checkpoint, train_cfg, env)
     res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths),
                          dataclasses.replace(eval_cfg, seed=train_cfg.seed))
-    data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint), **res.to_json()}
+    from smsl_train.eval.logs import logged_curves
+
+    data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint), **res.to_json(),
+            "training_logs": logged_curves(run_dir, CURVE_TAGS)}
     write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
     return data
 
@@ -123,6 +131,24 @@ def _heatmaps(matrices: dict[str, np.ndarray], rows, cols, path: Path, title: st
         ax.set_title(name)
     fig.suptitle(title)
     return _save(fig, path)
+
+
+def _training_curves(results: dict[str, list[dict]], path: Path) -> Path | None:
+    """One panel per logged tag, one line per preset (mean over its seeds, std shaded)."""
+    from smsl_train.eval.figures import curves
+    from smsl_train.eval.logs import mean_over_seeds
+
+    series: dict[str, dict] = {}
+    spread: dict[str, dict] = {}
+    for tag in CURVE_TAGS:
+        for name, res in results.items():
+            c = mean_over_seeds([r.get("training_logs", {}) for r in res], tag)
+            if c is not None:
+                series.setdefault(tag, {})[name] = (c[0], c[1])
+                spread.setdefault(tag, {})[name] = (c[0], c[2])
+    if not series:
+        return None
+    return curves(series, path, "training curves (mean ± std over seeds)", spread=spread)
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -188,6 +214,10 @@ def write_sta_report(cfg: StaExperimentConfig, results: dict[str, list[dict]], r
             summary["presets"][name]["noise_dtw"][cond.name] = {"mean": mean.tolist(), "std": std.tolist()}
             rows.append([cond.name, *(_pm(m, s) for m, s in zip(mean, std, strict=True))])
         md += [f"### {name}", "", _table(["noise", *clips], rows), ""]
+    path = _training_curves(results, out / "figures" / "training_curves.png")
+    if path is not None:
+        figures.append(path)
+        md += ["## Training curves", "", f"![training curves](figures/{path.name})", ""]
     md += ["## The paper's claims here", ""]
     rough = cfg.eval.terrains[0]
     p = summary["presets"]

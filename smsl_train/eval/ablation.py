@@ -22,14 +22,10 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from dataset_tools.files import write_text_atomic
 from smsl_train.eval.config import EvalConfig
 from smsl_train.eval.fanout import Job, JobFailed, Launcher, run_jobs
-
-if TYPE_CHECKING:
-    import numpy as np
 
 # A short default that fits a 2-core CPU in minutes (the paper trains 10,000+ iterations).
 ABLATION_EVAL = EvalConfig(agents=32, dtw_agents=16, tsne_agents=0)
@@ -174,24 +170,10 @@ def train_and_evaluate(cfg: AblationConfig, name: str, seed: int, motion_paths: 
     return json.loads(paths.json.read_text())
 
 
-def _curves(reports: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Iterations common to every seed's log of ``tag``; mean and std over seeds there."""
-    import numpy as np
-
-    series = [r["training_logs"].get(tag) for r in reports]
-    if any(s is None or not s["iterations"] for s in series):
-        return None
-    common = sorted(set.intersection(*(set(s["iterations"]) for s in series)))
-    if not common:
-        return None
-    vals = np.array([[dict(zip(s["iterations"], s["values"], strict=True))[i] for i in common] for s in series],
-                    dtype=np.float64)
-    return np.asarray(common), np.nanmean(vals, 0), np.nanstd(vals, 0)
-
-
 def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: dict[str, list[Path]],
                      out: Path, failed: dict[str, str] | None = None) -> AblationPaths:
     from smsl_train.eval import figures
+    from smsl_train.eval.logs import mean_over_seeds
 
     metrics: dict[str, dict[str, dict[str, float]]] = {}  # metric -> preset -> aggregate
     per_run: dict[str, list[dict[str, float]]] = {}
@@ -207,7 +189,7 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
     series, spread = {}, {}
     for tag in CURVE_TAGS:
         for name, reps in reports.items():
-            c = _curves(reps, tag)
+            c = mean_over_seeds([r["training_logs"] for r in reps], tag)
             if c is not None:
                 series.setdefault(tag, {})[name] = (c[0], c[1])
                 spread.setdefault(tag, {})[name] = (c[0], c[2])

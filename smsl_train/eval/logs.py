@@ -46,3 +46,25 @@ def acsm_curves(scalars: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, 
             if tag.startswith(prefix):
                 out.setdefault(prefix.split("/")[1].rstrip("_"), {})[tag[len(prefix):]] = series
     return out
+
+
+def logged_curves(run_dir: str | Path, tags) -> dict[str, dict[str, list]]:
+    """The run's logged ``tags`` as JSON: tag -> {"iterations": [...], "values": [...]} (tags it
+    does not log left out)."""
+    scalars = read_scalars(run_dir)
+    return {t: {"iterations": scalars[t][0].tolist(), "values": scalars[t][1].tolist()} for t in tags if t in scalars}
+
+
+def mean_over_seeds(logs: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``logs``: one dict per seed, tag -> {"iterations", "values"} (a report's training logs).
+    The iterations common to every seed's log of ``tag``, and the mean and std over seeds there;
+    None when a seed lacks the tag."""
+    series = [lg.get(tag) for lg in logs]
+    if not series or any(s is None or not s["iterations"] for s in series):
+        return None
+    common = sorted(set.intersection(*(set(s["iterations"]) for s in series)))
+    if not common:
+        return None
+    vals = np.array([[dict(zip(s["iterations"], s["values"], strict=True))[i] for i in common] for s in series],
+                    dtype=np.float64)
+    return np.asarray(common), np.nanmean(vals, 0), np.nanstd(vals, 0)

@@ -123,6 +123,16 @@ def test_aggregate_mean_and_sample_std():
     assert aggregate([5.0])["std"] == 0.0
 
 
+def test_training_curves_averaged_over_seeds_on_their_common_iterations():
+    from smsl_train.eval.logs import mean_over_seeds
+
+    seeds = [{"r": {"iterations": [0, 10, 20], "values": [1.0, 2.0, 3.0]}},
+             {"r": {"iterations": [0, 10], "values": [3.0, 6.0]}}]  # the second stopped earlier
+    x, mean, std = mean_over_seeds(seeds, "r")
+    assert x.tolist() == [0, 10] and mean.tolist() == [2.0, 4.0] and std.tolist() == [1.0, 2.0]
+    assert mean_over_seeds(seeds, "other") is None and mean_over_seeds([seeds[0], {}], "r") is None
+
+
 def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     from smsl_train.eval.ablation import summary_metrics
 

@@ -269,8 +269,11 @@ def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
     assert set(report["presets"]["cassi-pos"]["noise_dtw"]) == {"clean", "joint_pos_0.3", "joint_vel_0.5", "both"}
     text = (out / "report.md").read_text()
     assert "## Survival on flat (Figure 5)" in text and "STA raises cassi-pos survival" in text
-    for name in ("survival_flat.png", "correspondence.png"):
+    for name in ("survival_flat.png", "correspondence.png", "training_curves.png"):
         assert (out / "figures" / name).stat().st_size > 5_000
+    assert "## Training curves" in text
+    logs = json.loads((out / "runs" / "cassi-pos-seed0" / "cassi_eval.json").read_text())["training_logs"]
+    assert logs["Train/mean_episode_length"]["iterations"] == [0] and "Cassi/classifier_accuracy" in logs
     for preset_name in ("cassi-pos", "cassi-sta"):
         assert (out / "runs" / f"{preset_name}-seed0" / "model_0.pt").is_file()
         assert json.loads((out / "runs" / f"{preset_name}-seed0" / "cassi_eval.json").read_text())["preset"] == preset_name
