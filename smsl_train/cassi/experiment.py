@@ -67,8 +67,12 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
     res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths),
                          dataclasses.replace(eval_cfg, seed=train_cfg.seed))
     from smsl_train.eval.logs import logged_curves
+    from smsl_train.trainer.checkpoint_file import read_checkpoint
 
-    data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint), **res.to_json(),
+    data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint),
+            # a checkpoint's "iter" is the index of its last iteration: 1,200 iterations save model_1199
+            "iterations": int(read_checkpoint(checkpoint).get("iter", -2)) + 1, "num_envs": train_cfg.env.num_envs,
+            **res.to_json(),
             "training_logs": logged_curves(run_dir, CURVE_TAGS)}
     write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
     return data
@@ -133,6 +137,16 @@ def _heatmaps(matrices: dict[str, np.ndarray], rows, cols, path: Path, title: st
     return _save(fig, path)
 
 
+def _iterations(results: dict[str, list[dict]]) -> str:
+    """The evaluated checkpoints' iterations: one figure when the runs agree, else per preset."""
+    its = {n: sorted({r.get("iterations", -1) for r in res}) for n, res in results.items()}
+    envs = sorted({r.get("num_envs", -1) for res in results.values() for r in res})
+    where = f"{', '.join(f'{e:,}' for e in envs)} environments"
+    if len({tuple(v) for v in its.values()}) == 1 and len(next(iter(its.values()))) == 1:
+        return f"{next(iter(its.values()))[0]} iterations each, {where}"
+    return "iterations " + "; ".join(f"{n} {', '.join(map(str, v))}" for n, v in its.items()) + f", {where}"
+
+
 def _training_curves(results: dict[str, list[dict]], path: Path) -> Path | None:
     """One panel per logged tag, one line per preset (mean over its seeds, std shaded)."""
     from smsl_train.eval.figures import curves
@@ -168,10 +182,11 @@ def write_sta_report(cfg: StaExperimentConfig, results: dict[str, list[dict]], r
     first = next(iter(results.values()))[0]
     commands, clips = first["commands"], first["clips"]
     figures: list[Path] = []
-    summary: dict = {"presets": {}, "config": dataclasses.asdict(cfg), "runs": runs}
+    summary: dict = {"presets": {}, "config": dataclasses.asdict(cfg), "runs": runs,
+                     "iterations": {n: [r.get("iterations") for r in res] for n, res in results.items()}}
     md = ["# Experiment sta: Cassi, Cassi (pos), Cassi (STA) (SMSL paper section 5.1)", "",
-          f"Presets {', '.join(cfg.presets)}; seeds {list(cfg.seeds)}; {cfg.iterations} iterations each "
-          f"({cfg.size} size); survival: {cfg.eval.agents} agents per ordered pair of z, "
+          f"Presets {', '.join(cfg.presets)}; seeds {list(cfg.seeds)}; {_iterations(results)}; "
+          f"survival: {cfg.eval.agents} agents per ordered pair of z, "
           f"{cfg.eval.steps} steps, z switches at step {cfg.eval.switch_step}; DTW: {cfg.eval.dtw_agents} agents "
           f"per z, {cfg.eval.dtw_steps} steps. Values: mean ± std over seeds.", ""]
     for terrain in cfg.eval.terrains:

@@ -271,7 +271,8 @@ def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
     assert "## Survival on flat (Figure 5)" in text and "STA raises cassi-pos survival" in text
     for name in ("survival_flat.png", "correspondence.png", "training_curves.png"):
         assert (out / "figures" / name).stat().st_size > 5_000
-    assert "## Training curves" in text
+    assert "## Training curves" in text and "1 iterations each, 4 environments" in text.splitlines()[2]
+    assert report["iterations"] == {"cassi-pos": [1], "cassi-sta": [1]}
     logs = json.loads((out / "runs" / "cassi-pos-seed0" / "cassi_eval.json").read_text())["training_logs"]
     assert logs["Train/mean_episode_length"]["iterations"] == [0] and "Cassi/classifier_accuracy" in logs
     for preset_name in ("cassi-pos", "cassi-sta"):
