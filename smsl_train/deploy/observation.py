@@ -19,7 +19,7 @@ import torch
 from smsl_train.env.backend import build_env_model
 from smsl_train.env.commands import command_observation
 from smsl_train.env.config import ObservationScales
-from smsl_train.env.observations import policy_observation
+from smsl_train.env.observations import gait_clock, policy_observation
 from smsl_train.env.rotations import body_axes, wxyz_to_xyzw, xyzw_to_wxyz
 from smsl_train.env.state import canonical_quat, pitch_from_axes, roll_from_axes
 
@@ -64,12 +64,13 @@ class ObservationBuilder:
     """Sensors + last action + command -> the policy's (1, obs_dim) float32 input."""
 
     def __init__(self, default_pose, scales: ObservationScales, base_ang_vel: bool, num_skills: int,
-                 height_estimator: BaseHeightEstimator | None = None):
+                 height_estimator: BaseHeightEstimator | None = None, gait_clock_hz: float = 0.0):
         self.default_pose = torch.as_tensor(np.asarray(default_pose), dtype=torch.float32)[None]
         self.scales = scales
         self.base_ang_vel = base_ang_vel
         self.num_skills = num_skills
         self.height_estimator = height_estimator
+        self.gait_clock_hz = gait_clock_hz  # > 0: the policy sees the gait clock (env.observations)
 
     def height(self, s: RobotSensors) -> float:
         if s.base_height is not None:
@@ -78,7 +79,10 @@ class ObservationBuilder:
             raise ValueError("the robot sends no base height and no estimator is set")
         return self.height_estimator(s.quat_xyzw, s.joint_pos)
 
-    def __call__(self, s: RobotSensors, last_action: np.ndarray, skill: int, velocity: float) -> np.ndarray:
+    def __call__(self, s: RobotSensors, last_action: np.ndarray, skill: int, velocity: float,
+                 clock_s: float = 0.0) -> np.ndarray:
+        """``clock_s``: the gait clock's time, seconds since the policy took over (the env's
+        episode start); unused unless the policy sees the clock."""
         f32 = torch.float32
         # float64 sensor values -> float32, as RobotState.from_backend converts the simulator's
         quat = canonical_quat(xyzw_to_wxyz(torch.as_tensor(np.asarray(s.quat_xyzw, np.float64))[None]).float())
@@ -87,6 +91,8 @@ class ObservationBuilder:
         height = torch.tensor([[self.height(s)]], dtype=torch.float64).float()
         gyro = torch.as_tensor(np.asarray(s.gyro, np.float64))[None].float() if self.base_ang_vel else None
         command = command_observation(torch.tensor([skill]), torch.tensor([velocity], dtype=f32), self.num_skills)
+        clock = gait_clock(torch.tensor([clock_s]), self.gait_clock_hz) if self.gait_clock_hz > 0 else None
         obs = policy_observation(wxyz_to_xyzw(quat), height, joint_pos - self.default_pose, joint_vel,
-                                 torch.as_tensor(np.asarray(last_action), dtype=f32)[None], command, self.scales, gyro)
+                                 torch.as_tensor(np.asarray(last_action), dtype=f32)[None], command, self.scales, gyro,
+                                 clock)
         return obs.numpy()

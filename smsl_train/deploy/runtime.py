@@ -88,10 +88,13 @@ def load_policy(path: str | Path) -> tuple[ExportedPolicy, robots.RobotSpec]:
         raise InputError("policy.json differs from the metadata inside the ONNX file (from another export?)",
                          meta_path)
     names = [c["name"] for c in meta["observation_layout"]]
-    layout = policy_layout("base_ang_vel" in names)
+    layout = policy_layout("base_ang_vel" in names, "gait_clock" in names)
     expected = [(n, s) for n, s in layout]
     got = [(c["name"], c["stop"] - c["start"]) for c in meta["observation_layout"]]
     dim = sum(s for _, s in layout)
+    if ("gait_clock" in names) != (float(meta.get("gait_clock_hz", 0.0)) > 0):
+        raise InputError("the policy's observation has a gait clock column but no gait_clock_hz > 0, or the "
+                         "other way round", meta_path)
     if got != expected or meta["observation_dim"] != dim:
         raise InputError(f"the policy's observation layout {got} is not this env's {expected}", meta_path)
     inp = session.get_inputs()[0]
@@ -144,7 +147,8 @@ class Runtime:
                              float(meta["action_clip"]), self.dt)
         names = [c["name"] for c in meta["observation_layout"]]
         self.builder = ObservationBuilder(self.default_pose, observation_scales(meta), "base_ang_vel" in names,
-                                          len(meta["skills"]), BaseHeightEstimator(robot))
+                                          len(meta["skills"]), BaseHeightEstimator(robot),
+                                          float(meta.get("gait_clock_hz", 0.0)))
         self.kp, self.kd, self.tau_max = robot.control.kp, robot.control.kd, robot.torque_limit
         self.log_path = None if log_path is None else Path(log_path)
         if self.log_path is not None and self.log_path.exists():
@@ -199,6 +203,7 @@ class Runtime:
         skill, velocity = QUADRUPED, 0.0  # until the command source says otherwise
         stop_cycles = max(1, round(cfg.safety.stop_damping_s / self.dt))
         stopping_since: int | None = None
+        policy_since: int | None = None  # the gait clock's zero: the first cycle the policy acts
         t_start = time.monotonic()
         k = 0
         try:
@@ -230,7 +235,10 @@ class Runtime:
                 if self.stop_requested is not None and stopping_since is None:
                     stopping_since = k
                 mode = self._mode(t, stopping=stopping_since is not None)
-                obs = self.builder(s, last_action, skill, velocity)
+                if policy_since is None and mode in ("policy", "dry-run"):
+                    policy_since = k
+                clock_s = 0.0 if policy_since is None else (k - policy_since) * self.dt
+                obs = self.builder(s, last_action, skill, velocity, clock_s)
                 c1 = time.perf_counter()
                 raw = self.policy(obs)
                 c2 = time.perf_counter()

@@ -231,4 +231,9 @@ class EnvConfig:
     # 3 leaves v and omega to the critic); off by default. Balancing upright without a pitch rate
     # must infer it from joint velocities.
     policy_base_ang_vel: bool = False
+    # A gait clock in the policy's observation: [sin, cos] of 2 pi f t, t the time since the
+    # episode started, when f > 0 (Hz). Not the paper's O; off by default. A pacemaker for the
+    # gait's rhythm (a lever for a cadence the style reward does not set): the trot clips' stride
+    # is 1.67 Hz (motions/, 0.6 s).
+    gait_clock_hz: float = 0.0
 

@@ -37,7 +37,7 @@ from smsl_train.env.backend import PhysicsBackend
 from smsl_train.env.backends import make_backend
 from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
-from smsl_train.env.observations import compute_observations
+from smsl_train.env.observations import compute_observations, gait_clock
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, ResetStates, StateSampler
 from smsl_train.env.rewards import TERMS, GoalRewards, action_rate_penalty, joint_acceleration_penalty
 from smsl_train.env.state import RobotState
@@ -223,6 +223,8 @@ class SkillEnv(VecEnv):
         if state is None:
             state = self.robot_state(rows)
         pick = slice(None) if rows is None else rows
+        hz = self.cfg.gait_clock_hz
+        clock = gait_clock(self.episode_length_buf[pick] * self.dt, hz) if hz > 0 else None
         return compute_observations(
             state,
             self.last_action[pick],
@@ -232,6 +234,7 @@ class SkillEnv(VecEnv):
             self.cfg.noise,
             self.generator,
             self.cfg.policy_base_ang_vel,
+            clock,
         )
 
     def _reset(self, ids: torch.Tensor) -> None:

@@ -35,9 +35,11 @@ def observation_layout(env_cfg: EnvConfig) -> list[dict]:
         "last_action": ("previous action (clipped)", 1.0, ""),
         "command": (f"[c_v (m/s), one-hot skill {list(SKILLS)}]", 1.0, ""),
         "base_ang_vel": ("base angular velocity, base frame (IMU gyro)", sc.base_ang_vel, "rad/s"),
+        "gait_clock": (f"[sin, cos] of 2 pi f t, f = {env_cfg.gait_clock_hz:g} Hz (gait_clock_hz), t s since the "
+                       "episode start (deploy: since the policy took over)", 1.0, ""),
     }
     out = []
-    for name, sl in layout_slices(policy_layout(env_cfg.policy_base_ang_vel)).items():
+    for name, sl in layout_slices(policy_layout(env_cfg.policy_base_ang_vel, env_cfg.gait_clock_hz > 0)).items():
         text, scale, unit = info[name]
         out.append({"name": name, "start": sl.start, "stop": sl.stop, "scale": scale, "unit": unit,
                     "description": text})
@@ -55,6 +57,7 @@ def policy_metadata(robot, env_cfg: EnvConfig, obs_dim: int, extra: dict | None 
         "observation_dim": int(obs_dim),
         "observation_layout": observation_layout(env_cfg),
         "skills": list(SKILLS),
+        **({"gait_clock_hz": float(env_cfg.gait_clock_hz)} if env_cfg.gait_clock_hz > 0 else {}),
         **(extra or {}),
     }
 

@@ -15,26 +15,37 @@ from smsl_train.deploy.sweep import run_on_sim
 from smsl_train.trainer.play import parse_schedule
 
 
-@pytest.fixture(scope="session")
-def exported(tmp_path_factory):
-    """policy.onnx (+ policy.json) of the cpu preset after one training iteration."""
+def _train_and_export(root, **env_changes):
+    """policy.onnx (+ policy.json) of the cpu preset after one training iteration on 16 envs."""
     from smsl_train.env.config import CommandConfig
     from smsl_train.trainer.config import preset
     from smsl_train.trainer.export import export_run
     from smsl_train.trainer.runner import build_runner, load_motions, train
     from smsl_train.trainer.synthetic_clips import write_synthetic_clips
 
-    root = tmp_path_factory.mktemp("policy")
     write_synthetic_clips(root / "clips")
     paths = sorted((root / "clips").glob("*.mcap"))
     cfg = preset("smsl", "cpu")
-    env = dataclasses.replace(cfg.env, num_envs=16, commands=CommandConfig(episode_steps=40, switch_step=20))
+    env = dataclasses.replace(cfg.env, num_envs=16, commands=CommandConfig(episode_steps=40, switch_step=20),
+                              **env_changes)
     cfg = dataclasses.replace(cfg, env=env, amp=dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096),
                               ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=8), save_interval=1)
     train(build_runner(cfg, load_motions(paths), root / "run", paths), 1)
     out, diffs = export_run(root / "run", out_dir=root / "exported")
     assert max(diffs.values()) < 1e-5
     return out / "policy.onnx"
+
+
+@pytest.fixture(scope="session")
+def exported(tmp_path_factory):
+    """The preset's policy after one iteration."""
+    return _train_and_export(tmp_path_factory.mktemp("policy"))
+
+
+@pytest.fixture(scope="session")
+def exported_with_clock(tmp_path_factory):
+    """The same with a 1.67 Hz gait clock in its observation."""
+    return _train_and_export(tmp_path_factory.mktemp("policy_clock"), gait_clock_hz=1.67)
 
 
 def run_against_sim(policy_path, schedule: str, sim_cfg: SimRobotConfig | None = None, *, startup_s: float = 0.0,

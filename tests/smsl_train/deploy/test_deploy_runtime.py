@@ -36,8 +36,9 @@ def _env(n, **changes):
     return SkillEnv(EnvConfig(num_envs=n, nthread=1, policy_base_ang_vel=True, **changes))
 
 
-def test_runtime_observation_equals_the_envs_through_the_sensor_line():
-    env = _env(6, seed=3)
+@pytest.mark.parametrize("clock_hz", [0.0, 1.67])
+def test_runtime_observation_equals_the_envs_through_the_sensor_line(clock_hz):
+    env = _env(6, seed=3, gait_clock_hz=clock_hz)
     gen = torch.Generator().manual_seed(0)
     for _ in range(5):  # random states away from the reset pose
         env.step(0.5 * torch.randn(6, 8, generator=gen))
@@ -45,7 +46,7 @@ def test_runtime_observation_equals_the_envs_through_the_sensor_line():
     expected = env.get_observations()["policy"].numpy()
     sim = SimRobot(SimRobotConfig(port=0))
     link = RobotLink(sim.address, JointOrder(env.robot.joint_names))
-    builder = ObservationBuilder(env.robot.default_pose, env.cfg.obs_scales, True, 2)
+    builder = ObservationBuilder(env.robot.default_pose, env.cfg.obs_scales, True, 2, gait_clock_hz=clock_hz)
     try:
         for row in range(6):
             sim.data.qpos[:] = env.backend.qpos[row].numpy()
@@ -54,7 +55,8 @@ def test_runtime_observation_equals_the_envs_through_the_sensor_line():
             line = encode_sensor(sim.packet())  # through the wire format
             reading = link._reading(decode_sensor(line), 0)
             skill, velocity = int(env.commands.skill[row]), float(env.commands.velocity[row])
-            got = builder(reading.sensors, env.last_action[row].numpy(), skill, velocity)
+            clock_s = float(env.episode_length_buf[row]) * env.dt  # the policy's time since its start
+            got = builder(reading.sensors, env.last_action[row].numpy(), skill, velocity, clock_s)
             np.testing.assert_allclose(got[0], expected[row], atol=1e-6, rtol=0)
     finally:
         link.close()
@@ -129,6 +131,28 @@ def test_tilt_beyond_the_training_limits_damps_in_the_next_cycle(exported):
     summary, records, sim = run_against_sim(exported, "quadruped:0.0:1", at_period={20: lambda s: s.tilt_base(1.3)})
     assert summary.first_damp_cycle == 21 and records[21]["reason"].startswith("tilt")
     assert abs(records[21]["roll"]) > 1.0 and sim.mode == "damp"
+
+
+def test_the_gait_clock_starts_when_the_policy_takes_over(tmp_path, exported_with_clock):
+    from dataset_tools.files import InputError
+    from smsl_train.deploy.runtime import load_policy
+
+    meta = json.loads((exported_with_clock.parent / "policy.json").read_text())
+    assert meta["gait_clock_hz"] == 1.67 and meta["observation_layout"][-1]["name"] == "gait_clock"
+    dim = meta["observation_layout"][-1]["start"]
+    summary, records, _ = run_against_sim(exported_with_clock, "quadruped:0.0:0.4", startup_s=0.1)
+    clock = np.array([r["observation"][dim:] for r in records])
+    modes = [r["mode"] for r in records]
+    first = modes.index("policy")
+    assert first == 5 and (clock[:first] == [0.0, 1.0]).all()  # the start-up ramp: the clock waits at 0
+    t = np.arange(len(records) - first) * 0.02
+    np.testing.assert_allclose(clock[first:], np.c_[np.sin(2 * np.pi * 1.67 * t), np.cos(2 * np.pi * 1.67 * t)],
+                               atol=1e-6)
+    shutil.copy(exported_with_clock, tmp_path / "policy.onnx")  # without the clock's frequency
+    meta.pop("gait_clock_hz")
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="differs from the metadata inside the ONNX"):
+        load_policy(tmp_path / "policy.onnx")
 
 
 def _serve(cfg=None):

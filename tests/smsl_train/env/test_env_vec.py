@@ -128,6 +128,23 @@ def test_time_outs_are_flagged_and_bootstrappable():
     assert (env.episode_length_buf == 0).all()
 
 
+def test_gait_clock_runs_with_the_episode_and_restarts_at_reset():
+    hz = 1.67
+    env = SkillEnv(dataclasses.replace(short(num_envs=4, episode=6, switch=3), gait_clock_hz=hz))
+    cols = layout_slices(policy_layout(False, True))["gait_clock"]
+    obs = env.get_observations()
+    assert obs["policy"].shape == (4, 34) and obs["critic"].shape == (4, 48)
+    for k in range(1, 9):  # the episodes time out after 6 steps: the clock starts again at 0
+        if k > 1:
+            obs, *_ = env.step(torch.zeros(4, 8))
+        t = ((k - 1) % 6) * 0.02
+        expected = torch.tensor([math.sin(2 * math.pi * hz * t), math.cos(2 * math.pi * hz * t)])
+        torch.testing.assert_close(obs["policy"][:, cols], expected.expand(4, 2), atol=1e-6, rtol=0)
+        torch.testing.assert_close(obs["critic"][:, cols], obs["policy"][:, cols])
+    noisy = SkillEnv(dataclasses.replace(short(num_envs=4), gait_clock_hz=hz, noise=ObservationNoise(joint_pos=0.3)))
+    assert (noisy.get_observations()["policy"][:, cols] == torch.tensor([0.0, 1.0])).all()  # never noised
+
+
 def test_skill_command_switches_at_the_switch_step():
     env = SkillEnv(short(num_envs=3, episode=10, switch=4), skill_sampler=FixedSkillSampler(QUADRUPED, BIPED))
     skill_cols = layout_slices(POLICY_LAYOUT)["command"]

@@ -399,6 +399,15 @@ def test_export_layout_follows_the_policy_inputs():
     assert gyro[:-1] == paper
     assert gyro[-1]["name"] == "base_ang_vel" and (gyro[-1]["start"], gyro[-1]["stop"]) == (32, 35)
     assert gyro[-1]["scale"] == 0.25 and gyro[-1]["unit"] == "rad/s"
+    clock_cfg = EnvConfig(policy_base_ang_vel=True, gait_clock_hz=1.67)
+    clock = observation_layout(clock_cfg)
+    assert clock[:-1] == gyro and clock[-1]["name"] == "gait_clock" and (clock[-1]["start"], clock[-1]["stop"]) == (35, 37)
+    from smsl_train.trainer.export import policy_metadata
+
+    robot = type("R", (), {"name": "solo8", "joint_names": ["j"], "default_pose": [0.0],
+                           "control": type("C", (), {"action_scale": 0.3, "policy_dt": 0.02})})
+    assert policy_metadata(robot, clock_cfg, 37)["gait_clock_hz"] == 1.67
+    assert "gait_clock_hz" not in policy_metadata(robot, EnvConfig(), 32)
 
 
 def test_style_weight_is_raised_once_after_the_scores_hold_for_the_patience():
