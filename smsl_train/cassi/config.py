@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dataset_tools.files import InputError
 from smsl_train.eval.config import PAPER_NOISE, NoiseCondition
 
 FEATURE_SETS = ("full", "pos")
@@ -57,11 +58,11 @@ class CassiConfig:
 
     def __post_init__(self):
         if self.features not in FEATURE_SETS:
-            raise ValueError(f"cassi.features must be one of {FEATURE_SETS}, got {self.features!r}")
+            raise InputError(f"cassi.features must be one of {FEATURE_SETS}, got {self.features!r}")
         if self.num_skills < 2 or self.window < 1 or self.ensemble_size < 1:
-            raise ValueError("cassi: num_skills >= 2, window >= 1 and ensemble_size >= 1 are required")
+            raise InputError("cassi: num_skills >= 2, window >= 1 and ensemble_size >= 1 are required")
         if self.discriminator_optimizer not in ("sgd", "adamw"):
-            raise ValueError(f"cassi.discriminator_optimizer must be 'sgd' or 'adamw', got {self.discriminator_optimizer!r}")
+            raise InputError(f"cassi.discriminator_optimizer must be 'sgd' or 'adamw', got {self.discriminator_optimizer!r}")
 
 
 @dataclass(frozen=True)

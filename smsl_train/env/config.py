@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dataset_tools.files import InputError
+
 # Skill command order: one-hot index. Paper section 4.1: "{1,0} indicates the command for bipedal
 # walking", so index 0 is the biped and index 1 the quadruped.
 SKILLS: tuple[str, ...] = ("biped", "quadruped")
@@ -88,6 +90,15 @@ class GoalRewardConfig:
     # Neither enters r^G: ACSM and STA see the goal reward alone.
     w_action_rate: float = 0.0
     w_joint_acceleration: float = 0.0
+    # The skills whose steps pay the smoothness penalties (by the step's command; SKILLS names).
+    # Both by default; ("quadruped",) leaves the rise and the biped free of them, since a rise is a
+    # fast whole-body motion that the joint-acceleration cost works against.
+    smoothness_skills: tuple[str, ...] = SKILLS
+
+    def __post_init__(self):
+        unknown = [s for s in self.smoothness_skills if s not in SKILLS]
+        if unknown:
+            raise InputError(f"rewards.smoothness_skills: unknown skill {unknown[0]!r} (skills: {', '.join(SKILLS)})")
 
 
 @dataclass(frozen=True)

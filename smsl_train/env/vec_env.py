@@ -157,7 +157,7 @@ class SkillEnv(VecEnv):
         )
         dones = ends.done
         next_obs = self._observe(state)
-        penalties = self._smoothness_penalties(actions, previous_action, state.joint_vel)
+        penalties = self._smoothness_penalties(actions, previous_action, state.joint_vel, skill)
 
         switch = (self.episode_length_buf == self.cfg.commands.switch_step) & ~dones
         switch_ids = torch.nonzero(switch).flatten()
@@ -201,10 +201,11 @@ class SkillEnv(VecEnv):
         return obs, reward, dones, extras
 
     def _smoothness_penalties(self, actions: torch.Tensor, previous_action: torch.Tensor,
-                              joint_vel: torch.Tensor) -> dict[str, torch.Tensor]:
+                              joint_vel: torch.Tensor, skill: torch.Tensor) -> dict[str, torch.Tensor]:
         """The enabled smoothness penalties (N,) of this step (GoalRewardConfig.w_action_rate,
-        w_joint_acceleration), and this step's joint velocities kept for the next (before resets,
-        which put their own start velocities there)."""
+        w_joint_acceleration), zero where the step's skill is not in ``smoothness_skills``, and
+        this step's joint velocities kept for the next (before resets, which put their own start
+        velocities there)."""
         r = self.cfg.rewards
         out = {}
         if r.w_action_rate:
@@ -212,6 +213,11 @@ class SkillEnv(VecEnv):
         if r.w_joint_acceleration:
             out["joint_acceleration"] = joint_acceleration_penalty(joint_vel, self.last_joint_vel, self.dt,
                                                                    r.w_joint_acceleration)
+        if out and len(r.smoothness_skills) < len(SKILLS):
+            paid = torch.zeros_like(skill, dtype=torch.bool)
+            for name in r.smoothness_skills:
+                paid |= skill == SKILLS.index(name)
+            out = {k: v * paid for k, v in out.items()}
         self.last_joint_vel = joint_vel.clone()
         return out
 

@@ -4,6 +4,7 @@
 import dataclasses
 import math
 
+import pytest
 import torch
 from env_helpers import biped_motion, trot_motion
 
@@ -33,6 +34,23 @@ def _env(solo8, **weights) -> SkillEnv:
     cfg = EnvConfig(num_envs=2, seed=5, commands=CommandConfig(episode_steps=50, switch_step=25),
                     rewards=GoalRewardConfig(**weights))
     return SkillEnv(cfg, expert=[trot_motion(solo8.default_pose), biped_motion()])
+
+
+def test_penalties_only_under_the_skills_named(solo8):
+    from dataset_tools.files import InputError
+    from smsl_train.env import BIPED, QUADRUPED
+
+    weights = {"w_action_rate": 0.01, "w_joint_acceleration": 2.5e-7}
+    rewards = []
+    for changes in ({}, weights, {**weights, "smoothness_skills": ("quadruped",)}):
+        env = _env(solo8, **changes)
+        env.set_commands(torch.tensor([BIPED, QUADRUPED]), torch.tensor([0.0, 0.3]))
+        rewards.append(torch.stack([r for _, r, _, _ in _steps(env)]))
+    plain, both, quad_only = rewards
+    assert (both < plain).all()  # every step of both rows pays
+    assert torch.equal(quad_only[:, 0], plain[:, 0]) and torch.equal(quad_only[:, 1], both[:, 1])
+    with pytest.raises(InputError, match="unknown skill 'trot'"):
+        GoalRewardConfig(smoothness_skills=("trot",))
 
 
 def _steps(env):

@@ -11,6 +11,7 @@ import pytest
 import torch
 from conftest import REPO
 
+from dataset_tools.files import InputError
 from smsl_train.cassi.config import CassiConfig
 from smsl_train.cassi.env import CassiEnv
 from smsl_train.cassi.features import feature_columns
@@ -140,7 +141,7 @@ def test_cassi_presets_and_config_round_trip(name, size):
         assert cfg.amp.hidden_dims == (512, 256) and cfg.cassi.classifier_mini_batches == 80
         assert cfg.ppo.activation == "elu" and cfg.time_limit_min is None
     assert with_overrides(cfg, ["cassi.w_disdain=5"]).cassi.w_disdain == 5
-    with pytest.raises(ValueError, match="cassi.features"):
+    with pytest.raises(InputError, match="cassi.features must be one of"):  # one line, exit 2 in the CLI
         with_overrides(cfg, ["cassi.features=vel"])
 
 
