@@ -108,19 +108,25 @@ class GamepadCommands:
     """A gamepad through evdev (Linux; ``pip install evdev``): left stick forward/back sets c_v
     over the training range, button A (BTN_SOUTH) the quadruped, B (BTN_EAST) the biped, START quits."""
 
-    def __init__(self, device: str):
+    def __init__(self, dev, ecodes):
+        """``dev``: an opened evdev InputDevice (or anything with its ``read_one()`` and
+        ``absinfo(code)``); ``ecodes``: evdev's event codes. :meth:`open` opens a device file."""
+        self.dev, self.ecodes = dev, ecodes
+        absinfo = self.dev.absinfo(self.ecodes.ABS_Y)
+        self.lo, self.hi = absinfo.min, absinfo.max
+        self.skill, self.velocity, self.quit = QUADRUPED, 0.0, False
+
+    @classmethod
+    def open(cls, device: str) -> GamepadCommands:
         try:
             import evdev
         except ImportError:
             raise InputError("--gamepad needs the evdev package (pip install evdev)") from None
         try:
-            self.dev = evdev.InputDevice(device)
+            dev = evdev.InputDevice(device)
         except OSError as exc:
             raise InputError(f"cannot open the gamepad ({exc.strerror})", device) from None
-        self.ecodes = evdev.ecodes
-        absinfo = self.dev.absinfo(self.ecodes.ABS_Y)
-        self.lo, self.hi = absinfo.min, absinfo.max
-        self.skill, self.velocity, self.quit = QUADRUPED, 0.0, False
+        return cls(dev, evdev.ecodes)
 
     def poll(self, t: float) -> tuple[int, float] | None:
         e = self.ecodes
@@ -130,7 +136,7 @@ class GamepadCommands:
                 break
             if event.type == e.EV_ABS and event.code == e.ABS_Y:
                 u = (event.value - self.lo) / max(self.hi - self.lo, 1) * 2 - 1  # -1 up .. +1 down
-                self.velocity = round(-u * VELOCITY_RANGE[1] / VELOCITY_STEP) * VELOCITY_STEP
+                self.velocity = round(round(-u * VELOCITY_RANGE[1] / VELOCITY_STEP) * VELOCITY_STEP, 3)
             elif event.type == e.EV_KEY and event.value == 1:
                 if event.code == e.BTN_SOUTH:
                     self.skill = SKILLS.index("quadruped")

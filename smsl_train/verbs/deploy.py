@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.schedule:
         commands = ScheduleCommands.from_file(args.schedule)
     elif args.gamepad:
-        commands = GamepadCommands(args.gamepad)
+        commands = GamepadCommands.open(args.gamepad)
     else:
         commands = KeyboardCommands()
         print(f"deploy: {KeyboardCommands.HELP}", file=sys.stderr)

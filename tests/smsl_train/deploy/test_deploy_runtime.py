@@ -359,6 +359,41 @@ def test_sim_robot_latency_delays_the_targets_effect():
     assert moved[0.0][0] == 0.0 and moved[0.01][:2] == [0.8, 0.8] and moved[0.01][2] == 0.0
 
 
+def test_gamepad_events_to_commands():
+    from types import SimpleNamespace as NS
+
+    from smsl_train.deploy.commands import GamepadCommands
+
+    # Linux input event codes (linux/input-event-codes.h), as evdev.ecodes names them
+    codes = NS(EV_KEY=1, EV_ABS=3, ABS_Y=1, BTN_SOUTH=0x130, BTN_EAST=0x131, BTN_START=0x13B)
+
+    class Pad:  # a stick of 0..255 (up = 0), the events queued as a real device would hand them out
+        def __init__(self):
+            self.queue = []
+
+        def absinfo(self, code):
+            assert code == codes.ABS_Y
+            return NS(min=0, max=255)
+
+        def read_one(self):
+            return self.queue.pop(0) if self.queue else None
+
+    pad = Pad()
+    cmd = GamepadCommands(pad, codes)
+    assert cmd.poll(0.0) == (QUADRUPED, 0.0)  # nothing pressed: stand still on four legs
+    pad.queue = [NS(type=codes.EV_ABS, code=codes.ABS_Y, value=0)]  # stick fully forward
+    assert cmd.poll(0.02) == (QUADRUPED, 0.5)
+    pad.queue = [NS(type=codes.EV_ABS, code=codes.ABS_Y, value=128)]  # centre (one count off the middle)
+    assert cmd.poll(0.04) == (QUADRUPED, 0.0)
+    pad.queue = [NS(type=codes.EV_KEY, code=codes.BTN_EAST, value=1), NS(type=codes.EV_KEY, code=codes.BTN_EAST, value=0),
+                 NS(type=codes.EV_ABS, code=codes.ABS_Y, value=204)]  # B, then the stick back a fifth
+    assert cmd.poll(0.06) == (BIPED, -0.3)
+    pad.queue = [NS(type=codes.EV_KEY, code=codes.BTN_SOUTH, value=1)]
+    assert cmd.poll(0.08) == (QUADRUPED, -0.3)
+    pad.queue = [NS(type=codes.EV_KEY, code=codes.BTN_START, value=1)]
+    assert cmd.poll(0.10) is None  # START: the runtime stops
+
+
 def test_schedule_file_and_keyboard_commands(tmp_path):
     from dataset_tools.files import InputError
 
