@@ -44,9 +44,33 @@ def _train_config(name: str, seed: int, cfg: StaExperimentConfig):
     return dataclasses.replace(train_cfg, save_interval=max(cfg.iterations, 1))
 
 
-def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str | Path | None = None) -> dict:
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _as_json(cfg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def _cached_evaluation(run_dir: Path, checkpoint: Path, eval_cfg: CassiEvalConfig) -> dict | None:
+    """The run's cassi_eval.json when it was made from this very checkpoint (by content) with
+    these settings; None otherwise (missing, unreadable, another checkpoint or settings)."""
+    try:
+        data = json.loads((run_dir / "cassi_eval.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = data.get("evaluation") == _as_json(eval_cfg) and data.get("checkpoint_sha256") == _sha256(checkpoint)
+    return data if same else None
+
+
+def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str | Path | None = None,
+                 reuse: bool = False) -> dict:
     """Evaluate a Cassi run folder's checkpoint (its newest by default) on the run's clips; writes
-    ``<run>/cassi_eval.json`` and returns its contents (with "preset", "seed", "checkpoint")."""
+    ``<run>/cassi_eval.json`` and returns its contents (with "preset", "seed", "checkpoint").
+    ``reuse``: return the run's cassi_eval.json instead where it was made from the same
+    checkpoint with the same settings."""
     from dataset_tools.files import InputError
     from smsl_train.cassi.env import CassiEnv
     from smsl_train.cassi.setup import clip_labels
@@ -61,17 +85,22 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
     if missing or not paths:
         raise InputError("the run's expert clips are missing", missing[0] if missing else run_dir)
     checkpoint = resolve_checkpoint(run_dir, checkpoint)
+    eval_cfg = dataclasses.replace(eval_cfg, seed=train_cfg.seed)
+    if reuse:
+        cached = _cached_evaluation(run_dir, checkpoint, eval_cfg)
+        if cached is not None:
+            return cached
     motions = load_motions(paths, unlabelled=True)
     env = CassiEnv(dataclasses.replace(train_cfg.env, num_envs=2), train_cfg.cassi, expert=motions)
     actor = load_actor(checkpoint, train_cfg, env)
-    res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths),
-                         dataclasses.replace(eval_cfg, seed=train_cfg.seed))
+    res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths), eval_cfg)
     from smsl_train.eval.logs import logged_curves
     from smsl_train.trainer.checkpoint_file import read_checkpoint
 
     data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint),
             # a checkpoint's "iter" is the index of its last iteration: 1,200 iterations save model_1199
             "iterations": int(read_checkpoint(checkpoint).get("iter", -2)) + 1, "num_envs": train_cfg.env.num_envs,
+            "checkpoint_sha256": _sha256(checkpoint), "evaluation": _as_json(eval_cfg),
             **res.to_json(),
             "training_logs": logged_curves(run_dir, CURVE_TAGS)}
     write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
@@ -97,13 +126,14 @@ def run_sta_experiment(cfg: StaExperimentConfig, motion_paths: Sequence[str | Pa
     return report_runs(cfg, run_dirs, out)
 
 
-def report_runs(cfg: StaExperimentConfig, run_dirs: Sequence[str | Path], out_dir: str | Path) -> StaExperimentPaths:
+def report_runs(cfg: StaExperimentConfig, run_dirs: Sequence[str | Path], out_dir: str | Path,
+                reuse: bool = False) -> StaExperimentPaths:
     """Evaluate trained Cassi runs (newest checkpoint each) and write the report over them,
-    grouped by preset (the seeds of a preset give the spread)."""
+    grouped by preset (the seeds of a preset give the spread). ``reuse``: see evaluate_run."""
     results: dict[str, list[dict]] = {}
     runs: dict[str, list[str]] = {}
     for run_dir in run_dirs:
-        data = evaluate_run(run_dir, cfg.eval)
+        data = evaluate_run(run_dir, cfg.eval, reuse=reuse)
         results.setdefault(data["preset"], []).append(data)
         runs.setdefault(data["preset"], []).append(str(run_dir))
     order = [p for p in CASSI_PRESETS if p in results]

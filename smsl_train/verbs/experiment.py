@@ -75,6 +75,9 @@ def add_sta_parser(kinds) -> None:
                    help="grounds of the survival runs (default rough flat)")
     s.add_argument("--runs", nargs="+", default=None, metavar="RUN",
                    help="evaluate these trained Cassi run folders (smsl-train train --preset cassi*) instead of training")
+    s.add_argument("--reuse", action="store_true",
+                   help="with --runs: take a run's cassi_eval.json where it was made from the same checkpoint "
+                        "(by content) with the same evaluation settings, instead of evaluating again")
     s.set_defaults(func=run_sta)
 
 
@@ -95,7 +98,7 @@ def run_sta(args: argparse.Namespace) -> int:
     )
     out = args.out or f"runs/sta-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
     if args.runs:
-        paths = report_runs(cfg, args.runs, out)
+        paths = report_runs(cfg, args.runs, out, reuse=args.reuse)
     else:
         paths = run_sta_experiment(cfg, find_motions(args.motions), out, progress=True)
     print(f"experiment sta: wrote {paths.markdown} and {paths.json}")

@@ -287,6 +287,31 @@ def test_experiment_sta_writes_the_report_at_a_tiny_size(tmp_path):
     assert main(["eval", str(out / "runs" / "cassi-sta-seed0")]) == 2
 
 
+def test_experiment_sta_reuses_an_evaluation_of_the_same_checkpoint_and_settings(tmp_path, monkeypatch):
+    import json
+
+    import smsl_train.cassi.experiment as experiment
+    from smsl_train.cassi.config import CassiEvalConfig
+    from smsl_train.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "cassi-pos", "--iterations", "1", "--num-envs", "4", "--out", str(run)]) == 0
+    small = ["--agents", "1", "--steps", "12", "--dtw-agents", "1", "--dtw-steps", "6", "--terrains", "flat"]
+    assert main(["experiment", "sta", "--out", str(tmp_path / "a"), "--runs", str(run), *small]) == 0
+    first = json.loads((run / "cassi_eval.json").read_text())
+    assert first["evaluation"]["agents"] == 1 and len(first["checkpoint_sha256"]) == 64
+
+    def evaluated(*args, **kwargs):
+        raise AssertionError("evaluated again")
+
+    monkeypatch.setattr(experiment, "evaluate_cassi", evaluated)
+    assert main(["experiment", "sta", "--out", str(tmp_path / "b"), "--runs", str(run), "--reuse", *small]) == 0
+    assert (tmp_path / "b" / "report.md").read_text().splitlines()[2] == (tmp_path / "a" / "report.md").read_text().splitlines()[2]
+    cfg = CassiEvalConfig(agents=2, steps=12, switch_step=6, dtw_agents=1, dtw_steps=6, terrains=("flat",))
+    with pytest.raises(AssertionError, match="evaluated again"):  # other settings: evaluated afresh
+        experiment.evaluate_run(run, cfg, reuse=True)
+
+
 def test_heading_free_quaternion_forgets_the_yaw_and_keeps_roll_and_pitch():
     from smsl_train.cassi.features import heading_free_quat
     from smsl_train.env.rotations import quat_mul, yaw_quat
