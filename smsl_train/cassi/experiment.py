@@ -94,7 +94,7 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
     env = CassiEnv(dataclasses.replace(train_cfg.env, num_envs=2), train_cfg.cassi, expert=motions)
     actor = load_actor(checkpoint, train_cfg, env)
     res = evaluate_cassi(actor, train_cfg, motions, clip_labels(paths), eval_cfg)
-    from smsl_train.eval.logs import logged_curves
+    from smsl_train.eval.logs import curves_json, read_scalars
     from smsl_train.trainer.checkpoint_file import read_checkpoint
 
     data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint),
@@ -102,7 +102,7 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
             "iterations": int(read_checkpoint(checkpoint).get("iter", -2)) + 1, "num_envs": train_cfg.env.num_envs,
             "checkpoint_sha256": _sha256(checkpoint), "evaluation": _as_json(eval_cfg),
             **res.to_json(),
-            "training_logs": logged_curves(run_dir, CURVE_TAGS)}
+            "training_logs": curves_json(read_scalars(run_dir), CURVE_TAGS)}
     write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))
     return data
 
@@ -180,16 +180,10 @@ def _iterations(results: dict[str, list[dict]]) -> str:
 def _training_curves(results: dict[str, list[dict]], path: Path) -> Path | None:
     """One panel per logged tag, one line per preset (mean over its seeds, std shaded)."""
     from smsl_train.eval.figures import curves
-    from smsl_train.eval.logs import mean_over_seeds
+    from smsl_train.eval.logs import curves_over_seeds
 
-    series: dict[str, dict] = {}
-    spread: dict[str, dict] = {}
-    for tag in CURVE_TAGS:
-        for name, res in results.items():
-            c = mean_over_seeds([r.get("training_logs", {}) for r in res], tag)
-            if c is not None:
-                series.setdefault(tag, {})[name] = (c[0], c[1])
-                spread.setdefault(tag, {})[name] = (c[0], c[2])
+    series, spread = curves_over_seeds({n: [r.get("training_logs", {}) for r in res] for n, res in results.items()},
+                                       CURVE_TAGS)
     if not series:
         return None
     return curves(series, path, "training curves (mean ± std over seeds)", spread=spread)

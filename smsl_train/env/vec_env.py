@@ -96,6 +96,8 @@ class SkillEnv(VecEnv):
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         # joint velocities the last step ended with (a reset's own): the joint-acceleration penalty's qd_{t-1}
         self.last_joint_vel = torch.zeros(self.num_envs, self.num_actions, device=self.device)
+        # per skill index: whether its steps pay the smoothness penalties (rewards.smoothness_skills)
+        self.smoothness_paid = torch.tensor([s in cfg.rewards.smoothness_skills for s in SKILLS], device=self.device)
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
         self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
@@ -213,10 +215,8 @@ class SkillEnv(VecEnv):
         if r.w_joint_acceleration:
             out["joint_acceleration"] = joint_acceleration_penalty(joint_vel, self.last_joint_vel, self.dt,
                                                                    r.w_joint_acceleration)
-        if out and len(r.smoothness_skills) < len(SKILLS):
-            paid = torch.zeros_like(skill, dtype=torch.bool)
-            for name in r.smoothness_skills:
-                paid |= skill == SKILLS.index(name)
+        if out and not self.smoothness_paid.all():
+            paid = self.smoothness_paid[skill]
             out = {k: v * paid for k, v in out.items()}
         self.last_joint_vel = joint_vel.clone()
         return out

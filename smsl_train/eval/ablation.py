@@ -173,7 +173,7 @@ def train_and_evaluate(cfg: AblationConfig, name: str, seed: int, motion_paths: 
 def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: dict[str, list[Path]],
                      out: Path, failed: dict[str, str] | None = None) -> AblationPaths:
     from smsl_train.eval import figures
-    from smsl_train.eval.logs import mean_over_seeds
+    from smsl_train.eval.logs import curves_over_seeds
 
     metrics: dict[str, dict[str, dict[str, float]]] = {}  # metric -> preset -> aggregate
     per_run: dict[str, list[dict[str, float]]] = {}
@@ -186,13 +186,8 @@ def write_comparison(cfg: AblationConfig, reports: dict[str, list[dict]], runs: 
                 metrics.setdefault(key, {})[name] = aggregate(vals)
     fig_dir = out / "figures"
     figs = {}
-    series, spread = {}, {}
-    for tag in CURVE_TAGS:
-        for name, reps in reports.items():
-            c = mean_over_seeds([r["training_logs"] for r in reps], tag)
-            if c is not None:
-                series.setdefault(tag, {})[name] = (c[0], c[1])
-                spread.setdefault(tag, {})[name] = (c[0], c[2])
+    series, spread = curves_over_seeds({n: [r["training_logs"] for r in reps] for n, reps in reports.items()},
+                                       CURVE_TAGS)
     if series:
         figs["curves"] = figures.curves(series, fig_dir / "ablation_curves.png",
                                         f"training curves, mean +- std over seeds {list(cfg.seeds)} (Figure 8a)",

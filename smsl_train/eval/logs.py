@@ -48,11 +48,12 @@ def acsm_curves(scalars: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict[str, 
     return out
 
 
-def logged_curves(run_dir: str | Path, tags) -> dict[str, dict[str, list]]:
-    """The run's logged ``tags`` as JSON: tag -> {"iterations": [...], "values": [...]} (tags it
-    does not log left out)."""
-    scalars = read_scalars(run_dir)
-    return {t: {"iterations": scalars[t][0].tolist(), "values": scalars[t][1].tolist()} for t in tags if t in scalars}
+def curves_json(scalars: dict[str, tuple[np.ndarray, np.ndarray]], tags=None) -> dict[str, dict[str, list]]:
+    """``scalars`` (:func:`read_scalars`) as JSON: tag -> {"iterations": [...], "values": [...]},
+    non-finite values as None, for ``tags`` (those logged; default all, sorted)."""
+    tags = sorted(scalars) if tags is None else [t for t in tags if t in scalars]
+    return {t: {"iterations": scalars[t][0].tolist(),
+                "values": [round(float(v), 5) if np.isfinite(v) else None for v in scalars[t][1]]} for t in tags}
 
 
 def mean_over_seeds(logs: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -68,3 +69,17 @@ def mean_over_seeds(logs: list[dict], tag: str) -> tuple[np.ndarray, np.ndarray,
     vals = np.array([[dict(zip(s["iterations"], s["values"], strict=True))[i] for i in common] for s in series],
                     dtype=np.float64)
     return np.asarray(common), np.nanmean(vals, 0), np.nanstd(vals, 0)
+
+
+def curves_over_seeds(logs_by_name: dict[str, list[dict]], tags) -> tuple[dict, dict]:
+    """For figures.curves: (series, spread), tag -> name -> (iterations, mean) and (iterations,
+    std) over the name's seeds (:func:`mean_over_seeds`); tags no seed logs left out."""
+    series: dict[str, dict] = {}
+    spread: dict[str, dict] = {}
+    for tag in tags:
+        for name, logs in logs_by_name.items():
+            c = mean_over_seeds(logs, tag)
+            if c is not None:
+                series.setdefault(tag, {})[name] = (c[0], c[1])
+                spread.setdefault(tag, {})[name] = (c[0], c[2])
+    return series, spread

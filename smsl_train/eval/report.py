@@ -16,7 +16,7 @@ import numpy as np
 
 from smsl_train.eval import figures
 from smsl_train.eval.gait import pattern_name
-from smsl_train.eval.logs import REWARD_TAGS, acsm_curves
+from smsl_train.eval.logs import REWARD_TAGS, acsm_curves, curves_json
 from smsl_train.eval.survival import describe_causes
 
 FIGURES = ("survival", "velocity_tracking", "dtw_noise", "correspondence", "tsne", "acsm", "training_curves")
@@ -69,8 +69,7 @@ def results_json(results, info: dict) -> dict:
                                                                       strict=True)},
         "dtw_own_clip": {ro.condition: {cmd.name: _num(own[i, k]) for k, cmd in enumerate(results.commands)}
                          for i, ro in enumerate(results.rollouts)},
-        "training_logs": {tag: {"iterations": x.tolist(), "values": [_num(v) for v in y]}
-                          for tag, (x, y) in sorted(results.scalars.items())},
+        "training_logs": curves_json(results.scalars),
     }
     if results.tsne is not None:
         t = results.tsne

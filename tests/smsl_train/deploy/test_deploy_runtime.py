@@ -153,6 +153,13 @@ def test_the_gait_clock_starts_when_the_policy_takes_over(tmp_path, exported_wit
     (tmp_path / "policy.json").write_text(json.dumps(meta))
     with pytest.raises(InputError, match="differs from the metadata inside the ONNX"):
         load_policy(tmp_path / "policy.onnx")
+    import onnx  # an ONNX file without embedded metadata: policy.json alone must be consistent
+
+    model = onnx.load(str(exported_with_clock))
+    del model.metadata_props[:]
+    onnx.save(model, str(tmp_path / "policy.onnx"))
+    with pytest.raises(InputError, match="gait clock column but no gait_clock_hz"):
+        load_policy(tmp_path / "policy.onnx")
 
 
 def _serve(cfg=None):

@@ -131,6 +131,14 @@ def test_training_curves_averaged_over_seeds_on_their_common_iterations():
     x, mean, std = mean_over_seeds(seeds, "r")
     assert x.tolist() == [0, 10] and mean.tolist() == [2.0, 4.0] and std.tolist() == [1.0, 2.0]
     assert mean_over_seeds(seeds, "other") is None and mean_over_seeds([seeds[0], {}], "r") is None
+    from smsl_train.eval.logs import curves_json, curves_over_seeds
+
+    logged = {"r": (np.array([0, 10]), np.array([1.0, np.nan])), "q": (np.array([0]), np.array([2.0]))}
+    assert curves_json(logged) == {"q": {"iterations": [0], "values": [2.0]},
+                                   "r": {"iterations": [0, 10], "values": [1.0, None]}}
+    assert list(curves_json(logged, ["r", "missing"])) == ["r"]
+    series, spread = curves_over_seeds({"a": seeds, "b": [seeds[0]]}, ["r", "other"])
+    assert list(series) == ["r"] and series["r"]["a"][1].tolist() == [2.0, 4.0] and spread["r"]["b"][1].tolist() == [0.0] * 3
 
 
 def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
