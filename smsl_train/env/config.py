@@ -26,6 +26,24 @@ class CommandConfig:
     # decides what is trained), and a new c_v is drawn. Decision: the paper says only that the
     # skill "switches"; drawing keeps same-skill pairs, which the survival heatmap also evaluates.
     resample_velocity_at_switch: bool = True
+    # Not in the paper (0 = off: one switch, at switch_step): the skill command is drawn again
+    # every switch_interval steps after switch_step, so an episode has more than two halves. An
+    # episode of the paper's has at most one rise (quadruped -> biped), about 1 % of the training
+    # steps with 1,024 envs; switch_step = switch_interval = 250 gives three switches per episode
+    # (four 5 s segments) and three times the practice of each transition. The evaluation keeps
+    # the paper's single switch.
+    switch_interval: int = 0
+
+    def __post_init__(self):
+        if self.switch_interval < 0:
+            raise InputError(f"commands.switch_interval: {self.switch_interval} is negative (0 = one switch)")
+
+    def is_switch(self, steps):
+        """Whether each episode step count (a tensor, after the step) is a switch of the skill
+        command; elementwise operators only, so this module needs no torch."""
+        if not self.switch_interval:
+            return steps == self.switch_step
+        return (steps >= self.switch_step) & ((steps - self.switch_step) % self.switch_interval == 0)
 
 
 @dataclass(frozen=True)

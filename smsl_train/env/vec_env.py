@@ -161,7 +161,7 @@ class SkillEnv(VecEnv):
         next_obs = self._observe(state)
         penalties = self._smoothness_penalties(actions, previous_action, state.joint_vel, skill)
 
-        switch = (self.episode_length_buf == self.cfg.commands.switch_step) & ~dones
+        switch = self.cfg.commands.is_switch(self.episode_length_buf) & ~dones
         switch_ids = torch.nonzero(switch).flatten()
         if len(switch_ids):
             self.commands.resample(switch_ids, self.generator, at_switch=True)

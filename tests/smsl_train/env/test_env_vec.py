@@ -351,3 +351,34 @@ def test_feet_do_not_sink_into_the_floor_while_standing(solo8):
             heights.append(float(env.robot_state().foot_height.min()))
     assert not dones.any()
     assert -0.006 < min(heights[:50]) and -0.002 < min(heights[50:]) < 0.0
+
+
+class _RecordingSampler:
+    """Quadruped at the episode start, then the other skill at every switch; records the steps."""
+
+    def __init__(self, env_steps):
+        self.env_steps, self.calls = env_steps, []
+
+    def sample(self, env_ids, previous, generator):
+        self.calls.append(int(self.env_steps()))
+        if previous is None:
+            return torch.full((len(env_ids),), QUADRUPED, dtype=torch.long)
+        return 1 - previous
+
+
+def test_switch_interval_draws_the_command_again_every_interval():
+    env = None
+    sampler = _RecordingSampler(lambda: env.episode_length_buf[0] if env is not None else -1)
+    cfg = EnvConfig(num_envs=2, seed=3, commands=CommandConfig(episode_steps=12, switch_step=3, switch_interval=3))
+    env = SkillEnv(cfg, skill_sampler=sampler)
+    sampler.calls.clear()
+    skills = []
+    for _ in range(11):
+        env.step(torch.zeros(2, 8))
+        skills.append(int(env.commands.skill[0]))
+    assert sampler.calls == [3, 6, 9]  # after switch_step, every switch_interval steps; none at the time-out
+    assert skills == [QUADRUPED] * 2 + [BIPED] * 3 + [QUADRUPED] * 3 + [BIPED] * 3
+    # the paper's single switch, and a negative interval refused as an input error
+    assert CommandConfig(switch_step=3).is_switch(torch.arange(12)).nonzero().flatten().tolist() == [3]
+    with pytest.raises(InputError, match="switch_interval"):
+        CommandConfig(switch_interval=-1)
