@@ -1,7 +1,8 @@
 """Commands C = [c_v, one-hot skill] (paper section 4.1) and the pluggable skill sampler.
 
-Each episode has two halves (paper section 4.2: 1,000 steps, 500 per skill). At the episode
-start and at the switch step the skill sampler draws the skill of each environment concerned;
+Each episode has two halves (paper section 4.2: 1,000 steps, 500 per skill), or more segments
+with ``CommandConfig.switch_interval``. At the episode start and at each switch the skill
+sampler draws the skill of each environment concerned;
 c_v is drawn uniformly from the velocity range. The trainer replaces the uniform sampler with
 ACSM (adaptive command sampling) through the same interface.
 """
@@ -19,7 +20,7 @@ class SkillSampler(Protocol):
     """Chooses skills for environments starting an episode or reaching the switch step."""
 
     def sample(self, env_ids: torch.Tensor, previous: torch.Tensor | None, generator: torch.Generator) -> torch.Tensor:
-        """Skill indices (len(env_ids),) long. ``previous`` is the first half's skill at the
+        """Skill indices (len(env_ids),) long. ``previous`` is the ending half's skill at a
         switch, None at an episode start."""
         ...
 
