@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from smsl_train.env import BIPED, QUADRUPED
+from smsl_train.env.config import CommandConfig, EnvConfig
 from smsl_train.eval.ablation import aggregate
 from smsl_train.eval.dtw import correspondence, dtw_distance, resample
 from smsl_train.eval.rollout import PerEnvSkillSampler, velocity_target
-from smsl_train.eval.survival import steady_mask
+from smsl_train.eval.survival import eval_env_config, steady_mask
 
 
 def dtw_by_hand(a: np.ndarray, b: np.ndarray) -> float:
@@ -165,3 +166,11 @@ def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     assert "upright/flat/biped->quadruped" not in m  # None: no agent was alive in that half
     assert m["velocity/clean/biped_walk"] == -0.15 and m["alive/clean/biped_walk"] == 0.75
     assert "velocity/clean/trot_forward" not in m and m["alive/clean/trot_forward"] == 1.0
+
+
+def test_evaluation_keeps_one_switch_when_training_switched_more_often():
+    """A run trained with several switches per episode is still evaluated on the paper's pairs."""
+    train = EnvConfig(num_envs=8, commands=CommandConfig(velocity_range=(-0.4, 0.4), switch_step=250, switch_interval=250))
+    commands = eval_env_config(train, 4, "flat", 1000, 500).commands
+    assert (commands.switch_step, commands.switch_interval, commands.velocity_range) == (500, 0, (-0.4, 0.4))
+    assert commands.is_switch(torch.arange(1000)).nonzero().flatten().tolist() == [500]
