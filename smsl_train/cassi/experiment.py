@@ -54,14 +54,14 @@ def _as_json(cfg) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
-def _cached_evaluation(run_dir: Path, checkpoint: Path, eval_cfg: CassiEvalConfig) -> dict | None:
+def _cached_evaluation(run_dir: Path, checkpoint_sha256: str, eval_cfg: CassiEvalConfig) -> dict | None:
     """The run's cassi_eval.json when it was made from this very checkpoint (by content) with
     these settings; None otherwise (missing, unreadable, another checkpoint or settings)."""
     try:
         data = json.loads((run_dir / "cassi_eval.json").read_text())
     except (OSError, ValueError):
         return None
-    same = data.get("evaluation") == _as_json(eval_cfg) and data.get("checkpoint_sha256") == _sha256(checkpoint)
+    same = data.get("evaluation") == _as_json(eval_cfg) and data.get("checkpoint_sha256") == checkpoint_sha256
     return data if same else None
 
 
@@ -86,8 +86,9 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
         raise InputError("the run's expert clips are missing", missing[0] if missing else run_dir)
     checkpoint = resolve_checkpoint(run_dir, checkpoint)
     eval_cfg = dataclasses.replace(eval_cfg, seed=train_cfg.seed)
+    digest = _sha256(checkpoint)
     if reuse:
-        cached = _cached_evaluation(run_dir, checkpoint, eval_cfg)
+        cached = _cached_evaluation(run_dir, digest, eval_cfg)
         if cached is not None:
             return cached
     motions = load_motions(paths, unlabelled=True)
@@ -100,7 +101,7 @@ def evaluate_run(run_dir: str | Path, eval_cfg: CassiEvalConfig, checkpoint: str
     data = {"preset": train_cfg.name, "seed": train_cfg.seed, "checkpoint": str(checkpoint),
             # a checkpoint's "iter" is the index of its last iteration: 1,200 iterations save model_1199
             "iterations": int(read_checkpoint(checkpoint).get("iter", -2)) + 1, "num_envs": train_cfg.env.num_envs,
-            "checkpoint_sha256": _sha256(checkpoint), "evaluation": _as_json(eval_cfg),
+            "checkpoint_sha256": digest, "evaluation": _as_json(eval_cfg),
             **res.to_json(),
             "training_logs": curves_json(read_scalars(run_dir), CURVE_TAGS)}
     write_text_atomic(run_dir / "cassi_eval.json", json.dumps(data, indent=1))

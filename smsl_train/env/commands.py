@@ -50,6 +50,14 @@ class FixedSkillSampler:
         )
 
 
+def is_switch(cfg: CommandConfig, steps: torch.Tensor) -> torch.Tensor:
+    """Whether each episode step count (after the step) is a switch of the skill command: at
+    ``switch_step``, and with ``switch_interval`` every that many steps after it."""
+    if not cfg.switch_interval:
+        return steps == cfg.switch_step
+    return (steps >= cfg.switch_step) & ((steps - cfg.switch_step) % cfg.switch_interval == 0)
+
+
 class CommandManager:
     """Holds each environment's command and draws new ones at episode start and at the switch."""
 

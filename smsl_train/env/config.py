@@ -38,13 +38,6 @@ class CommandConfig:
         if self.switch_interval < 0:
             raise InputError(f"commands.switch_interval: {self.switch_interval} is negative (0 = one switch)")
 
-    def is_switch(self, steps):
-        """Whether each episode step count (a tensor, after the step) is a switch of the skill
-        command; elementwise operators only, so this module needs no torch."""
-        if not self.switch_interval:
-            return steps == self.switch_step
-        return (steps >= self.switch_step) & ((steps - self.switch_step) % self.switch_interval == 0)
-
 
 @dataclass(frozen=True)
 class GoalRewardConfig:

@@ -35,7 +35,7 @@ from tensordict import TensorDict
 import robots
 from smsl_train.env.backend import PhysicsBackend
 from smsl_train.env.backends import make_backend
-from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler
+from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSampler, is_switch
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations, gait_clock
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, ResetStates, StateSampler
@@ -161,7 +161,7 @@ class SkillEnv(VecEnv):
         next_obs = self._observe(state)
         penalties = self._smoothness_penalties(actions, previous_action, state.joint_vel, skill)
 
-        switch = self.cfg.commands.is_switch(self.episode_length_buf) & ~dones
+        switch = is_switch(self.cfg.commands, self.episode_length_buf) & ~dones
         switch_ids = torch.nonzero(switch).flatten()
         if len(switch_ids):
             self.commands.resample(switch_ids, self.generator, at_switch=True)

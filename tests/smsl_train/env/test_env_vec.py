@@ -11,6 +11,7 @@ from env_helpers import biped_motion, trot_motion
 
 from dataset_tools.files import InputError
 from smsl_train.env import BIPED, QUADRUPED, EnvConfig, ExpertMotion, ExpertResetSource, FixedSkillSampler, SkillEnv
+from smsl_train.env.commands import is_switch
 from smsl_train.env.config import CommandConfig, DomainRandomization, ObservationNoise, ResetConfig
 from smsl_train.env.observations import CRITIC_EXTRA_LAYOUT, POLICY_LAYOUT, layout_slices, policy_layout
 from smsl_train.env.resets import SOURCE_EXPERT, ResetStates
@@ -379,6 +380,6 @@ def test_switch_interval_draws_the_command_again_every_interval():
     assert sampler.calls == [3, 6, 9]  # after switch_step, every switch_interval steps; none at the time-out
     assert skills == [QUADRUPED] * 2 + [BIPED] * 3 + [QUADRUPED] * 3 + [BIPED] * 3
     # the paper's single switch, and a negative interval refused as an input error
-    assert CommandConfig(switch_step=3).is_switch(torch.arange(12)).nonzero().flatten().tolist() == [3]
+    assert is_switch(CommandConfig(switch_step=3), torch.arange(12)).nonzero().flatten().tolist() == [3]
     with pytest.raises(InputError, match="switch_interval"):
         CommandConfig(switch_interval=-1)

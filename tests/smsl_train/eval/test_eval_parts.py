@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from smsl_train.env import BIPED, QUADRUPED
+from smsl_train.env.commands import is_switch
 from smsl_train.env.config import CommandConfig, EnvConfig
 from smsl_train.eval.ablation import aggregate
 from smsl_train.eval.dtw import correspondence, dtw_distance, resample
@@ -173,4 +174,4 @@ def test_evaluation_keeps_one_switch_when_training_switched_more_often():
     train = EnvConfig(num_envs=8, commands=CommandConfig(velocity_range=(-0.4, 0.4), switch_step=250, switch_interval=250))
     commands = eval_env_config(train, 4, "flat", 1000, 500).commands
     assert (commands.switch_step, commands.switch_interval, commands.velocity_range) == (500, 0, (-0.4, 0.4))
-    assert commands.is_switch(torch.arange(1000)).nonzero().flatten().tolist() == [500]
+    assert is_switch(commands, torch.arange(1000)).nonzero().flatten().tolist() == [500]
