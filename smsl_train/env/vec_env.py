@@ -25,6 +25,7 @@ at the switch step -> subset resets -> observations. No per-environment Python l
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from contextlib import contextmanager
 
@@ -109,6 +110,13 @@ class SkillEnv(VecEnv):
 
     def set_state_sampler(self, sampler: StateSampler | None) -> None:
         self.resets.state_sampler = sampler
+
+    def set_command_switches(self, switch_step: int, switch_interval: int) -> None:
+        """From the next step on, the skill command switches at ``switch_step`` and every
+        ``switch_interval`` steps after it (CommandConfig; 0: once)."""
+        commands = dataclasses.replace(self.cfg.commands, switch_step=switch_step, switch_interval=switch_interval)
+        self.cfg = dataclasses.replace(self.cfg, commands=commands)
+        self.commands.cfg = commands
 
     def set_commands(self, skill: torch.Tensor | int, velocity: torch.Tensor | float) -> TensorDict:
         """Command every environment (skill index, c_v m/s) from now on and return the

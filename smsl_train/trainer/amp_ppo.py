@@ -236,8 +236,15 @@ class AMPPPO(PPO):
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
             stats["AMP/w_style"] = self.style_weight.update(self.acsm.score)
+            self._apply_raised_switches()
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start
         self.iteration_stats = stats
+
+    def _apply_raised_switches(self) -> None:
+        """From the style raise on, the env's skill command switches at ``amp.switches_raised``
+        (every rank agrees: the raise follows the all-reduced ACSM scores)."""
+        if self.style_weight.raised and self.amp_cfg.switches_raised is not None and self.env is not None:
+            self.env.set_command_switches(*self.amp_cfg.switches_raised)
 
     # --- learning ---
     def update(self) -> dict[str, float]:
@@ -360,4 +367,5 @@ class AMPPPO(PPO):
             self.acsm.load_state_dict(loaded_dict["acsm"])
         if want.get("acsm") and "style_weight" in loaded_dict:  # raised with the ACSM scores
             self.style_weight.load_state_dict(loaded_dict["style_weight"])
+            self._apply_raised_switches()
         return iteration

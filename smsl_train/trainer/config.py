@@ -54,6 +54,12 @@ class AmpConfig:
     # quadruped's was 0.43-0.79 throughout, so it sets no condition here.
     style_raise_scores: tuple[float, ...] = (0.75, 0.0)
     style_raise_patience: int = 20  # iterations; one iteration's score is noisy
+    # Not in the paper (None: off): from the style raise on, the env's skill command switches at
+    # (switch_step, switch_interval) of CommandConfig instead of the run's own, e.g. (250, 250):
+    # three switches per episode, so three times the rises, once the biped has a stance to rise
+    # to. From the first iteration on, they delayed the biped's stance (the raise came at
+    # iteration 1,327 against 658: docs/experiments/gait-quality.md).
+    switches_raised: tuple[int, int] | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
     # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
@@ -63,6 +69,9 @@ class AmpConfig:
     def __post_init__(self):
         if not isinstance(self.history, int) or self.history < 1:
             raise InputError(f"amp.history must be an integer >= 1 (1: the paper's pair), is {self.history!r}")
+        if self.switches_raised is not None and (self.switches_raised[0] < 1 or self.switches_raised[1] < 0):
+            raise InputError(f"amp.switches_raised: {list(self.switches_raised)} needs a switch step >= 1 and an "
+                             "interval >= 0 (0: one switch)")
 
 
 @dataclass(frozen=True)

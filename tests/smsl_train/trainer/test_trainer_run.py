@@ -188,6 +188,42 @@ def test_raised_style_weight_is_paid_from_the_next_rollout_and_resumes(tmp_path,
     assert other.alg.style_weight.raised and other.alg.style_weight.weight == 0.5
 
 
+def test_raised_switches_apply_from_the_raise_and_on_resume(tmp_path, motions):
+    cfg = small_cfg()  # 40-step episodes, one switch at step 20
+    cfg = dataclasses.replace(cfg, amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2, switches_raised=(10, 5)))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    quiet_learn(runner, 1)
+    assert not runner.alg.style_weight.raised
+    assert (runner.env.cfg.commands.switch_step, runner.env.cfg.commands.switch_interval) == (20, 0)
+    quiet_learn(runner, 1)  # the second iteration's scores raise the weight
+    env = runner.env
+    assert (env.cfg.commands.switch_step, env.cfg.commands.switch_interval) == (10, 5)
+    assert env.commands.cfg is env.cfg.commands
+    # the env now draws the skill at steps 10, 15, 20, ... of each episode
+    calls = []
+    sampler = env.commands.sampler
+
+    class Counting:
+        def sample(self, env_ids, previous, generator):
+            if previous is not None:
+                calls.append(int(env.episode_length_buf[env_ids[0]]))
+            return sampler.sample(env_ids, previous, generator)
+
+    env.set_skill_sampler(Counting())
+    with torch.inference_mode():
+        env.reset()
+        for _ in range(21):
+            env.step(torch.zeros(env.num_envs, env.num_actions))
+    assert sorted(set(calls)) == [10, 15, 20]
+    path = tmp_path / "ckpt.pt"
+    runner.save(str(path))
+    other = build_runner(cfg, motions, log_dir=tmp_path / "b")
+    assert other.env.cfg.commands.switch_interval == 0
+    other.load(str(path))
+    assert (other.env.cfg.commands.switch_step, other.env.cfg.commands.switch_interval) == (10, 5)
+
+
 def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(motions):
     cfg = small_cfg(num_envs=8, steps=6, episode=3)  # every environment times out at step 3
     runner = build_runner(cfg, motions)
