@@ -31,7 +31,7 @@ import robots
 from dataset_tools.files import InputError
 from dataset_tools.logs.udp import LOOPBACK, MAX_DATAGRAM, ProtocolError, Sample
 from smsl_train.deploy.protocol import ControlLine, SensorPacket, decode_control, encode_sensor
-from smsl_train.env.backend import TerrainHeight, build_env_model
+from smsl_train.env.backend import TerrainHeight, build_env_model, link_contact_layout
 
 FALL_GROUPS = ("base", "upper_legs", "lower_legs")  # the training episode's terminating links
 
@@ -73,6 +73,7 @@ class Truth:
     forward_velocity: list = field(default_factory=list)  # m/s along the heading (env.state's v_t)
     pitch: list = field(default_factory=list)
     fell: list = field(default_factory=list)  # a terminating link touches the ground
+    touching: list = field(default_factory=list)  # the link groups (FALL_GROUPS) that touch it
     mode: list = field(default_factory=list)
 
 
@@ -98,6 +99,9 @@ class SimRobot:
         self.terrain = TerrainHeight(m, ground, torch.device("cpu"))
         self.fall_adr = [int(m.sensor_adr[i]) for i in range(m.nsensor)
                          if m.sensor(i).name.endswith("_contact")]
+        names, groups = link_contact_layout(m, self.robot)
+        self.group_adr = {g: [int(m.sensor_adr[m.sensor(f"{names[i]}_contact").id]) for i in groups[g]]
+                          for g in FALL_GROUPS}
         self.rng = np.random.default_rng(cfg.seed)
         r, p, y = cfg.imu_bias_rpy
         self.imu_bias = np.zeros(4)
@@ -234,6 +238,7 @@ class SimRobot:
         tr.forward_velocity.append(float(d.qvel[:2] @ heading))
         tr.pitch.append(math.atan2(x[2], z[2]))
         tr.fell.append(bool(any(d.sensordata[a] > 0 for a in self.fall_adr)))
+        tr.touching.append(tuple(g for g, adr in self.group_adr.items() if any(d.sensordata[a] > 0 for a in adr)))
         tr.mode.append(self.mode)
 
     # --- the UDP side ---

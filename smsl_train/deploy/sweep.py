@@ -16,6 +16,8 @@ if TYPE_CHECKING:
 
 DEFAULT_SCHEDULE = "quadruped:0.3:7,biped:0.0:6,quadruped:0.3:7"  # 20 s: trot -> biped -> trot
 LATENCIES_MS = (0.0, 10.0, 20.0, 40.0)
+SETTLE_S = 1.0  # s after a switch that the biped's upright share leaves out (the evaluation's 50 steps)
+UPRIGHT_PITCH = 1.0  # rad, nose up (the evaluation's upright rule, EvalConfig)
 # Sensor noise levels (uniform +-): "mild" a guess at a Solo8's encoder-velocity and IMU errors
 # (not measured on a robot), "paper" the paper's section 5.1 robustness test (joint position
 # 0.3 rad, velocity 0.5 rad/s).
@@ -30,16 +32,41 @@ NOISE_LEVELS = {
 class SweepResult:
     latency_ms: float
     noise: str
-    survived: bool  # no terminating-link contact and no damping during the schedule
+    survived: bool  # no fall (the training episode's contact rule) and no damping during the schedule
     alive_s: float  # simulated seconds of the schedule before the first fall or damping
     tracking_error: dict  # skill name -> mean |v_t - c_v| m/s over the policy cycles of that skill
     damping_reason: str | None
     cycles: int
+    # simulated seconds, before the first fall, in which a terminating link touched the ground
+    # inside the contact grace after a skill switch (forgiven, as in training)
+    graced_s: float = 0.0
+    # share of the living biped-command cycles, from 1 s after the switch, with the nose pitched up
+    # at least 1 rad (the evaluation's upright pitch; None: no such cycle). A policy that stays on
+    # four feet under the biped command survives but reads 0 here.
+    biped_upright: float | None = None
 
     def row(self) -> str:
         err = "  ".join(f"{k} {v:.3f}" for k, v in self.tracking_error.items())
         return (f"{self.latency_ms:5.0f} ms  {self.noise:7s}  {'yes' if self.survived else 'no ':3s}  "
-                f"{self.alive_s:5.1f} s  |v - c_v| {err}")
+                f"{self.alive_s:5.1f} s  graced {self.graced_s:4.2f} s  biped up "
+                f"{'   -' if self.biped_upright is None else f'{self.biped_upright:4.2f}'}  |v - c_v| {err}")
+
+
+def falls(times, skills, touching, segment_starts, grace_s=(), grace_links=("base",)) -> tuple[list[bool], list[bool]]:
+    """The training episode's contact rule on a recorded run: per record (time s, commanded skill,
+    link groups touching the ground), whether it is a fall, and whether the contact grace forgave
+    it. Within ``grace_s[skill]`` seconds of the start of the record's schedule segment (each is
+    a half: a switch of the command, or the policy's start) only ``grace_links`` end the run; at
+    other times any terminating link does. Without a grace (a policy trained without one) every
+    contact is a fall."""
+    fell, graced = [], []
+    for t, skill, groups in zip(times, skills, touching, strict=True):
+        start = max((s for s in segment_starts if s <= t + 1e-9), default=0.0)
+        in_grace = bool(grace_s) and t - start < grace_s[skill] - 1e-9
+        hit = bool(groups) and (not in_grace or any(g in grace_links for g in groups))
+        fell.append(hit)
+        graced.append(bool(groups) and not hit)
+    return fell, graced
 
 
 def with_startup(segments: list, startup_s: float) -> list:
@@ -92,10 +119,22 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
     truth = sim.truth
     n = min(len(records), len(truth.t))
     policy_rows = [k for k in range(n) if records[k]["mode"] == "policy"]
-    dead = [k for k in range(n) if records[k]["t"] >= startup and (truth.fell[k] or records[k]["mode"] == "damp")
+    # the training rule's halves: the policy's start after the ramp, then each schedule segment
+    starts = list(np.cumsum([0.0] + [s.seconds for s in segments])[1:-1])
+    fell, graced = falls([records[k]["t"] for k in range(n)], [records[k]["command"]["skill"] for k in range(n)],
+                         truth.touching[:n], starts, policy.metadata.get("contact_grace_s", ()),
+                         policy.metadata.get("contact_grace_links", ("base",)))
+    dead = [k for k in range(n) if records[k]["t"] >= startup and (fell[k] or records[k]["mode"] == "damp")
             and records[k]["reason"] != "command source ended"]
     end_t = sum(s.seconds for s in segments)
     alive = (records[dead[0]]["t"] if dead else end_t) - startup
+    last = dead[0] if dead else n
+    biped = SKILLS.index("biped")
+    steady = [k for k in policy_rows if k < last and records[k]["command"]["skill"] == biped
+              and records[k]["t"] - max(s for s in [0.0, *starts] if s <= records[k]["t"] + 1e-9) >= SETTLE_S]
+    upright = float(np.mean([truth.pitch[k] >= UPRIGHT_PITCH for k in steady])) if steady else None
+    cycle_s = float(policy.metadata["policy_dt"])  # one record per control cycle
+    graced_s = cycle_s * sum(1 for k in range(last) if graced[k] and records[k]["t"] >= startup)
     errors = {}
     for skill, name in enumerate(SKILLS):
         rows = [k for k in policy_rows if records[k]["command"]["skill"] == skill]
@@ -103,7 +142,7 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
             errors[name] = float(np.mean([abs(truth.forward_velocity[k] - records[k]["command"]["velocity"])
                                           for k in rows]))
     reason = summary.damping_reason
-    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles)
+    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles, graced_s, upright)
 
 
 def sweep(policy_path, latencies=LATENCIES_MS, noises=tuple(NOISE_LEVELS), schedule: str = DEFAULT_SCHEDULE,

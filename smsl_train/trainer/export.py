@@ -58,6 +58,11 @@ def policy_metadata(robot, env_cfg: EnvConfig, obs_dim: int, extra: dict | None 
         "observation_layout": observation_layout(env_cfg),
         "skills": list(SKILLS),
         **({"gait_clock_hz": float(env_cfg.gait_clock_hz)} if env_cfg.gait_clock_hz > 0 else {}),
+        # How training judged a fall right after a skill switch: the sim-to-sim sweep applies the
+        # same rule (deploy/sweep.py); the runtime does not use it.
+        **({"contact_grace_s": [float(g) for g in env_cfg.terminations.contact_grace_s],
+            "contact_grace_links": list(env_cfg.terminations.contact_grace_links)}
+           if any(g > 0 for g in env_cfg.terminations.contact_grace_s) else {}),
         **(extra or {}),
     }
 

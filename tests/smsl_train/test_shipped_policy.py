@@ -80,3 +80,31 @@ def test_exported_files_give_the_checkpoint_actions():
 def test_folder_is_small():
     size = sum(p.stat().st_size for p in POLICY_DIR.rglob("*") if p.is_file())
     assert size < 10e6, f"{size / 1e6:.1f} MB"
+
+
+def test_shipped_config_is_the_preset_its_command_names():
+    """`make policy` retrains the shipped policy: its config is the named preset's, with the seed."""
+    from smsl_train.trainer.config import preset, to_dict
+    from smsl_train.trainer.runner import read_run_config
+
+    shipped = _read("shipped.json")
+    cfg, _ = read_run_config(POLICY_DIR)
+    want = dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"])
+    got, expected = to_dict(cfg), to_dict(want)
+    assert got == expected, {k: (got[k], expected[k]) for k in got if got[k] != expected.get(k)}
+
+
+def test_trot_biped_trot_lives_20_s_through_udp_at_10_ms_latency():
+    """The deployment runtime drives the simulated robot through UDP with the shipped ONNX file
+    (the sweep's default schedule: trot 7 s, biped 6 s, trot 7 s). The rise stands the robot up,
+    and the run lives by the training episode's rule. A closed loop of 20 s through contacts
+    amplifies the last bit of a matrix product, so the outcome is asserted on the CPU that
+    shipped the policy; elsewhere the loop must still run and trot."""
+    from smsl_train.deploy.sweep import run_one
+
+    r = run_one(POLICY_DIR / "exported" / "policy.onnx", 10.0, "none")
+    assert r.alive_s >= 7.0 and r.tracking_error["quadruped"] < 0.15, r.row()  # the trot, on any CPU
+    if cpu_name() != _read("shipped.json")["cpu"]:
+        pytest.skip(f"another CPU ({cpu_name()}): {r.row()}")
+    assert r.survived and r.alive_s == pytest.approx(20.0) and r.damping_reason is None, r.row()
+    assert r.biped_upright is not None and r.biped_upright >= 0.95, r.row()

@@ -512,3 +512,22 @@ def test_startup_ramps_from_the_measured_pose_to_the_default_pose(exported, solo
     sag = held.data.qpos[7:] - solo8.default_pose
     joint_pos_rel = np.asarray(records[50]["observation"][5:13])
     assert np.abs(joint_pos_rel - sag).max() < 0.1 and not any(sim.truth.fell[:50])
+
+
+def test_sweep_falls_follow_the_training_contact_grace():
+    from smsl_train.deploy.sweep import falls
+
+    # 50 Hz records; halves start at 0 s (policy start) and 1 s (a switch to skill 0); grace 0.5 s
+    times = [0.02 * k for k in range(100)]
+    skills = [1] * 50 + [0] * 50
+    touching = [()] * 100
+    touching[10] = ("upper_legs",)  # 0.2 s into the first half: forgiven
+    touching[60] = ("lower_legs",)  # 0.2 s after the switch: forgiven
+    touching[62] = ("base",)  # the base is never forgiven
+    touching[80] = ("upper_legs",)  # 0.6 s after the switch: past the grace
+    fell, graced = falls(times, skills, touching, [0.0, 1.0], (0.5, 0.5), ("base",))
+    assert [k for k, f in enumerate(fell) if f] == [62, 80]
+    assert [k for k, g in enumerate(graced) if g] == [10, 60]
+    # a policy trained without a grace: every contact is a fall
+    fell, graced = falls(times, skills, touching, [0.0, 1.0])
+    assert [k for k, f in enumerate(fell) if f] == [10, 60, 62, 80] and not any(graced)
