@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import socket
 import sys
 import time
@@ -390,6 +391,7 @@ def main(argv=None) -> int:
     else:
         bridge = Bridge(board, sock, parse_udp(args.udp), gear_ratio=args.gear_ratio)
     period = 1.0 / args.rate
+    _stop_on_signals()
     start = next_t = time.monotonic()
     try:
         while args.duration is None or time.monotonic() - start < args.duration:
@@ -407,6 +409,18 @@ def main(argv=None) -> int:
     received = f", received {bridge.received}" if args.control else ""
     print(f"solo8_masterboard_bridge: sent {bridge.seq} samples{received}", file=sys.stderr)
     return 0
+
+
+def _stop_on_signals() -> None:
+    """Ctrl-C and SIGTERM (a service manager's stop) end the loop through KeyboardInterrupt, so the
+    board is stopped on every exit. Installed explicitly: a process started in the background of a
+    non-interactive shell inherits SIGINT ignored, and Python then installs no handler of its own."""
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import signal
 import socket
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from conftest import REPO
 
 from dataset_tools.logs.record import record
@@ -33,7 +35,8 @@ def test_bridge_imports_nothing_from_smsl():
     roots = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     roots |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     assert not roots & {"dataset_tools", "robots", "smsl_train", "numpy"}, roots
-    assert roots <= {"__future__", "argparse", "json", "math", "socket", "sys", "time", "libmaster_board_sdk_pywrap"}
+    assert roots <= {"__future__", "argparse", "json", "math", "signal", "socket", "sys", "time",
+                     "libmaster_board_sdk_pywrap"}
 
 
 class _Board:
@@ -124,6 +127,28 @@ def test_fake_board_streams_into_record(tmp_path):
     assert sent > 50 and log.num_samples == sent == stats["s"].frames
     assert log.names == tuple(f"m{i}" for i in range(8)) and np.abs(log.position).max() <= 0.3 + 1e-12
     assert log.base_quat_xyzw is not None
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_bridge_stops_the_board_on_ctrl_c_and_sigterm_even_with_sigint_ignored(sig):
+    """A process started in the background of a shell inherits SIGINT ignored: the bridge installs
+    its own handlers, so both signals still end the loop through its clean stop."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen(
+        [sys.executable, str(SCRIPT), "--fake", "--udp", f"127.0.0.1:{port}", "--duration", "60", "--rate", "200"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    try:
+        time.sleep(2.0)  # past the imports, into the loop
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert "sent" in err and int(err.split("sent ")[1].split()[0]) > 0
 
 
 # ---------------------------------------------------------------- control mode
