@@ -97,9 +97,7 @@ class SimRobot:
             m.body_mass[self.base] += cfg.added_mass
             mujoco.mj_setConst(m, self.data)
         self.terrain = TerrainHeight(m, ground, torch.device("cpu"))
-        self.fall_adr = [int(m.sensor_adr[i]) for i in range(m.nsensor)
-                         if m.sensor(i).name.endswith("_contact")]
-        names, groups = link_contact_layout(m, self.robot)
+        names, groups = link_contact_layout(m, self.robot)  # every terminating link, by group
         self.group_adr = {g: [int(m.sensor_adr[m.sensor(f"{names[i]}_contact").id]) for i in groups[g]]
                           for g in FALL_GROUPS}
         self.rng = np.random.default_rng(cfg.seed)
@@ -237,8 +235,9 @@ class SimRobot:
         tr.t.append(float(d.time))
         tr.forward_velocity.append(float(d.qvel[:2] @ heading))
         tr.pitch.append(math.atan2(x[2], z[2]))
-        tr.fell.append(bool(any(d.sensordata[a] > 0 for a in self.fall_adr)))
-        tr.touching.append(tuple(g for g, adr in self.group_adr.items() if any(d.sensordata[a] > 0 for a in adr)))
+        touching = tuple(g for g, adr in self.group_adr.items() if any(d.sensordata[a] > 0 for a in adr))
+        tr.touching.append(touching)
+        tr.fell.append(bool(touching))
         tr.mode.append(self.mode)
 
     # --- the UDP side ---

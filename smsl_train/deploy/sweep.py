@@ -61,12 +61,16 @@ def falls(times, skills, touching, segment_starts, grace_s=(), grace_links=("bas
     contact is a fall."""
     fell, graced = [], []
     for t, skill, groups in zip(times, skills, touching, strict=True):
-        start = max((s for s in segment_starts if s <= t + 1e-9), default=0.0)
-        in_grace = bool(grace_s) and t - start < grace_s[skill] - 1e-9
+        in_grace = bool(grace_s) and t - segment_start(t, segment_starts) < grace_s[skill] - 1e-9
         hit = bool(groups) and (not in_grace or any(g in grace_links for g in groups))
         fell.append(hit)
         graced.append(bool(groups) and not hit)
     return fell, graced
+
+
+def segment_start(t: float, segment_starts) -> float:
+    """The start (s) of the schedule segment that time ``t`` lies in (0 before the first)."""
+    return max((s for s in segment_starts if s <= t + 1e-9), default=0.0)
 
 
 def with_startup(segments: list, startup_s: float) -> list:
@@ -131,7 +135,7 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
     last = dead[0] if dead else n
     biped = SKILLS.index("biped")
     steady = [k for k in policy_rows if k < last and records[k]["command"]["skill"] == biped
-              and records[k]["t"] - max(s for s in [0.0, *starts] if s <= records[k]["t"] + 1e-9) >= SETTLE_S]
+              and records[k]["t"] - segment_start(records[k]["t"], starts) >= SETTLE_S]
     upright = float(np.mean([truth.pitch[k] >= UPRIGHT_PITCH for k in steady])) if steady else None
     cycle_s = float(policy.metadata["policy_dt"])  # one record per control cycle
     graced_s = cycle_s * sum(1 for k in range(last) if graced[k] and records[k]["t"] >= startup)
