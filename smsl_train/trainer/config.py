@@ -261,13 +261,13 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # iteration 766), both at iteration 1,700: DTW to the clips 7.4 / 10.5 / 14.0 against
         # 23.7 / 17.3 / 22.1, 8.0 touchdowns per foot per second against 11-12, every skill kept
         # (docs/experiments/style-weight.md).
-        # switches_raised: from the same raise on, the skill command switches at steps 250, 500 and
-        # 750 (three rises and come-downs per episode, not one). Against the same seed without it
-        # (identical up to the raise at iteration 658), at iteration 1,700 with 500 agents per pair:
-        # the rise 0.87 against 0.62, the other pairs 0.99-1.00, both trots within 0.02 m/s of their
-        # commands (docs/experiments/gait-quality.md, run AC).
+        # switches_raised: from the same raise on, the skill command switches every 150 steps (six
+        # rises and come-downs per episode, not one). Seed 0 at iteration 1,700, 500 agents per
+        # pair: the rise 1.000 against 0.866 with a switch every 250 steps and 0.616 with the
+        # paper's one switch; the other pairs 1.000, both trots within 0.01 m/s of their commands
+        # (docs/experiments/gait-quality.md, runs U, AC, AE).
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
-                        w_style_raised=0.2, switches_raised=(250, 250))
+                        w_style_raised=0.2, switches_raised=(150, 150))
         sta = StaConfig()
         # A CPU run of about 1 hour on 2 cores, stopped by its iteration count (not by the clock,
         # which would give a slower machine a shorter, different policy). Every schedule of this
