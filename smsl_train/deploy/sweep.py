@@ -44,10 +44,11 @@ class SweepResult:
     # at least 1 rad (the evaluation's upright pitch; None: no such cycle). A policy that stays on
     # four feet under the biped command survives but reads 0 here.
     biped_upright: float | None = None
+    seed: int = 0  # the simulated robot's noise seed
 
     def row(self) -> str:
         err = "  ".join(f"{k} {v:.3f}" for k, v in self.tracking_error.items())
-        return (f"{self.latency_ms:5.0f} ms  {self.noise:7s}  {'yes' if self.survived else 'no ':3s}  "
+        return (f"{self.latency_ms:5.0f} ms  {self.noise:7s}  seed {self.seed:<3d} {'yes' if self.survived else 'no ':3s}  "
                 f"{self.alive_s:5.1f} s  graced {self.graced_s:4.2f} s  biped up "
                 f"{'   -' if self.biped_upright is None else f'{self.biped_upright:4.2f}'}  |v - c_v| {err}")
 
@@ -146,16 +147,37 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
             errors[name] = float(np.mean([abs(truth.forward_velocity[k] - records[k]["command"]["velocity"])
                                           for k in rows]))
     reason = summary.damping_reason
-    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles, graced_s, upright)
+    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles, graced_s, upright, seed)
+
+
+def noise_seeds(noise: str, seeds: int) -> range:
+    """The seeds a condition runs: ``seeds`` of them with sensor noise; one without, since a
+    lockstep run without noise is deterministic and every seed would repeat it."""
+    return range(1 if not NOISE_LEVELS[noise] else seeds)
 
 
 def sweep(policy_path, latencies=LATENCIES_MS, noises=tuple(NOISE_LEVELS), schedule: str = DEFAULT_SCHEDULE,
-          report=None) -> list[SweepResult]:
+          report=None, seeds: int = 1) -> list[SweepResult]:
     out = []
     for noise in noises:
         for latency in latencies:
-            r = run_one(policy_path, latency, noise, schedule)
-            out.append(r)
-            if report is not None:
-                report(r)
+            for seed in noise_seeds(noise, seeds):
+                r = run_one(policy_path, latency, noise, schedule, seed=seed)
+                out.append(r)
+                if report is not None:
+                    report(r)
     return out
+
+
+def survival_by_condition(results: list[SweepResult]) -> list[str]:
+    """One line per (latency, noise): the runs that lived the schedule of those run, and the
+    range of their time alive."""
+    groups: dict[tuple[float, str], list[SweepResult]] = {}
+    for r in results:
+        groups.setdefault((r.latency_ms, r.noise), []).append(r)
+    lines = []
+    for (latency, noise), rs in groups.items():
+        alive = [r.alive_s for r in rs]
+        lines.append(f"{latency:5.0f} ms  {noise:7s}  lived {sum(r.survived for r in rs)} of {len(rs)}  "
+                     f"alive {min(alive):.1f}-{max(alive):.1f} s")
+    return lines

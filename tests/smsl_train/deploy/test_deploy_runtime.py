@@ -490,6 +490,22 @@ def test_deploy_sweep_cli_writes_its_table_and_json(tmp_path, exported, capsys):
     assert len(capsys.readouterr().out.strip().splitlines()) == 3
     assert train_main(["deploy-sweep", str(exported), "--noise", "loud"]) == 2
     assert "unknown level" in capsys.readouterr().err
+    assert train_main(["deploy-sweep", str(exported), "--seeds", "0"]) == 2
+    assert "--seeds 0" in capsys.readouterr().err
+
+
+def test_deploy_sweep_seeds_repeat_noisy_conditions_and_count_the_living(tmp_path, exported, capsys):
+    out = tmp_path / "sweep.json"
+    assert train_main(["deploy-sweep", str(exported), "--latency-ms", "0", "--noise", "none,paper", "--seeds", "3",
+                       "--schedule", "quadruped:0.3:0.4", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    # without noise one run (deterministic), with noise one per seed, each seed's own noise
+    assert [(r["noise"], r["seed"]) for r in rows] == [("none", 0), ("paper", 0), ("paper", 1), ("paper", 2)]
+    assert len({r["tracking_error"]["quadruped"] for r in rows[1:]}) == 3
+    printed = capsys.readouterr().out.strip().splitlines()
+    summary = printed[printed.index("per condition:") + 1:]
+    lived = [sum(r["survived"] for r in rows[:1]), sum(r["survived"] for r in rows[1:])]
+    assert [line.split("lived ")[1].split("  ")[0] for line in summary] == [f"{lived[0]} of 1", f"{lived[1]} of 3"]
 
 
 def test_startup_ramps_from_the_measured_pose_to_the_default_pose(exported, solo8):
