@@ -170,8 +170,8 @@ def sweep(policy_path, latencies=LATENCIES_MS, noises=tuple(NOISE_LEVELS), sched
 
 
 def survival_by_condition(results: list[SweepResult]) -> list[str]:
-    """One line per (latency, noise): the runs that lived the schedule of those run, and the
-    range of their time alive."""
+    """One line per (latency, noise): how many of its runs lived the whole schedule, and the range
+    of their time alive."""
     groups: dict[tuple[float, str], list[SweepResult]] = {}
     for r in results:
         groups.setdefault((r.latency_ms, r.noise), []).append(r)

@@ -265,7 +265,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # rises and come-downs per episode, not one). Seed 0 at iteration 1,700, 500 agents per
         # pair: the rise 1.000 against 0.866 with a switch every 250 steps and 0.616 with the
         # paper's one switch; the other pairs 1.000, both trots within 0.01 m/s of their commands
-        # (docs/experiments/gait-quality.md, runs U, AC, AE).
+        # (docs/experiments/gait-quality.md).
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
                         w_style_raised=0.2, switches_raised=(150, 150))
         sta = StaConfig()
