@@ -118,6 +118,13 @@ class SkillEnv(VecEnv):
         self.cfg = dataclasses.replace(self.cfg, commands=commands)
         self.commands.cfg = commands
 
+    def set_smoothness(self, w_action_rate: float, w_joint_acceleration: float) -> None:
+        """From the next step on, the smoothness penalties have these weights (GoalRewardConfig;
+        paid on its ``smoothness_skills`` as before)."""
+        rewards = dataclasses.replace(self.cfg.rewards, w_action_rate=w_action_rate,
+                                      w_joint_acceleration=w_joint_acceleration)
+        self.cfg = dataclasses.replace(self.cfg, rewards=rewards)
+
     def set_commands(self, skill: torch.Tensor | int, velocity: torch.Tensor | float) -> TensorDict:
         """Command every environment (skill index, c_v m/s) from now on and return the
         observations with the new command (evaluation and ``play``; training draws commands itself)."""

@@ -236,15 +236,20 @@ class AMPPPO(PPO):
                 stats[f"ACSM/score_{name}"] = float(self.acsm.score[k])
                 stats[f"ACSM/mean_goal_{name}"] = float(self.acsm.mean_goal[k])
             stats["AMP/w_style"] = self.style_weight.update(self.acsm.score)
-            self._apply_raised_switches()
+            self._apply_raised_env_settings()
         stats["Perf/sta_acsm_time"] = time.perf_counter() - start
         self.iteration_stats = stats
 
-    def _apply_raised_switches(self) -> None:
-        """From the style raise on, the env's skill command switches at ``amp.switches_raised``
-        (every rank agrees: the raise follows the all-reduced ACSM scores)."""
-        if self.style_weight.raised and self.amp_cfg.switches_raised is not None and self.env is not None:
+    def _apply_raised_env_settings(self) -> None:
+        """From the style raise on, the env's skill command switches at ``amp.switches_raised`` and
+        its smoothness penalties take ``amp.smoothness_raised`` (every rank agrees: the raise
+        follows the all-reduced ACSM scores)."""
+        if not self.style_weight.raised or self.env is None:
+            return
+        if self.amp_cfg.switches_raised is not None:
             self.env.set_command_switches(*self.amp_cfg.switches_raised)
+        if self.amp_cfg.smoothness_raised is not None:
+            self.env.set_smoothness(*self.amp_cfg.smoothness_raised)
 
     # --- learning ---
     def update(self) -> dict[str, float]:
@@ -367,5 +372,5 @@ class AMPPPO(PPO):
             self.acsm.load_state_dict(loaded_dict["acsm"])
         if want.get("acsm") and "style_weight" in loaded_dict:  # raised with the ACSM scores
             self.style_weight.load_state_dict(loaded_dict["style_weight"])
-            self._apply_raised_switches()
+            self._apply_raised_env_settings()
         return iteration

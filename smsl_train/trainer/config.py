@@ -60,6 +60,11 @@ class AmpConfig:
     # to. From the first iteration on, they delayed the biped's stance (the raise came at
     # iteration 1,327 against 658: docs/experiments/gait-quality.md).
     switches_raised: tuple[int, int] | None = None
+    # Not in the paper (None: off): from the style raise on, the env's smoothness penalties
+    # (w_action_rate, w_joint_acceleration of GoalRewardConfig, paid on its smoothness_skills)
+    # become these. Paid from the first iteration on, they cost the biped its stance even on the
+    # quadruped command alone (docs/experiments/gait-quality.md); at the raise the biped stands.
+    smoothness_raised: tuple[float, float] | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
     # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
@@ -72,6 +77,10 @@ class AmpConfig:
         if self.switches_raised is not None and (self.switches_raised[0] < 1 or self.switches_raised[1] < 0):
             raise InputError(f"amp.switches_raised: {list(self.switches_raised)} needs a switch step >= 1 and an "
                              "interval >= 0 (0: one switch)")
+        if self.smoothness_raised is not None and (len(self.smoothness_raised) != 2
+                                                   or min(self.smoothness_raised) < 0):
+            raise InputError(f"amp.smoothness_raised: {list(self.smoothness_raised)} needs two weights >= 0 "
+                             "[w_action_rate, w_joint_acceleration]")
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,13 @@ import torch
 from conftest import REPO
 from train_helpers import MemoryWriter
 
+from dataset_tools.files import InputError
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, SKILLS
 from smsl_train.env.config import CommandConfig
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
 from smsl_train.trainer.checkpoint_file import read_checkpoint
-from smsl_train.trainer.config import preset
+from smsl_train.trainer.config import AmpConfig, preset
 from smsl_train.trainer.discriminator import style_reward
 from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
 from smsl_train.trainer.synthetic_clips import write_synthetic_clips
@@ -222,6 +223,32 @@ def test_raised_switches_apply_from_the_raise_and_on_resume(tmp_path, motions):
     assert other.env.cfg.commands.switch_interval == 0
     other.load(str(path))
     assert (other.env.cfg.commands.switch_step, other.env.cfg.commands.switch_interval) == (10, 5)
+
+
+def test_raised_smoothness_is_paid_from_the_raise_and_on_resume(tmp_path, motions):
+    cfg = small_cfg()
+    cfg = dataclasses.replace(cfg, amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2,
+        smoothness_raised=(0.01, 2.5e-7)))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    logged = quiet_learn(runner, 3)
+    rewards = runner.env.cfg.rewards
+    assert (rewards.w_action_rate, rewards.w_joint_acceleration) == (0.01, 2.5e-7)
+    assert rewards.smoothness_skills == cfg.env.rewards.smoothness_skills
+    # rollouts 1 and 2 before the raise pay nothing, rollout 3 pays both (random actions: > 0)
+    assert "/penalty/action_rate" in logged and len(logged["/penalty/action_rate"]) == 1
+    assert logged["/penalty/action_rate"][0] > 0 and logged["/penalty/joint_acceleration"][0] > 0
+    path = tmp_path / "ckpt.pt"
+    runner.save(str(path))
+    other = build_runner(cfg, motions, log_dir=tmp_path / "b")
+    assert other.env.cfg.rewards.w_action_rate == 0.0
+    other.load(str(path))
+    assert (other.env.cfg.rewards.w_action_rate, other.env.cfg.rewards.w_joint_acceleration) == (0.01, 2.5e-7)
+
+
+def test_raised_smoothness_needs_two_weights_at_or_above_zero():
+    with pytest.raises(InputError, match="smoothness_raised"):
+        AmpConfig(smoothness_raised=(0.01, -1.0))
 
 
 def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(motions):
