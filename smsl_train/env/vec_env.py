@@ -40,7 +40,13 @@ from smsl_train.env.commands import CommandManager, SkillSampler, UniformSkillSa
 from smsl_train.env.config import BIPED, QUADRUPED, SKILLS, EnvConfig
 from smsl_train.env.observations import compute_observations, gait_clock
 from smsl_train.env.resets import ExpertMotion, ExpertResetSource, ResetManager, ResetStates, StateSampler
-from smsl_train.env.rewards import TERMS, GoalRewards, action_rate_penalty, joint_acceleration_penalty
+from smsl_train.env.rewards import (
+    TERMS,
+    GoalRewards,
+    action_rate_penalty,
+    joint_acceleration_penalty,
+    optimal_goal_rewards,
+)
 from smsl_train.env.state import RobotState
 from smsl_train.env.terminations import TerminationRule
 
@@ -118,12 +124,17 @@ class SkillEnv(VecEnv):
         self.cfg = dataclasses.replace(self.cfg, commands=commands)
         self.commands.cfg = commands
 
-    def set_smoothness(self, w_action_rate: float, w_joint_acceleration: float) -> None:
-        """From the next step on, the smoothness penalties have these weights (GoalRewardConfig;
-        paid on its ``smoothness_skills`` as before)."""
-        rewards = dataclasses.replace(self.cfg.rewards, w_action_rate=w_action_rate,
-                                      w_joint_acceleration=w_joint_acceleration)
+    def set_reward_options(self, **changes) -> None:
+        """From the next step on, the goal reward's config has these fields changed
+        (GoalRewardConfig: e.g. the smoothness weights or ``gait_ramp``). Fields that set the
+        optimum r*_x (and with it the paid scale, ACSM's scores) must not change mid-run: a change
+        that moves it is refused."""
+        rewards = dataclasses.replace(self.cfg.rewards, **changes)
+        if not torch.equal(optimal_goal_rewards(rewards, self.dt), optimal_goal_rewards(self.cfg.rewards, self.dt)):
+            raise ValueError(f"set_reward_options: {sorted(changes)} would move the optimum r*_x, fixed in a run")
         self.cfg = dataclasses.replace(self.cfg, rewards=rewards)
+        self.goal_rewards.cfg = rewards
+        self.smoothness_paid = torch.tensor([s in rewards.smoothness_skills for s in SKILLS], device=self.device)
 
     def set_commands(self, skill: torch.Tensor | int, velocity: torch.Tensor | float) -> TensorDict:
         """Command every environment (skill index, c_v m/s) from now on and return the

@@ -241,15 +241,21 @@ class AMPPPO(PPO):
         self.iteration_stats = stats
 
     def _apply_raised_env_settings(self) -> None:
-        """From the style raise on, the env's skill command switches at ``amp.switches_raised`` and
-        its smoothness penalties take ``amp.smoothness_raised`` (every rank agrees: the raise
-        follows the all-reduced ACSM scores)."""
+        """From the style raise on, the env's skill command switches at ``amp.switches_raised``,
+        its smoothness penalties take ``amp.smoothness_raised`` and its gait ramp
+        ``amp.gait_ramp_raised`` (every rank agrees: the raise follows the all-reduced ACSM scores)."""
         if not self.style_weight.raised or self.env is None:
             return
-        if self.amp_cfg.switches_raised is not None:
-            self.env.set_command_switches(*self.amp_cfg.switches_raised)
-        if self.amp_cfg.smoothness_raised is not None:
-            self.env.set_smoothness(*self.amp_cfg.smoothness_raised)
+        cfg = self.amp_cfg
+        if cfg.switches_raised is not None:
+            self.env.set_command_switches(*cfg.switches_raised)
+        rewards = {}
+        if cfg.smoothness_raised is not None:
+            rewards.update(w_action_rate=cfg.smoothness_raised[0], w_joint_acceleration=cfg.smoothness_raised[1])
+        if cfg.gait_ramp_raised is not None:
+            rewards["gait_ramp"] = tuple(cfg.gait_ramp_raised)
+        if rewards:
+            self.env.set_reward_options(**rewards)
 
     # --- learning ---
     def update(self) -> dict[str, float]:

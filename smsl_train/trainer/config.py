@@ -65,6 +65,12 @@ class AmpConfig:
     # become these. Paid from the first iteration on, they cost the biped its stance even on the
     # quadruped command alone (docs/experiments/gait-quality.md); at the raise the biped stands.
     smoothness_raised: tuple[float, float] | None = None
+    # Not in the paper (None: off): from the style raise on, GoalRewardConfig.gait_ramp becomes
+    # this (per skill, SKILLS order). Eq. 9 pays every phase under t^g* the same per second, so a
+    # fast diagonal shuffle earns what the clips' 0.3 s phases earn; the ramp pays t / t^g* of
+    # that. From the first iteration on, no slow trot was found to be paid
+    # (docs/experiments/gait-ramp-and-epochs.md); at the raise the quadruped alternates its pairs.
+    gait_ramp_raised: tuple[bool, bool] | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
     # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
@@ -81,6 +87,9 @@ class AmpConfig:
                                                    or min(self.smoothness_raised) < 0):
             raise InputError(f"amp.smoothness_raised: {list(self.smoothness_raised)} needs two weights >= 0 "
                              "[w_action_rate, w_joint_acceleration]")
+        if self.gait_ramp_raised is not None and len(self.gait_ramp_raised) != 2:
+            raise InputError(f"amp.gait_ramp_raised: {list(self.gait_ramp_raised)} needs one entry per skill "
+                             "[biped, quadruped]")
 
 
 @dataclass(frozen=True)

@@ -89,3 +89,17 @@ def test_penalties_are_set_from_the_command_line():
     cfg = with_overrides(preset(), ["env.rewards.w_action_rate=0.01", "env.rewards.w_joint_acceleration=2.5e-7"])
     assert cfg.env.rewards.w_action_rate == 0.01 and cfg.env.rewards.w_joint_acceleration == 2.5e-7
     assert preset().env.rewards == dataclasses.replace(cfg.env.rewards, w_action_rate=0.0, w_joint_acceleration=0.0)
+
+
+def test_reward_options_set_mid_run_pay_as_if_built_with_them(solo8):
+    weights = {"w_action_rate": 0.01, "w_joint_acceleration": 2.5e-7, "smoothness_skills": ("quadruped",)}
+    built = _env(solo8, **weights)
+    late = _env(solo8)
+    late.set_reward_options(**weights)  # what the trainer does at the style raise
+    for (_, r0, _, e0), (_, r1, _, e1) in zip(_steps(built), _steps(late), strict=True):
+        assert torch.equal(r0, r1) and e0["log"].keys() == e1["log"].keys()
+    late.set_reward_options(gait_ramp=(False, True))
+    assert late.goal_rewards.cfg is late.cfg.rewards and late.cfg.rewards.gait_ramp == (False, True)
+    with pytest.raises(ValueError, match="optimum"):  # r*_x (ACSM's scale) stays fixed in a run
+        late.set_reward_options(w_velocity=2.0)
+    assert late.cfg.rewards.w_velocity == GoalRewardConfig().w_velocity

@@ -246,9 +246,24 @@ def test_raised_smoothness_is_paid_from_the_raise_and_on_resume(tmp_path, motion
     assert (other.env.cfg.rewards.w_action_rate, other.env.cfg.rewards.w_joint_acceleration) == (0.01, 2.5e-7)
 
 
-def test_raised_smoothness_needs_two_weights_at_or_above_zero():
+def test_raised_gait_ramp_applies_from_the_raise(tmp_path, motions):
+    cfg = small_cfg()
+    cfg = dataclasses.replace(cfg, amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2,
+        gait_ramp_raised=(False, True)))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    quiet_learn(runner, 1)
+    assert runner.env.goal_rewards.cfg.gait_ramp == (False, False)
+    quiet_learn(runner, 1)  # the second iteration's scores raise the weight
+    assert runner.env.goal_rewards.cfg.gait_ramp == (False, True)
+    assert runner.env.cfg.rewards is runner.env.goal_rewards.cfg
+
+
+def test_raised_reward_options_need_valid_values():
     with pytest.raises(InputError, match="smoothness_raised"):
         AmpConfig(smoothness_raised=(0.01, -1.0))
+    with pytest.raises(InputError, match="gait_ramp_raised"):
+        AmpConfig(gait_ramp_raised=(True,))
 
 
 def test_terminal_transitions_reach_the_discriminator_with_the_pre_reset_state(motions):
