@@ -68,8 +68,9 @@ class AmpConfig:
     # Not in the paper (None: off): from the style raise on, GoalRewardConfig.gait_ramp becomes
     # this (per skill, SKILLS order). Eq. 9 pays every phase under t^g* the same per second, so a
     # fast diagonal shuffle earns what the clips' 0.3 s phases earn; the ramp pays t / t^g* of
-    # that. From the first iteration on, no slow trot was found to be paid
-    # (docs/experiments/gait-ramp-and-epochs.md); at the raise the quadruped alternates its pairs.
+    # that. From the first iteration on, the quadruped went three-legged instead of slowing
+    # (docs/experiments/gait-ramp-and-epochs.md); from the raise on, the biped is learned and the
+    # diagonal pattern the raised style weight brings is paid more for longer phases.
     gait_ramp_raised: tuple[bool, bool] | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
