@@ -404,6 +404,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if args.control:
+            # Lines already delivered when the stop came are read, so the report counts every line
+            # the runtime sent before it; the board is stopped right after, whatever they asked.
+            bridge.receive()
         board.Stop()
         sock.close()
     received = f", received {bridge.received}" if args.control else ""

@@ -160,6 +160,38 @@ def _control_line(**fields) -> bytes:
     return (json.dumps({"v": 1, **fields}) + "\n").encode()
 
 
+def test_control_mode_counts_the_lines_that_arrived_before_the_stop():
+    """At 5 cycles per second the bridge sleeps 0.2 s between reads: lines sent just before a
+    Ctrl-C are waiting in its socket when the signal ends the sleep, and the report counts them."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as client:
+        client.bind(("127.0.0.1", 0))
+        client.settimeout(0.5)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        proc = subprocess.Popen([sys.executable, str(SCRIPT), "--fake", "--control", f"127.0.0.1:{port}",
+                                 "--duration", "60", "--rate", "5"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            hellos = 0
+            for hellos in range(1, 41):  # bounded: the bridge needs a moment to bind its port
+                client.sendto(_control_line(cmd="hello", seq=hellos), ("127.0.0.1", port))
+                try:
+                    client.recvfrom(65507)  # its first sample: it read the hello and sleeps now
+                    break
+                except (TimeoutError, ConnectionRefusedError):
+                    continue
+            for seq in range(5):
+                client.sendto(_control_line(cmd="damp", seq=100 + seq, kd=0.1), ("127.0.0.1", port))
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=20)
+        finally:
+            proc.kill()
+    assert proc.returncode == 0, err
+    received = ast.literal_eval(err.split("received ")[1].strip())
+    assert received["damp"] == 5 and 1 <= received["hello"] <= hellos
+
+
 class _ControlBoard(_Board):
     """_Board with velocities and a gyro, and currents kept per cycle."""
 
