@@ -404,11 +404,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        board.Stop()  # first: nothing after it may keep the motors running
         if args.control:
             # Lines already delivered when the stop came are read, so the report counts every line
-            # the runtime sent before it; the board is stopped right after, whatever they asked.
+            # the runtime sent before it; they reach no motor, the board is stopped.
             bridge.receive()
-        board.Stop()
         sock.close()
     received = f", received {bridge.received}" if args.control else ""
     print(f"solo8_masterboard_bridge: sent {bridge.seq} samples{received}", file=sys.stderr)
