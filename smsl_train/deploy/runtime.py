@@ -37,7 +37,10 @@ class DeployConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     dry_run: bool = False  # run the policy and log, send no targets (hello lines keep the sensors coming)
     sim_clock: bool = False  # see the module docstring
-    sim_wait_s: float = 0.2  # simulated clock: wall seconds to wait for a reply before a cycle counts as missed
+    # Simulated clock: wall seconds to wait for a reply before a cycle counts as missed. A lockstep
+    # sim answers every line, so this is a hang timeout: long enough that a loaded machine's thread
+    # delays (0.2 s was passed on a 2-core machine) do not change a run's result.
+    sim_wait_s: float = 2.0
     connect_timeout_s: float = 1.0  # no sensor line in this long after hello: the address is unreachable
     max_cycles: int | None = None  # stop (with damping) after this many cycles
 

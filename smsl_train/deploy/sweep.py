@@ -45,12 +45,16 @@ class SweepResult:
     # four feet under the biped command survives but reads 0 here.
     biped_upright: float | None = None
     seed: int = 0  # the simulated robot's noise seed
+    # cycles whose reply did not come within the runtime's sim_wait_s: a lockstep sim answers every
+    # line, so a count here means a hung or starved simulator, not a robot's dropped packet
+    missed_cycles: int = 0
 
     def row(self) -> str:
         err = "  ".join(f"{k} {v:.3f}" for k, v in self.tracking_error.items())
         return (f"{self.latency_ms:5.0f} ms  {self.noise:7s}  seed {self.seed:<3d} {'yes' if self.survived else 'no ':3s}  "
                 f"{self.alive_s:5.1f} s  graced {self.graced_s:4.2f} s  biped up "
-                f"{'   -' if self.biped_upright is None else f'{self.biped_upright:4.2f}'}  |v - c_v| {err}")
+                f"{'   -' if self.biped_upright is None else f'{self.biped_upright:4.2f}'}  |v - c_v| {err}"
+                + (f"  MISSED {self.missed_cycles} cycles" if self.missed_cycles else ""))
 
 
 def falls(times, skills, touching, segment_starts, grace_s=(), grace_links=("base",)) -> tuple[list[bool], list[bool]]:
@@ -147,7 +151,8 @@ def run_one(policy_path, latency_ms: float, noise: str, schedule: str = DEFAULT_
             errors[name] = float(np.mean([abs(truth.forward_velocity[k] - records[k]["command"]["velocity"])
                                           for k in rows]))
     reason = summary.damping_reason
-    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles, graced_s, upright, seed)
+    return SweepResult(latency_ms, noise, not dead, alive, errors, reason, summary.cycles, graced_s, upright, seed,
+                       summary.missed_cycles)
 
 
 def noise_seeds(noise: str, seeds: int) -> range:

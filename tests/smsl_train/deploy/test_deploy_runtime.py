@@ -112,6 +112,7 @@ def test_trot_biped_trot_for_20_s_at_10_ms_latency_runs_at_its_rate(exported):
 
     r = run_one(exported, 10.0, "none")
     assert r.survived and r.alive_s == pytest.approx(20.0) and r.damping_reason is None
+    assert r.missed_cycles == 0 and "MISSED" not in r.row()
     assert r.cycles == round((20.0 + 2.0) / 0.02) + 25  # start-up + schedule + stop damping
 
 
