@@ -103,8 +103,7 @@ class SkillEnv(VecEnv):
         self.last_action = torch.zeros(self.num_envs, self.num_actions, device=self.device)
         # joint velocities the last step ended with (a reset's own): the joint-acceleration penalty's qd_{t-1}
         self.last_joint_vel = torch.zeros(self.num_envs, self.num_actions, device=self.device)
-        # per skill index: whether its steps pay the smoothness penalties (rewards.smoothness_skills)
-        self.smoothness_paid = torch.tensor([s in cfg.rewards.smoothness_skills for s in SKILLS], device=self.device)
+        self.smoothness_paid = self._smoothness_paid(cfg.rewards)
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
         self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
@@ -134,7 +133,11 @@ class SkillEnv(VecEnv):
             raise ValueError(f"set_reward_options: {sorted(changes)} would move the optimum r*_x, fixed in a run")
         self.cfg = dataclasses.replace(self.cfg, rewards=rewards)
         self.goal_rewards.cfg = rewards
-        self.smoothness_paid = torch.tensor([s in rewards.smoothness_skills for s in SKILLS], device=self.device)
+        self.smoothness_paid = self._smoothness_paid(rewards)
+
+    def _smoothness_paid(self, rewards) -> torch.Tensor:
+        """Per skill index: whether its steps pay the smoothness penalties (``smoothness_skills``)."""
+        return torch.tensor([s in rewards.smoothness_skills for s in SKILLS], device=self.device)
 
     def set_commands(self, skill: torch.Tensor | int, velocity: torch.Tensor | float) -> TensorDict:
         """Command every environment (skill index, c_v m/s) from now on and return the
