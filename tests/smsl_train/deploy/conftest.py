@@ -53,9 +53,6 @@ def run_against_sim(policy_path, schedule: str, sim_cfg: SimRobotConfig | None =
     """Runtime (simulated clock) -> lockstep sim robot; returns (summary, cycle records, sim)."""
     policy, robot = load_policy(policy_path)
     sim_cfg = sim_cfg or SimRobotConfig(port=0, lockstep=True)
-    # The lockstep sim answers every cycle; a loaded test machine can delay its thread past the
-    # runtime's 0.2 s, so the tests wait longer unless they test missing replies themselves.
-    deploy.setdefault("sim_wait_s", 5.0)
     cfg = DeployConfig(safety=dataclasses.replace(SafetyConfig(), startup_s=startup_s), sim_clock=True, **deploy)
     commands = ScheduleCommands(parse_schedule(schedule))
     sim, thread = start_in_thread(sim_cfg, qpos)

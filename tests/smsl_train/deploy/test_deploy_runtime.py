@@ -4,6 +4,7 @@ refused before any target is sent, and the log converts into clips."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -114,6 +115,14 @@ def test_trot_biped_trot_for_20_s_at_10_ms_latency_runs_at_its_rate(exported):
     assert r.survived and r.alive_s == pytest.approx(20.0) and r.damping_reason is None
     assert r.missed_cycles == 0 and "MISSED" not in r.row()
     assert r.cycles == round((20.0 + 2.0) / 0.02) + 25  # start-up + schedule + stop damping
+
+
+def test_a_sweep_row_names_its_missed_cycles():
+    from smsl_train.deploy.sweep import SweepResult
+
+    r = SweepResult(10.0, "none", True, 20.0, {"quadruped": 0.05}, None, 1125)
+    assert "MISSED" not in r.row()
+    assert dataclasses.replace(r, missed_cycles=3).row().endswith("MISSED 3 cycles")
 
 
 def test_watchdog_damps_within_3_cycles_when_the_robot_stops_sending(exported):
