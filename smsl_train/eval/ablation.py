@@ -63,6 +63,7 @@ def summary_metrics(report: dict) -> dict[str, float]:
         for skill, g in s.get("gait", {}).items():
             m[f"gait/{s['terrain']}/{skill}/upright_fraction"] = g["upright_fraction"]
             m[f"gait/{s['terrain']}/{skill}/phase_switches_per_s"] = g["phase_switches_per_s"]
+            m.update(_foot_and_pattern_metrics(f"gait/{s['terrain']}/{skill}", g))
     for cond, per_cmd in report["dtw_own_clip"].items():
         for cmd, v in per_cmd.items():
             m[f"dtw/{cond}/{cmd.split(' (')[-1].rstrip(')')}"] = v
@@ -80,6 +81,28 @@ def summary_metrics(report: dict) -> dict[str, float]:
         if tag in logs and logs[tag]["values"]:
             m[f"train/final{tag.replace('Train/', '/').replace('/reward/', '/reward_')}"] = logs[tag]["values"][-1]
     return {k: float(v) for k, v in m.items() if v is not None and np.isfinite(v)}
+
+
+def _foot_and_pattern_metrics(prefix: str, gait: dict) -> dict[str, float]:
+    """Per foot: duty factor and touchdowns per second, with the fastest foot's (a cadence goal
+    holds for every foot); per gait pattern: its share of the steps, and the patterns' total (for
+    the quadruped the diagonal pairs' share). Reports written before these fields have none."""
+    m: dict[str, float] = {}
+    for foot, v in gait.get("duty_factor", {}).items():
+        m[f"{prefix}/duty/{foot}"] = v
+    touchdowns = gait.get("touchdowns_per_s", {})
+    for foot, v in touchdowns.items():
+        m[f"{prefix}/touchdowns_per_s/{foot}"] = v
+    counted = [v for v in touchdowns.values() if v is not None]
+    if counted:
+        m[f"{prefix}/touchdowns_per_s/max"] = max(counted)
+    patterns = gait.get("pattern_fraction", {})
+    for name, v in patterns.items():
+        m[f"{prefix}/pattern/{name}"] = v
+    shares = [v for v in patterns.values() if v is not None]
+    if shares:
+        m[f"{prefix}/pattern/total"] = sum(shares)
+    return m
 
 
 def aggregate(values: Sequence[float]) -> dict[str, float]:

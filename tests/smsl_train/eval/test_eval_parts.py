@@ -169,6 +169,25 @@ def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     assert "velocity/clean/trot_forward" not in m and m["alive/clean/trot_forward"] == 1.0
 
 
+def test_summary_metrics_carry_the_gait_goals_per_foot_and_pattern():
+    """What a gait goal is checked on (the fastest foot's cadence, the diagonal pairs' share, each
+    foot's duty) is in the metrics that ``eval --last N`` and the ablation tabulate."""
+    from smsl_train.eval.ablation import summary_metrics
+    from smsl_train.eval.gait import GaitStats
+
+    diagonal = ((True, False, False, True), (False, True, True, False))
+    quad = GaitStats("quadruped", 900, 0.0, (0.5, 0.4, 0.45, 0.55), (2.0, 1.5, 2.5, 1.0), diagonal, (0.3, 0.45), 3.3)
+    report = {"survival": [{"terrain": "flat", "mean_rate": 1.0, "rows_first_skill": ["quadruped"], "rate": [[1.0]],
+                            "velocity_abs_error_mps": {}, "gait": {"quadruped": quad.to_json()}}],
+              "dtw_own_clip": {}, "correspondence": {}, "training_logs": {}}
+    m = summary_metrics(report)
+    key = "gait/flat/quadruped"
+    assert m[f"{key}/touchdowns_per_s/max"] == 2.5 and m[f"{key}/touchdowns_per_s/HR"] == 1.0
+    assert m[f"{key}/duty/FR"] == 0.4 and m[f"{key}/duty/HR"] == 0.55
+    assert m[f"{key}/pattern/FL+HR"] == 0.3 and m[f"{key}/pattern/FR+HL"] == 0.45
+    assert m[f"{key}/pattern/total"] == pytest.approx(0.75)
+
+
 def test_evaluation_keeps_one_switch_when_training_switched_more_often():
     """A run trained with several switches per episode is still evaluated on the paper's pairs."""
     train = EnvConfig(num_envs=8, commands=CommandConfig(velocity_range=(-0.4, 0.4), switch_step=250, switch_interval=250))
