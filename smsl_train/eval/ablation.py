@@ -88,20 +88,14 @@ def _foot_and_pattern_metrics(prefix: str, gait: dict) -> dict[str, float]:
     holds for every foot); per gait pattern: its share of the steps, and the patterns' total (for
     the quadruped the diagonal pairs' share). Reports written before these fields have none."""
     m: dict[str, float] = {}
-    for foot, v in gait.get("duty_factor", {}).items():
-        m[f"{prefix}/duty/{foot}"] = v
-    touchdowns = gait.get("touchdowns_per_s", {})
-    for foot, v in touchdowns.items():
-        m[f"{prefix}/touchdowns_per_s/{foot}"] = v
-    counted = [v for v in touchdowns.values() if v is not None]
-    if counted:
-        m[f"{prefix}/touchdowns_per_s/max"] = max(counted)
-    patterns = gait.get("pattern_fraction", {})
-    for name, v in patterns.items():
-        m[f"{prefix}/pattern/{name}"] = v
-    shares = [v for v in patterns.values() if v is not None]
-    if shares:
-        m[f"{prefix}/pattern/total"] = sum(shares)
+    for source, name, total_name, total in (("duty_factor", "duty", None, None),
+                                           ("touchdowns_per_s", "touchdowns_per_s", "max", max),
+                                           ("pattern_fraction", "pattern", "total", sum)):
+        values = gait.get(source, {})
+        m.update({f"{prefix}/{name}/{key}": v for key, v in values.items()})
+        counted = [v for v in values.values() if v is not None]
+        if total is not None and counted:
+            m[f"{prefix}/{name}/{total_name}"] = total(counted)
     return m
 
 
