@@ -105,8 +105,31 @@ class GoalRewardConfig:
     # Both by default; ("quadruped",) leaves the rise and the biped free of them, since a rise is a
     # fast whole-body motion that the joint-acceleration cost works against.
     smoothness_skills: tuple[str, ...] = SKILLS
+    # Not in the paper (0 = off): a contact schedule on the gait clock (EnvConfig.gait_clock_hz,
+    # which it needs), paid on steps under the quadruped command, outside r^G like the smoothness
+    # penalties. Each foot's contact is compared with the stance it should have at the clock's
+    # phase; the step pays w x the feet's mean agreement (0.5 for contacts unrelated to the clock,
+    # 0.89 on the schedule: binary contacts lose at the blurred edges). The clock alone paced nothing (its policy stepped 7-9 times per foot
+    # per second at a 1.67 Hz clock: docs/experiments/gait-quality.md); the schedule is the clips'
+    # trot, so a cadence off the clock pays less. Positive, not a penalty: a cost per step makes
+    # ending the episode pay (the smoothness penalties from the first iteration shortened the
+    # episodes and cost the biped its stance).
+    w_gait_schedule: float = 0.0
+    # Phase offset of each foot's stride (FL, FR, HL, HR), in strides: the trot clips' diagonal
+    # pairs (FL+HR, FR+HL) half a stride apart.
+    gait_schedule_offsets: tuple[float, float, float, float] = (0.0, 0.5, 0.5, 0.0)
+    # Share of its stride each foot stands: the trot clips' duty factor, 0.50 on every foot.
+    gait_schedule_duty: float = 0.5
+    # Width (in strides, the standard deviation of a normal CDF) over which the wanted stance
+    # turns into swing: 0.07 x 0.6 s = 42 ms, two policy steps, so a touchdown a step early or
+    # late costs a little, not all.
+    gait_schedule_blend: float = 0.07
 
     def __post_init__(self):
+        if self.w_gait_schedule < 0 or not 0 < self.gait_schedule_duty < 1 or self.gait_schedule_blend <= 0:
+            raise InputError(f"rewards: w_gait_schedule {self.w_gait_schedule} must be >= 0, gait_schedule_duty "
+                             f"{self.gait_schedule_duty} in (0, 1) and gait_schedule_blend "
+                             f"{self.gait_schedule_blend} > 0")
         unknown = [s for s in self.smoothness_skills if s not in SKILLS]
         if unknown:
             raise InputError(f"rewards.smoothness_skills: unknown skill {unknown[0]!r} (skills: {', '.join(SKILLS)})")
@@ -259,3 +282,9 @@ class EnvConfig:
     # is 1.67 Hz (motions/, 0.6 s).
     gait_clock_hz: float = 0.0
 
+    def __post_init__(self):
+        if self.gait_clock_hz < 0:
+            raise InputError(f"gait_clock_hz: {self.gait_clock_hz} is negative (0 = no clock)")
+        if self.rewards.w_gait_schedule > 0 and self.gait_clock_hz <= 0:
+            raise InputError(f"rewards.w_gait_schedule: {self.rewards.w_gait_schedule} needs the gait clock it is "
+                             "scheduled on (gait_clock_hz > 0)")

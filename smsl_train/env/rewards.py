@@ -31,7 +31,9 @@ Decisions where the paper is ambiguous (DOMAIN.md section 1):
   ``biped_velocity_upright_only`` (eq. 16 pays only while eq. 13's top step is reached) and
   ``scale_to_optimum`` (the reward paid is r^G / r*_x, r*_x = :func:`optimal_goal_rewards`).
 - Not in the paper, off by default: the smoothness penalties ``w_action_rate`` and
-  ``w_joint_acceleration`` (legged_gym's), taken from the env reward, outside r^G.
+  ``w_joint_acceleration`` (legged_gym's), taken from the env reward, outside r^G; and the gait
+  clock's contact schedule ``w_gait_schedule``, added to it under the quadruped command, outside
+  r^G too.
 """
 
 from __future__ import annotations
@@ -146,6 +148,33 @@ def joint_acceleration_penalty(joint_vel: torch.Tensor, previous: torch.Tensor, 
                                weight: float) -> torch.Tensor:
     """w sum_j ((qd_t - qd_{t-1}) / dt)^2 (N,), joint velocities (N, J) rad/s one policy step dt apart."""
     return weight * ((joint_vel - previous) / dt).square().sum(-1)
+
+
+def scheduled_stance(seconds: torch.Tensor, hz: float, cfg: GoalRewardConfig) -> torch.Tensor:
+    """(N,) s since the episode start -> (N, 4) how much each foot (FL, FR, HL, HR) should stand,
+    in [0, 1], on a clock of ``hz`` strides per second (``GoalRewardConfig.gait_schedule_*``).
+
+    A foot whose stride phase psi (strides, offset by its ``gait_schedule_offsets`` entry) lies in
+    [0, duty) should stand. The edges are blurred by a normal CDF of width ``gait_schedule_blend``:
+    the stance window [k, k + duty) contributes Phi((psi - k) / b) - Phi((psi - k - duty) / b), and
+    the windows of the stride before and after are added so that psi near 0 or 1 is blurred across
+    the stride's wrap as well."""
+    offsets = torch.tensor(cfg.gait_schedule_offsets, dtype=torch.float64, device=seconds.device)
+    psi = torch.remainder(hz * seconds.to(torch.float64)[:, None] + offsets, 1.0)
+    b, duty = cfg.gait_schedule_blend, cfg.gait_schedule_duty
+    stance = torch.zeros_like(psi)
+    for k in (-1.0, 0.0, 1.0):
+        stance = stance + torch.special.ndtr((psi - k) / b) - torch.special.ndtr((psi - k - duty) / b)
+    return stance.clamp(0.0, 1.0).float()
+
+
+def gait_schedule_agreement(contact: torch.Tensor, stance: torch.Tensor) -> torch.Tensor:
+    """(N,) the feet's mean agreement with the schedule: c p + (1 - c)(1 - p) per foot, contact c
+    (N, 4) bool, wanted stance p (N, 4) from :func:`scheduled_stance`. Contacts unrelated to the
+    schedule agree 0.5 on average; contacts on it, 1 away from the blurred edges (over a stride
+    1 - 4 b / sqrt(2 pi), 0.89 at the default blur b)."""
+    c = contact.float()
+    return (c * stance + (1.0 - c) * (1.0 - stance)).mean(-1)
 
 
 def optimal_goal_rewards(cfg: GoalRewardConfig, dt: float) -> torch.Tensor:

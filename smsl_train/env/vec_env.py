@@ -20,7 +20,10 @@ at the switch step -> subset resets -> observations. No per-environment Python l
                            the reward is w_goal r^G as paid minus contact_grace_penalty for these
   "log"        dict        "/goal/<term>" mean of each term over the environments commanded the
                            term's skill, "/termination/<cause>" fraction of environments per step,
-                           "/penalty/<name>" mean of each enabled smoothness penalty (GoalRewardConfig)
+                           "/penalty/<name>" mean of each enabled smoothness penalty (GoalRewardConfig),
+                           "/gait_schedule/agreement" the quadruped rows' mean agreement with the
+                           gait clock's contact schedule and "/reward/gait_schedule" its mean
+                           pay over all rows, when w_gait_schedule > 0
 """
 
 from __future__ import annotations
@@ -44,8 +47,10 @@ from smsl_train.env.rewards import (
     TERMS,
     GoalRewards,
     action_rate_penalty,
+    gait_schedule_agreement,
     joint_acceleration_penalty,
     optimal_goal_rewards,
+    scheduled_stance,
 )
 from smsl_train.env.state import RobotState
 from smsl_train.env.terminations import TerminationRule
@@ -229,7 +234,21 @@ class SkillEnv(VecEnv):
         for name, penalty in penalties.items():
             reward = reward - penalty
             extras["log"][f"/penalty/{name}"] = penalty.mean()
+        if self.cfg.rewards.w_gait_schedule > 0:
+            reward = reward + self._gait_schedule_pay(state, skill, extras["log"])
         return obs, reward, dones, extras
+
+    def _gait_schedule_pay(self, state: RobotState, skill: torch.Tensor, log: dict) -> torch.Tensor:
+        """w_gait_schedule x the feet's agreement with the gait clock's schedule at the clock
+        time the step ended on (the time the next observation's clock shows), on the rows under
+        the quadruped command; zero on the others (GoalRewardConfig.w_gait_schedule)."""
+        stance = scheduled_stance(self.episode_length_buf * self.dt, self.cfg.gait_clock_hz, self.cfg.rewards)
+        agreement = gait_schedule_agreement(state.foot_contact, stance)
+        quad = (skill == QUADRUPED).float()
+        pay = self.cfg.rewards.w_gait_schedule * agreement * quad
+        log["/gait_schedule/agreement"] = (agreement * quad).sum() / quad.sum().clamp_min(1)
+        log["/reward/gait_schedule"] = pay.mean()
+        return pay
 
     def _smoothness_penalties(self, actions: torch.Tensor, previous_action: torch.Tensor,
                               joint_vel: torch.Tensor, skill: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -1,0 +1,110 @@
+"""The gait clock's contact schedule (GoalRewardConfig.w_gait_schedule): its defaults are the shipped
+trot clips' stance schedule, the clips' own feet agree with it and a fast shuffle does not, and
+the env pays w x the agreement on the quadruped rows only."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from env_helpers import biped_motion, trot_motion
+
+from dataset_tools.clips.mcap_io import load_clip
+from dataset_tools.files import InputError
+from smsl_train.cassi.expert import stance_schedule
+from smsl_train.env import BIPED, QUADRUPED, EnvConfig, SkillEnv
+from smsl_train.env.config import CommandConfig, GoalRewardConfig
+from smsl_train.env.resets import ExpertMotion
+from smsl_train.env.rewards import gait_schedule_agreement, scheduled_stance
+from smsl_train.trainer.config import preset, with_overrides
+
+MOTIONS = Path(__file__).parents[3] / "motions"
+FEET = ("FL", "FR", "HL", "HR")  # GoalRewardConfig's foot order
+
+
+def _trot_clips():
+    return [ExpertMotion.from_clip(load_clip(MOTIONS / f"{name}.mcap")) for name in ("trot_forward", "trot_backward")]
+
+
+def test_the_defaults_are_the_trot_clips_schedule():
+    cfg = GoalRewardConfig()
+    for motion in _trot_clips():
+        gait = motion.gait
+        stance = [gait["stance"][foot] for foot in FEET]
+        assert tuple(td for td, _ in stance) == cfg.gait_schedule_offsets
+        assert {duty for _, duty in stance} == {cfg.gait_schedule_duty}
+        assert round(1.0 / gait["period_s"], 2) == 1.67  # the gait clock the schedule runs on
+
+
+def test_the_clips_feet_agree_with_the_schedule_and_a_shuffle_does_not():
+    cfg = GoalRewardConfig(w_gait_schedule=1.0)
+    for motion in _trot_clips():
+        period = motion.gait["period_s"]
+        frames = len(motion.q)
+        seconds = torch.arange(frames, dtype=torch.float64) / motion.fps
+        stance = scheduled_stance(seconds, 1.0 / period, cfg)
+        # the clip's stance at each frame as the keyframe converter planted it
+        planted = torch.from_numpy(stance_schedule(motion, frames, FEET))
+        on_schedule = gait_schedule_agreement(planted, stance).mean().item()
+        half_stride_late = gait_schedule_agreement(planted, scheduled_stance(seconds + period / 2, 1.0 / period,
+                                                                             cfg)).mean().item()
+        # the 1-hour policies' quadruped: diagonal pairs at 12.5 touchdowns per foot per second
+        shuffle_phase = np.mod(seconds.numpy() * 12.5 + np.array(cfg.gait_schedule_offsets)[:, None], 1.0).T
+        shuffle = gait_schedule_agreement(torch.from_numpy(shuffle_phase < 0.5), stance).mean().item()
+        # on the schedule, contacts lose only at the blurred edges: per edge the integral of
+        # |step - Phi(x / b)|, 2 b / sqrt(2 pi) strides, two edges per stride
+        ceiling = 1.0 - 4.0 * cfg.gait_schedule_blend / np.sqrt(2.0 * np.pi)
+        assert abs(on_schedule - ceiling) < 0.01, (on_schedule, ceiling)
+        assert abs(half_stride_late - (1.0 - ceiling)) < 0.01, half_stride_late  # the other diagonal pair down
+        assert 0.4 < shuffle < 0.6, shuffle  # unrelated to the clock: 0.5 on average
+    # the blur: at a touchdown the wanted stance is one half, and a stride's mean stance is the duty
+    edge = scheduled_stance(torch.zeros(1, dtype=torch.float64), 1.0 / 0.6, cfg)
+    torch.testing.assert_close(edge, torch.full((1, 4), 0.5), atol=1e-6, rtol=0)
+    grid = scheduled_stance(torch.linspace(0, 0.6, 601, dtype=torch.float64)[:-1], 1.0 / 0.6, cfg)
+    torch.testing.assert_close(grid.mean(0), torch.full((4,), 0.5), atol=1e-3, rtol=0)
+
+
+def _env(solo8, w_gait_schedule: float) -> SkillEnv:
+    cfg = EnvConfig(num_envs=2, seed=5, gait_clock_hz=1.67, commands=CommandConfig(episode_steps=60, switch_step=30),
+                    rewards=GoalRewardConfig(w_gait_schedule=w_gait_schedule))
+    return SkillEnv(cfg, expert=[trot_motion(solo8.default_pose), biped_motion()])
+
+
+def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8):
+    w = 0.5
+    envs = [_env(solo8, 0.0), _env(solo8, w)]
+    for env in envs:
+        env.set_commands(torch.tensor([BIPED, QUADRUPED]), torch.tensor([-0.2, 0.3]))
+    gen = torch.Generator().manual_seed(1)
+    actions = [0.3 * torch.randn(2, 8, generator=gen) for _ in range(40)]
+    paid = {BIPED: 0.0, QUADRUPED: 0.0}
+    clock_steps = torch.zeros(2)  # policy steps since each row's episode started
+    with torch.inference_mode():
+        for a in actions:
+            (_, r0, d0, e0), (_, r1, d1, e1) = (env.step(a) for env in envs)
+            assert torch.equal(d0, d1) and torch.equal(e0["skill"], e1["skill"])
+            assert torch.equal(e0["foot_contact"], e1["foot_contact"])  # the schedule moves no physics
+            clock_steps += 1
+            stance = scheduled_stance(clock_steps * envs[1].dt, 1.67, envs[1].cfg.rewards)
+            c = e1["foot_contact"].float()
+            agreement = (c * stance + (1 - c) * (1 - stance)).mean(-1)
+            quad = (e1["skill"] == QUADRUPED).float()
+            torch.testing.assert_close(r1 - r0, w * agreement * quad, rtol=1e-5, atol=1e-6)
+            if quad.any():
+                torch.testing.assert_close(e1["log"]["/gait_schedule/agreement"], agreement[quad > 0].mean())
+            assert "/reward/gait_schedule" not in e0["log"]
+            for row, skill in enumerate(e1["skill"].tolist()):
+                paid[skill] += (r1 - r0)[row].item()
+            clock_steps[d1] = 0  # a new episode: its clock starts over
+    assert paid[BIPED] == 0.0 and paid[QUADRUPED] > 0
+
+
+def test_the_schedule_needs_the_clock_and_sane_values():
+    cfg = with_overrides(preset(), ["env.rewards.w_gait_schedule=0.5", "env.gait_clock_hz=1.67"])
+    assert cfg.env.rewards.w_gait_schedule == 0.5 and cfg.env.gait_clock_hz == 1.67
+    with pytest.raises(InputError, match="needs the gait clock"):
+        with_overrides(preset(), ["env.rewards.w_gait_schedule=0.5"])
+    with pytest.raises(InputError, match="gait_schedule_duty"):
+        with_overrides(preset(), ["env.rewards.gait_schedule_duty=1.0"])
+    with pytest.raises(InputError, match="gait_clock_hz"):
+        EnvConfig(gait_clock_hz=-1.0)
