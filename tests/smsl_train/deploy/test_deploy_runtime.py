@@ -293,10 +293,14 @@ def test_sigterm_damps_then_stops(tmp_path, exported):
                              "--sim-clock", "--startup-s", "0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        for _ in range(600):  # bounded: up to 60 s for the process to start and send 30 lines
+        # bounded: up to 300 s for the process to start and send 30 lines (its imports alone took
+        # over 60 s on 2 cores shared with two trainings, and a SIGTERM before the handler is
+        # installed kills it)
+        for _ in range(3000):
             if sim.received["pd"] >= 30 or proc.poll() is not None:
                 break
             time.sleep(0.1)
+        started = sim.received["pd"] >= 30
         proc.terminate()
         out, err = proc.communicate(timeout=60)
     finally:
@@ -304,6 +308,7 @@ def test_sigterm_damps_then_stops(tmp_path, exported):
             proc.kill()
         sim.close()
         thread.join(5)
+    assert started, f"the deploy process sent {sim.received['pd']} targets before the SIGTERM: {err}"
     assert proc.returncode == 0, err
     assert sim.received["damp"] == 25 and sim.mode == "damp" and "SIGTERM" not in err
     assert "damp 25" in out
