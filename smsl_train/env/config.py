@@ -109,9 +109,10 @@ class GoalRewardConfig:
     # which it needs), paid on steps under the quadruped command, outside r^G like the smoothness
     # penalties. Each foot's contact is compared with the stance it should have at the clock's
     # phase; the step pays w x the feet's mean agreement (0.5 for contacts unrelated to the clock,
-    # 0.89 on the schedule: binary contacts lose at the blurred edges). The clock alone paced nothing (its policy stepped 7-9 times per foot
-    # per second at a 1.67 Hz clock: docs/experiments/gait-quality.md); the schedule is the clips'
-    # trot, so a cadence off the clock pays less. Positive, not a penalty: a cost per step makes
+    # 0.89 on the schedule: binary contacts lose at the blurred edges). The clock alone paced
+    # nothing (its policy stepped 7-9 times per foot per second at a 1.67 Hz clock:
+    # docs/experiments/gait-quality.md); the schedule is the clips' trot, so a cadence off the
+    # clock pays less. Positive, not a penalty: a cost per step makes
     # ending the episode pay (the smoothness penalties from the first iteration shortened the
     # episodes and cost the biped its stance).
     w_gait_schedule: float = 0.0

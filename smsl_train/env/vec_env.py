@@ -242,7 +242,7 @@ class SkillEnv(VecEnv):
         """w_gait_schedule x the feet's agreement with the gait clock's schedule at the clock
         time the step ended on (the time the next observation's clock shows), on the rows under
         the quadruped command; zero on the others (GoalRewardConfig.w_gait_schedule)."""
-        stance = scheduled_stance(self.episode_length_buf * self.dt, self.cfg.gait_clock_hz, self.cfg.rewards)
+        stance = scheduled_stance(self._clock_seconds(), self.cfg.gait_clock_hz, self.cfg.rewards)
         agreement = gait_schedule_agreement(state.foot_contact, stance)
         quad = (skill == QUADRUPED).float()
         pay = self.cfg.rewards.w_gait_schedule * agreement * quad
@@ -270,6 +270,11 @@ class SkillEnv(VecEnv):
         return out
 
     # --- internals ---
+    def _clock_seconds(self) -> torch.Tensor:
+        """(N,) s on the gait clock (EnvConfig.gait_clock_hz): the time since each episode
+        started. The observation's clock and the contact schedule's both read it."""
+        return self.episode_length_buf * self.dt
+
     def _observe(self, state: RobotState | None = None, rows: torch.Tensor | None = None) -> TensorDict:
         """Observations of ``state`` (default: the current state), or of the current state of
         ``rows`` only (after a step's resets and switches: the other rows keep the step's); a
@@ -278,7 +283,7 @@ class SkillEnv(VecEnv):
             state = self.robot_state(rows)
         pick = slice(None) if rows is None else rows
         hz = self.cfg.gait_clock_hz
-        clock = gait_clock(self.episode_length_buf[pick] * self.dt, hz) if hz > 0 else None
+        clock = gait_clock(self._clock_seconds()[pick], hz) if hz > 0 else None
         return compute_observations(
             state,
             self.last_action[pick],
