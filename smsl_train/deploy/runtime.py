@@ -98,6 +98,9 @@ def load_policy(path: str | Path) -> tuple[ExportedPolicy, robots.RobotSpec]:
     if ("gait_clock" in names) != (float(meta.get("gait_clock_hz", 0.0)) > 0):
         raise InputError("the policy's observation has a gait clock column but no gait_clock_hz > 0, or the "
                          "other way round", meta_path)
+    if meta.get("gait_clock_restarts_at_switch") and "gait_clock" not in names:
+        raise InputError("the policy's gait clock restarts at a switch, but its observation has no gait clock",
+                         meta_path)
     if got != expected or meta["observation_dim"] != dim:
         raise InputError(f"the policy's observation layout {got} is not this env's {expected}", meta_path)
     inp = session.get_inputs()[0]
@@ -152,6 +155,8 @@ class Runtime:
         self.builder = ObservationBuilder(self.default_pose, observation_scales(meta), "base_ang_vel" in names,
                                           len(meta["skills"]), BaseHeightEstimator(robot),
                                           float(meta.get("gait_clock_hz", 0.0)))
+        # the env's EnvConfig.gait_clock_restarts_at_switch: the clock restarts when the skill changes
+        self.clock_restarts_at_switch = bool(meta.get("gait_clock_restarts_at_switch", False))
         self.kp, self.kd, self.tau_max = robot.control.kp, robot.control.kd, robot.torque_limit
         self.log_path = None if log_path is None else Path(log_path)
         if self.log_path is not None and self.log_path.exists():
@@ -206,7 +211,10 @@ class Runtime:
         skill, velocity = QUADRUPED, 0.0  # until the command source says otherwise
         stop_cycles = max(1, round(cfg.safety.stop_damping_s / self.dt))
         stopping_since: int | None = None
-        policy_since: int | None = None  # the gait clock's zero: the first cycle the policy acts
+        # the gait clock's zero: the first cycle the policy acts, or (clock_restarts_at_switch) the
+        # last cycle since then whose skill command differs from the cycle before's
+        policy_since: int | None = None
+        clock_skill = skill
         t_start = time.monotonic()
         k = 0
         try:
@@ -240,6 +248,9 @@ class Runtime:
                 mode = self._mode(t, stopping=stopping_since is not None)
                 if policy_since is None and mode in ("policy", "dry-run"):
                     policy_since = k
+                elif policy_since is not None and self.clock_restarts_at_switch and skill != clock_skill:
+                    policy_since = k
+                clock_skill = skill
                 clock_s = 0.0 if policy_since is None else (k - policy_since) * self.dt
                 obs = self.builder(s, last_action, skill, velocity, clock_s)
                 c1 = time.perf_counter()

@@ -282,10 +282,18 @@ class EnvConfig:
     # gait's rhythm (a lever for a cadence the style reward does not set): the trot clips' stride
     # is 1.67 Hz (motions/, 0.6 s).
     gait_clock_hz: float = 0.0
+    # The gait clock's t counts from the last change of the skill command instead of the episode
+    # start (off by default). With the episode's clock a switch comes at whatever phase the
+    # episode's length gives it, the same phase in every training episode with the switch at a
+    # fixed step; a policy then learns the transition at that phase only. Restarting at the change
+    # makes every transition start at phase 0, in training, evaluation and deploy alike.
+    gait_clock_restarts_at_switch: bool = False
 
     def __post_init__(self):
         if self.gait_clock_hz < 0:
             raise InputError(f"gait_clock_hz: {self.gait_clock_hz} is negative (0 = no clock)")
+        if self.gait_clock_restarts_at_switch and self.gait_clock_hz <= 0:
+            raise InputError("gait_clock_restarts_at_switch needs the gait clock it restarts (gait_clock_hz > 0)")
         if self.rewards.w_gait_schedule > 0 and self.gait_clock_hz <= 0:
             raise InputError(f"rewards.w_gait_schedule: {self.rewards.w_gait_schedule} needs the gait clock it is "
                              "scheduled on (gait_clock_hz > 0)")

@@ -112,6 +112,9 @@ class SkillEnv(VecEnv):
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
         self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
+        # the episode step each row's gait clock counts from: 0, or the last switch's step
+        # (EnvConfig.gait_clock_restarts_at_switch)
+        self.clock_origin = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.obs = self.reset()
 
     # --- hooks for the trainer ---
@@ -148,7 +151,11 @@ class SkillEnv(VecEnv):
         """Command every environment (skill index, c_v m/s) from now on and return the
         observations with the new command (evaluation and ``play``; training draws commands itself)."""
         with single_torch_thread():
-            self.commands.skill[:] = torch.as_tensor(skill, dtype=torch.long)
+            skill = torch.as_tensor(skill, dtype=torch.long, device=self.device).expand(self.num_envs)
+            if self.cfg.gait_clock_restarts_at_switch:
+                changed = skill != self.commands.skill
+                self.clock_origin[changed] = self.episode_length_buf[changed]
+            self.commands.skill[:] = skill
             self.commands.velocity[:] = torch.as_tensor(velocity, dtype=torch.float32)
             self.obs = self._observe()
         return self.obs
@@ -185,6 +192,7 @@ class SkillEnv(VecEnv):
         self.episode_length_buf += 1
 
         state = RobotState.from_backend(self.backend, self.cfg.rewards.contact_force_threshold)
+        clock_s = self._clock_seconds()  # the step's, before a switch or a reset restarts it
         skill = self.commands.skill.clone()
         velocity_command = self.commands.velocity.clone()
         terms = self.goal_rewards.compute(state, skill, self.commands.velocity)
@@ -199,6 +207,10 @@ class SkillEnv(VecEnv):
         switch_ids = torch.nonzero(switch).flatten()
         if len(switch_ids):
             self.commands.resample(switch_ids, self.generator, at_switch=True)
+            if self.cfg.gait_clock_restarts_at_switch:
+                # only where the skill changed: a deployed robot sees commands, not the env's switch steps
+                new_skill = switch_ids[self.commands.skill[switch_ids] != skill[switch_ids]]
+                self.clock_origin[new_skill] = self.episode_length_buf[new_skill]
             self.goal_rewards.reset(switch_ids)
             self.terminations.reset(switch_ids)
         reset_ids = torch.nonzero(dones).flatten()
@@ -235,14 +247,16 @@ class SkillEnv(VecEnv):
             reward = reward - penalty
             extras["log"][f"/penalty/{name}"] = penalty.mean()
         if self.cfg.rewards.w_gait_schedule > 0:
-            reward = reward + self._gait_schedule_pay(state, skill, extras["log"])
+            reward = reward + self._gait_schedule_pay(state, skill, clock_s, extras["log"])
         return obs, reward, dones, extras
 
-    def _gait_schedule_pay(self, state: RobotState, skill: torch.Tensor, log: dict) -> torch.Tensor:
+    def _gait_schedule_pay(self, state: RobotState, skill: torch.Tensor, clock_s: torch.Tensor,
+                           log: dict) -> torch.Tensor:
         """w_gait_schedule x the feet's agreement with the gait clock's schedule at the clock
-        time the step ended on (the time the next observation's clock shows), on the rows under
-        the quadruped command; zero on the others (GoalRewardConfig.w_gait_schedule)."""
-        stance = scheduled_stance(self._clock_seconds(), self.cfg.gait_clock_hz, self.cfg.rewards)
+        time ``clock_s`` the step ended on (the step's own, where a switch or reset then restarts
+        the clock), on the rows under the quadruped command; zero on the others
+        (GoalRewardConfig.w_gait_schedule)."""
+        stance = scheduled_stance(clock_s, self.cfg.gait_clock_hz, self.cfg.rewards)
         agreement = gait_schedule_agreement(state.foot_contact, stance)
         quad = (skill == QUADRUPED).float()
         pay = self.cfg.rewards.w_gait_schedule * agreement * quad
@@ -272,8 +286,9 @@ class SkillEnv(VecEnv):
     # --- internals ---
     def _clock_seconds(self) -> torch.Tensor:
         """(N,) s on the gait clock (EnvConfig.gait_clock_hz): the time since each episode
-        started. The observation's clock and the contact schedule's both read it."""
-        return self.episode_length_buf * self.dt
+        started, or since its last skill switch (EnvConfig.gait_clock_restarts_at_switch). The
+        observation's clock and the contact schedule's both read it."""
+        return (self.episode_length_buf - self.clock_origin) * self.dt
 
     def _observe(self, state: RobotState | None = None, rows: torch.Tensor | None = None) -> TensorDict:
         """Observations of ``state`` (default: the current state), or of the current state of
@@ -303,6 +318,7 @@ class SkillEnv(VecEnv):
         self.resets.apply(self.backend, ids, states, self.generator, self.backend.terrain_half_size())
         self.reset_source[ids] = source.to(self.device)
         self.episode_length_buf[ids] = 0
+        self.clock_origin[ids] = 0
         self.last_action[ids] = 0.0
         self.last_joint_vel[ids] = self.backend.qvel[ids, 6:].to(self.last_joint_vel.dtype)
         self.goal_rewards.reset(ids)

@@ -36,7 +36,9 @@ def observation_layout(env_cfg: EnvConfig) -> list[dict]:
         "command": (f"[c_v (m/s), one-hot skill {list(SKILLS)}]", 1.0, ""),
         "base_ang_vel": ("base angular velocity, base frame (IMU gyro)", sc.base_ang_vel, "rad/s"),
         "gait_clock": (f"[sin, cos] of 2 pi f t, f = {env_cfg.gait_clock_hz:g} Hz (gait_clock_hz), t s since the "
-                       "episode start (deploy: since the policy took over)", 1.0, ""),
+                       + ("last skill switch or the episode start (deploy: since the skill command last changed "
+                          "or the policy took over)" if env_cfg.gait_clock_restarts_at_switch else
+                          "episode start (deploy: since the policy took over)"), 1.0, ""),
     }
     out = []
     for name, sl in layout_slices(policy_layout(env_cfg.policy_base_ang_vel, env_cfg.gait_clock_hz > 0)).items():
@@ -58,6 +60,7 @@ def policy_metadata(robot, env_cfg: EnvConfig, obs_dim: int, extra: dict | None 
         "observation_layout": observation_layout(env_cfg),
         "skills": list(SKILLS),
         **({"gait_clock_hz": float(env_cfg.gait_clock_hz)} if env_cfg.gait_clock_hz > 0 else {}),
+        **({"gait_clock_restarts_at_switch": True} if env_cfg.gait_clock_restarts_at_switch else {}),
         # How training judged a fall right after a skill switch: the sim-to-sim sweep applies the
         # same rule (deploy/sweep.py); the runtime does not use it.
         **({"contact_grace_s": [float(g) for g in env_cfg.terminations.contact_grace_s],

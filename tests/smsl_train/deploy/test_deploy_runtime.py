@@ -172,6 +172,42 @@ def test_the_gait_clock_starts_when_the_policy_takes_over(tmp_path, exported_wit
         load_policy(tmp_path / "policy.onnx")
 
 
+def _with_metadata(policy_path, folder, **changes):
+    """A copy of an exported policy in ``folder`` with its metadata changed, in policy.json and
+    inside the ONNX file alike (as an export with those settings writes them)."""
+    import onnx
+
+    meta = {**json.loads((policy_path.parent / "policy.json").read_text()), **changes}
+    model = onnx.load(str(policy_path))
+    for prop in model.metadata_props:
+        if prop.key == "smsl.metadata":
+            prop.value = json.dumps(meta)
+    onnx.save(model, str(folder / "policy.onnx"))
+    (folder / "policy.json").write_text(json.dumps(meta))
+    return folder / "policy.onnx"
+
+
+def test_the_gait_clock_restarts_where_the_skill_command_changes(tmp_path, exported_with_clock, exported):
+    from dataset_tools.files import InputError
+    from smsl_train.deploy.runtime import load_policy
+
+    policy = _with_metadata(exported_with_clock, tmp_path, gait_clock_restarts_at_switch=True)
+    dim = json.loads((tmp_path / "policy.json").read_text())["observation_layout"][-1]["start"]
+    # a new velocity keeps the clock; a new skill restarts it
+    _, records, _ = run_against_sim(policy, "quadruped:0.0:0.2,quadruped:0.3:0.2,biped:0.0:0.1", startup_s=0.1)
+    clock = np.array([r["observation"][dim:] for r in records])
+    first = [r["mode"] for r in records].index("policy")
+    change = [r["command"]["skill"] for r in records].index(BIPED)
+    assert first == 5 and change == 20 and len(records) > change + 2
+    t = np.r_[np.arange(change - first), np.arange(len(records) - change)] * 0.02
+    np.testing.assert_allclose(clock[first:], np.c_[np.sin(2 * np.pi * 1.67 * t), np.cos(2 * np.pi * 1.67 * t)],
+                               atol=1e-6)
+    clockless = tmp_path / "clockless"
+    clockless.mkdir()
+    with pytest.raises(InputError, match="restarts at a switch, but its observation has no gait clock"):
+        load_policy(_with_metadata(exported, clockless, gait_clock_restarts_at_switch=True))
+
+
 def _serve(cfg=None):
     return start_in_thread(cfg or SimRobotConfig(port=0, lockstep=True))
 

@@ -383,3 +383,56 @@ def test_switch_interval_draws_the_command_again_every_interval():
     assert is_switch(CommandConfig(switch_step=3), torch.arange(12)).nonzero().flatten().tolist() == [3]
     with pytest.raises(InputError, match="switch_interval"):
         CommandConfig(switch_interval=-1)
+
+
+def _clock_phase_steps(env, steps, actions=None):
+    """The policy observation's gait clock after each of ``steps`` zero-action steps, as policy
+    steps on the clock (the clock's angle over 2 pi f dt), and the steps' dones."""
+    cols = layout_slices(policy_layout(False, True))["gait_clock"]
+    hz, out, dones = env.cfg.gait_clock_hz, [], []
+    with torch.inference_mode():
+        for _ in range(steps):
+            obs, _, done, _ = env.step(torch.zeros(env.num_envs, 8))
+            sin, cos = obs["policy"][:, cols].unbind(-1)
+            angle = torch.atan2(sin, cos) % (2 * math.pi)
+            out.append(torch.round(angle / (2 * math.pi * hz * env.dt)).long())
+            dones.append(done)
+    return torch.stack(out, 1), torch.stack(dones, 1)
+
+
+def test_the_gait_clock_restarts_where_the_skill_command_changes():
+    # 1 / (20 dt): the clock's angle maps back to a unique step count below 20
+    hz = 1.0 / (20 * 0.02)
+    commands = CommandConfig(episode_steps=13, switch_step=3, switch_interval=4)  # switches after steps 3, 7, 11
+    cfg = dataclasses.replace(short(num_envs=3), commands=commands, gait_clock_hz=hz, gait_clock_restarts_at_switch=True)
+
+    class Alternate:  # quadruped, biped, biped, quadruped: the second switch keeps the skill
+        def __init__(self):
+            self.n = 0
+
+        def sample(self, ids, previous, generator):
+            skill = [QUADRUPED, BIPED, BIPED, QUADRUPED][self.n % 4]
+            self.n += 1
+            return torch.full((len(ids),), skill, dtype=torch.long)
+
+    env = SkillEnv(cfg, skill_sampler=Alternate())
+    clock, dones = _clock_phase_steps(env, 15)
+    assert not dones[:, :12].any() and dones[:, 12].all()  # the episodes end at their time-out
+    # from the episode start; from the switch to biped after step 3; on through the switch after
+    # step 7 (biped again: no restart); from the switch to quadruped after step 11; from the next
+    # episode's start after the time-out at step 13
+    expected = torch.tensor([1, 2, 0, 1, 2, 3, 4, 5, 6, 7, 0, 1, 0, 1, 2])
+    assert (clock == expected).all(), clock
+    plain = SkillEnv(dataclasses.replace(cfg, gait_clock_restarts_at_switch=False), skill_sampler=Alternate())
+    assert (_clock_phase_steps(plain, 15)[0] == torch.tensor([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 0, 1, 2])).all()
+    # a command set from outside (play, tracking) restarts the clock where it changes the skill
+    env = SkillEnv(dataclasses.replace(cfg, commands=CommandConfig(episode_steps=50, switch_step=40)),
+                   skill_sampler=FixedSkillSampler(QUADRUPED))
+    with torch.inference_mode():
+        _clock_phase_steps(env, 2)
+        env.set_commands(torch.tensor([QUADRUPED, QUADRUPED, BIPED]), 0.0)  # the third row restarts
+        _clock_phase_steps(env, 1)
+        env.set_commands(torch.tensor([BIPED, QUADRUPED, BIPED]), 0.0)  # the first row restarts
+    assert (_clock_phase_steps(env, 1)[0][:, 0] == torch.tensor([1, 4, 2])).all()
+    with pytest.raises(InputError, match="needs the gait clock"):
+        EnvConfig(gait_clock_restarts_at_switch=True)

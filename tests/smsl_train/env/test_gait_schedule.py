@@ -12,7 +12,7 @@ from env_helpers import biped_motion, trot_motion
 from dataset_tools.clips.mcap_io import load_clip
 from dataset_tools.files import InputError
 from smsl_train.cassi.expert import stance_schedule
-from smsl_train.env import BIPED, QUADRUPED, EnvConfig, SkillEnv
+from smsl_train.env import BIPED, QUADRUPED, EnvConfig, FixedSkillSampler, SkillEnv
 from smsl_train.env.config import CommandConfig, GoalRewardConfig
 from smsl_train.env.resets import ExpertMotion
 from smsl_train.env.rewards import gait_schedule_agreement, scheduled_stance
@@ -64,21 +64,27 @@ def test_the_clips_feet_agree_with_the_schedule_and_a_shuffle_does_not():
     torch.testing.assert_close(grid.mean(0), torch.full((4,), 0.5), atol=1e-3, rtol=0)
 
 
-def _env(solo8, w_gait_schedule: float) -> SkillEnv:
-    cfg = EnvConfig(num_envs=2, seed=5, gait_clock_hz=1.67, commands=CommandConfig(episode_steps=60, switch_step=30),
-                    rewards=GoalRewardConfig(w_gait_schedule=w_gait_schedule))
-    return SkillEnv(cfg, expert=[trot_motion(solo8.default_pose), biped_motion()])
+def _env(solo8, w_gait_schedule: float, restarts: bool) -> SkillEnv:
+    cfg = EnvConfig(num_envs=2, seed=5, gait_clock_hz=1.67, commands=CommandConfig(episode_steps=60, switch_step=24),
+                    # all feet in phase: unlike the trot's, this schedule's mean stance moves with the
+                    # clock, so the pay shows the clock's phase even where all four feet are down
+                    rewards=GoalRewardConfig(w_gait_schedule=w_gait_schedule, gait_schedule_offsets=(0.0,) * 4),
+                    gait_clock_restarts_at_switch=restarts)
+    return SkillEnv(cfg, expert=[trot_motion(solo8.default_pose), biped_motion()],
+                    skill_sampler=FixedSkillSampler(QUADRUPED, BIPED))
 
 
-def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8):
+@pytest.mark.parametrize("restarts", [False, True], ids=["episode-clock", "clock-restarts-at-switch"])
+def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8, restarts):
     w = 0.5
-    envs = [_env(solo8, 0.0), _env(solo8, w)]
+    envs = [_env(solo8, 0.0, restarts), _env(solo8, w, restarts)]
     for env in envs:
         env.set_commands(torch.tensor([BIPED, QUADRUPED]), torch.tensor([-0.2, 0.3]))
     gen = torch.Generator().manual_seed(1)
     actions = [0.3 * torch.randn(2, 8, generator=gen) for _ in range(40)]
     paid = {BIPED: 0.0, QUADRUPED: 0.0}
-    clock_steps = torch.zeros(2)  # policy steps since each row's episode started
+    clock_steps = torch.zeros(2)  # policy steps since each row's episode started (or its skill changed)
+    restarted = 0
     with torch.inference_mode():
         for a in actions:
             (_, r0, d0, e0), (_, r1, d1, e1) = (env.step(a) for env in envs)
@@ -96,7 +102,15 @@ def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8):
             for row, skill in enumerate(e1["skill"].tolist()):
                 paid[skill] += (r1 - r0)[row].item()
             clock_steps[d1] = 0  # a new episode: its clock starts over
+            if restarts:  # a new skill: its clock starts over, after the step it ended was paid on the old clock
+                changed = (e1["skill"] != envs[1].commands.skill) & ~d1
+                restarted_clock = scheduled_stance(torch.zeros(2), 1.67, envs[1].cfg.rewards)
+                on_new_clock = (c * restarted_clock + (1 - c) * (1 - restarted_clock)).mean(-1)
+                assert ((on_new_clock - agreement).abs()[changed] > 0.1).all()  # the check can tell them apart
+                clock_steps[changed] = 0
+                restarted += int(changed.sum())
     assert paid[BIPED] == 0.0 and paid[QUADRUPED] > 0
+    assert restarted == (1 if restarts else 0)  # the switch to biped changes the quadruped row's skill
 
 
 def test_the_schedule_needs_the_clock_and_sane_values():
