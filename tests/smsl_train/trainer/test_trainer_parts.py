@@ -408,6 +408,11 @@ def test_export_layout_follows_the_policy_inputs():
                            "control": type("C", (), {"action_scale": 0.3, "policy_dt": 0.02})})
     assert policy_metadata(robot, clock_cfg, 37)["gait_clock_hz"] == 1.67
     assert "gait_clock_hz" not in policy_metadata(robot, EnvConfig(), 32)
+    assert "gait_clock_restarts_at_switch" not in policy_metadata(robot, clock_cfg, 37)
+    restarting = EnvConfig(gait_clock_hz=1.67, gait_clock_restarts_at_switch=True)
+    assert policy_metadata(robot, restarting, 34)["gait_clock_restarts_at_switch"] is True
+    assert "since the last skill switch" in observation_layout(restarting)[-1]["description"]
+    assert "since the episode start" in clock[-1]["description"]
 
 
 def test_style_weight_is_raised_once_after_the_scores_hold_for_the_patience():
