@@ -127,10 +127,13 @@ class GoalRewardConfig:
     gait_schedule_blend: float = 0.07
 
     def __post_init__(self):
-        if self.w_gait_schedule < 0 or not 0 < self.gait_schedule_duty < 1 or self.gait_schedule_blend <= 0:
-            raise InputError(f"rewards: w_gait_schedule {self.w_gait_schedule} must be >= 0, gait_schedule_duty "
-                             f"{self.gait_schedule_duty} in (0, 1) and gait_schedule_blend "
-                             f"{self.gait_schedule_blend} > 0")
+        wrong = [f"{name} {value} must be {rule}" for name, value, rule, ok in (
+            ("w_gait_schedule", self.w_gait_schedule, ">= 0", self.w_gait_schedule >= 0),
+            ("gait_schedule_duty", self.gait_schedule_duty, "in (0, 1)", 0 < self.gait_schedule_duty < 1),
+            ("gait_schedule_blend", self.gait_schedule_blend, "> 0", self.gait_schedule_blend > 0),
+        ) if not ok]
+        if wrong:  # name only what is wrong
+            raise InputError("rewards: " + "; ".join(wrong))
         unknown = [s for s in self.smoothness_skills if s not in SKILLS]
         if unknown:
             raise InputError(f"rewards.smoothness_skills: unknown skill {unknown[0]!r} (skills: {', '.join(SKILLS)})")

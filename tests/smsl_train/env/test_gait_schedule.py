@@ -118,7 +118,9 @@ def test_the_schedule_needs_the_clock_and_sane_values():
     assert cfg.env.rewards.w_gait_schedule == 0.5 and cfg.env.gait_clock_hz == 1.67
     with pytest.raises(InputError, match="needs the gait clock"):
         with_overrides(preset(), ["env.rewards.w_gait_schedule=0.5"])
-    with pytest.raises(InputError, match="gait_schedule_duty"):
+    with pytest.raises(InputError, match=r"=1.0: rewards: gait_schedule_duty 1.0 must be in \(0, 1\)$"):
         with_overrides(preset(), ["env.rewards.gait_schedule_duty=1.0"])
+    with pytest.raises(InputError, match=r"^rewards: w_gait_schedule -1.0 must be >= 0; gait_schedule_blend 0.0 "):
+        GoalRewardConfig(w_gait_schedule=-1.0, gait_schedule_blend=0.0)
     with pytest.raises(InputError, match="gait_clock_hz"):
         EnvConfig(gait_clock_hz=-1.0)
