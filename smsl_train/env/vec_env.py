@@ -112,8 +112,8 @@ class SkillEnv(VecEnv):
         dr = cfg.randomization
         self.push_steps = None if dr.push_interval is None else max(1, round(dr.push_interval / self.dt))
         self.reset_source = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)  # resets.SOURCE_* of each episode
-        # the episode step each row's gait clock counts from: 0, or the last switch's step
-        # (EnvConfig.gait_clock_restarts_at_switch)
+        # the episode step each row's gait clock counts from: 0, or the step its skill command
+        # last changed (EnvConfig.gait_clock_restarts_at_switch)
         self.clock_origin = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.obs = self.reset()
 
