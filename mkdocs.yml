@@ -100,6 +100,7 @@ nav:
       - ReLU (T): experiments/relu.md
       - The shipped policy (U): experiments/shipped-policy.md
       - Gait quality: experiments/gait-quality.md
+      - PPO precision, bf16 or float32: experiments/precision.md
       - Cassi and STA (X, Y, Z): experiments/cassi-sta.md
       - Entropy coefficient: experiments/entropy.md
       - The demo run: experiments/demo-runs.md

@@ -259,9 +259,14 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         iterations = 5000
     else:
         # 1,024 environments fill the physics threads of 2 cores (512-2,048 give the same
-        # steps/s, DOMAIN.md s3). A smaller discriminator, a bf16 PPO update and 4 epochs x 2
-        # mini-batches keep the learning side near the collection time (docs/benchmarks.md:
-        # 5 x 4 costs ~25% more update time).
+        # steps/s, DOMAIN.md s3). A smaller discriminator and 4 epochs x 2 mini-batches keep the
+        # learning side near the collection time (docs/benchmarks.md: 5 x 4 costs ~25% more
+        # update time).
+        # A float32 PPO update, not bf16: on one CPU with native bf16 the same seed's style raise
+        # came at iteration 909 in bf16 and at 428 in float32, and the float32 run repeated the
+        # shipped policy (trained on a CPU without bf16) bit for bit, so the preset trains the same
+        # policy on both CPUs tried; bf16 took the update from 0.96 to 0.40 s per iteration
+        # there (docs/experiments/precision.md).
         env = cpu_env_recipe()
         # entropy_coef 0.001, not rsl-rl's usual 0.01: with 0.01 the action std grew from 1.0 to
         # 2.8 over 980 iterations of the smsl preset on the shipped clips (flailing, style reward
@@ -273,7 +278,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # against 0.45-0.47 with elu (back to back, 2026-12-17, idle). A 1-hour relu run reached every
         # part of the goal as the elu run did: a more diagonal trot, a rise of ~0.7 against ~0.93 (one seed
         # each; docs/experiments/relu.md).
-        ppo = PpoConfig(use_mixed_precision=True, num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001,
+        ppo = PpoConfig(num_learning_epochs=4, num_mini_batches=2, entropy_coef=0.001,
                         activation="relu")
         # w_style_raised: once the biped stands (its ACSM score holds 0.75), the style weight goes
         # from Table 2's 0.02 to 0.2. Against the same seed without the raise (identical up to it at

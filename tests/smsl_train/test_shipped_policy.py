@@ -90,9 +90,6 @@ def test_shipped_config_is_the_preset_its_command_names():
     shipped = _read("shipped.json")
     cfg, _ = read_run_config(POLICY_DIR)
     want = dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"])
-    if want.ppo.use_mixed_precision and not cfg.ppo.use_mixed_precision:
-        # the trainer turns bf16 off on a CPU without native bf16 (runner.with_native_precision)
-        want = dataclasses.replace(want, ppo=dataclasses.replace(want.ppo, use_mixed_precision=False))
     got, expected = to_dict(cfg), to_dict(want)
     assert got == expected, {k: (got[k], expected[k]) for k in got if got[k] != expected.get(k)}
 

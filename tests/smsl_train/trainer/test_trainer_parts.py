@@ -374,8 +374,8 @@ def test_config_overrides_by_dotted_path():
 def test_bf16_update_only_where_the_cpu_computes_bf16(monkeypatch, capsys):
     from smsl_train.trainer import runner
 
-    cfg = preset("smsl", "cpu")
-    assert cfg.ppo.use_mixed_precision  # the preset asks for it
+    assert not preset("smsl", "cpu").ppo.use_mixed_precision  # the preset trains in float32
+    cfg = with_overrides(preset("smsl", "cpu"), ["ppo.use_mixed_precision=true"])
     for amx, avx512_bf16, kept in [(False, False, False), (True, False, True), (False, True, True)]:
         monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda v=amx: v)
         monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda v=avx512_bf16: v)
