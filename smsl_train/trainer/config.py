@@ -265,7 +265,7 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # A float32 PPO update, not bf16: on one CPU with native bf16 the same seed's style raise
         # came at iteration 909 in bf16 and at 428 in float32, and the float32 run repeated the
         # shipped policy (trained on a CPU without bf16) bit for bit, so the preset trains the same
-        # policy on both CPUs tried; bf16 took the update from 0.96 to 0.40 s per iteration
+        # policy on both CPUs tried; bf16 took the update from 0.98 to 0.41 s per iteration
         # there (docs/experiments/precision.md).
         env = cpu_env_recipe()
         # entropy_coef 0.001, not rsl-rl's usual 0.01: with 0.01 the action std grew from 1.0 to
