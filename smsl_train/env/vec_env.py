@@ -115,6 +115,7 @@ class SkillEnv(VecEnv):
         # the episode step each row's gait clock counts from: 0, or the step its skill command
         # last changed (EnvConfig.gait_clock_restarts_at_switch)
         self.clock_origin = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.gait_clock_observed = True  # False: the clock's columns hold a random phase (set_gait_clock_observed)
         self.obs = self.reset()
 
     # --- hooks for the trainer ---
@@ -130,6 +131,17 @@ class SkillEnv(VecEnv):
         commands = dataclasses.replace(self.cfg.commands, switch_step=switch_step, switch_interval=switch_interval)
         self.cfg = dataclasses.replace(self.cfg, commands=commands)
         self.commands.cfg = commands
+
+    def set_gait_clock_observed(self, observed: bool) -> None:
+        """Whether the policy's gait clock columns (EnvConfig.gait_clock_hz > 0) show the clock, or
+        [sin, cos] of a phase drawn uniformly at each step: no information, but the same spread, so
+        that the observation normaliser's running statistics fit the clock once it shows (constant
+        columns would leave their variance at 0 and scale the clock ~100x then). From the next
+        observation on (the current one is redrawn); the contact schedule reads the clock either way."""
+        if observed == self.gait_clock_observed:
+            return
+        self.gait_clock_observed = observed
+        self.obs = self._observe()
 
     def set_reward_options(self, **changes) -> None:
         """From the next step on, the goal reward's config has these fields changed
@@ -299,6 +311,9 @@ class SkillEnv(VecEnv):
         pick = slice(None) if rows is None else rows
         hz = self.cfg.gait_clock_hz
         clock = gait_clock(self._clock_seconds()[pick], hz) if hz > 0 else None
+        if clock is not None and not self.gait_clock_observed:
+            phase = 2.0 * torch.pi * torch.rand(clock.shape[0], generator=self.generator)
+            clock = torch.stack((torch.sin(phase), torch.cos(phase)), dim=-1).to(clock.device)
         return compute_observations(
             state,
             self.last_action[pick],

@@ -111,6 +111,8 @@ class AMPPPO(PPO):
         )
         if self.acsm_cfg.enabled:
             env.set_skill_sampler(self.acsm)
+        if self.amp_cfg.gait_schedule_raised is not None and not self.style_weight.raised:
+            env.set_gait_clock_observed(False)  # until the raise (AmpConfig.gait_schedule_raised)
         if self.sta_cfg.enabled:
             self.sta_buffer = STABuffer(self.sta_cfg.capacity, env.num_actions, self.sta_cfg.match_skill)
             self.rollout_states = RolloutStates(num_steps, env.num_envs, env.num_actions,
@@ -242,8 +244,9 @@ class AMPPPO(PPO):
 
     def _apply_raised_env_settings(self) -> None:
         """From the style raise on, the env's skill command switches at ``amp.switches_raised``,
-        its smoothness penalties take ``amp.smoothness_raised`` and its gait ramp
-        ``amp.gait_ramp_raised`` (every rank agrees: the raise follows the all-reduced ACSM scores)."""
+        its smoothness penalties take ``amp.smoothness_raised``, its gait ramp
+        ``amp.gait_ramp_raised``, and its contact schedule ``amp.gait_schedule_raised`` with the
+        clock observed (every rank agrees: the raise follows the all-reduced ACSM scores)."""
         if not self.style_weight.raised or self.env is None:
             return
         cfg = self.amp_cfg
@@ -254,6 +257,9 @@ class AMPPPO(PPO):
             rewards.update(w_action_rate=cfg.smoothness_raised[0], w_joint_acceleration=cfg.smoothness_raised[1])
         if cfg.gait_ramp_raised is not None:
             rewards["gait_ramp"] = tuple(cfg.gait_ramp_raised)
+        if cfg.gait_schedule_raised is not None:
+            rewards["w_gait_schedule"] = cfg.gait_schedule_raised
+            self.env.set_gait_clock_observed(True)
         if rewards:
             self.env.set_reward_options(**rewards)
 

@@ -72,6 +72,13 @@ class AmpConfig:
     # (docs/experiments/gait-ramp-and-epochs.md); from the raise on, the biped is learned and the
     # diagonal pattern the raised style weight brings is paid more for longer phases.
     gait_ramp_raised: tuple[bool, bool] | None = None
+    # Not in the paper (None: off): from the style raise on, the env's contact schedule on the gait
+    # clock (GoalRewardConfig.w_gait_schedule) takes this weight and the policy sees the clock
+    # (EnvConfig.gait_clock_hz > 0; its columns hold a random phase until then). Paid and seen
+    # from the first iteration on, the schedule put the raise at iterations 741-1,590 against the
+    # preset's 428-676, and the rise after the switch followed the raise
+    # (docs/experiments/gait-quality.md).
+    gait_schedule_raised: float | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
     # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
@@ -88,6 +95,8 @@ class AmpConfig:
                                                    or min(self.smoothness_raised) < 0):
             raise InputError(f"amp.smoothness_raised: {list(self.smoothness_raised)} needs two weights >= 0 "
                              "[w_action_rate, w_joint_acceleration]")
+        if self.gait_schedule_raised is not None and self.gait_schedule_raised < 0:
+            raise InputError(f"amp.gait_schedule_raised: {self.gait_schedule_raised} is negative (a weight >= 0)")
         if self.gait_ramp_raised is not None and len(self.gait_ramp_raised) != 2:
             raise InputError(f"amp.gait_ramp_raised: {list(self.gait_ramp_raised)} needs one entry per skill "
                              "[biped, quadruped]")
@@ -185,6 +194,16 @@ class TrainConfig:
     rollout_threads: int = 1
     update_threads: int = 2
     device: str = "cpu"
+
+    def __post_init__(self):
+        if self.amp.gait_schedule_raised is not None:
+            if self.env.gait_clock_hz <= 0:
+                raise InputError(f"amp.gait_schedule_raised: {self.amp.gait_schedule_raised} needs the gait clock "
+                                 "it is scheduled on (env.gait_clock_hz > 0)")
+            if self.env.rewards.w_gait_schedule > 0:
+                raise InputError("amp.gait_schedule_raised pays the schedule from the style raise on; "
+                                 f"env.rewards.w_gait_schedule={self.env.rewards.w_gait_schedule} already pays it "
+                                 "from the start (set one of the two)")
 
 
 SMSL_PRESETS = ("smsl", "no-sta", "no-acsm", "amp")  # the SMSL method and its ablations (section 5.3)

@@ -23,9 +23,10 @@ from dataset_tools.files import InputError
 from smsl_train.cli import main as cli_main
 from smsl_train.env import BIPED, SKILLS
 from smsl_train.env.config import CommandConfig
+from smsl_train.env.observations import gait_clock
 from smsl_train.env.resets import SOURCE_STATE_SAMPLER
 from smsl_train.trainer.checkpoint_file import read_checkpoint
-from smsl_train.trainer.config import AmpConfig, preset
+from smsl_train.trainer.config import AmpConfig, preset, with_overrides
 from smsl_train.trainer.discriminator import style_reward
 from smsl_train.trainer.runner import build_runner, load_actor, load_motions, read_run_config, train
 from smsl_train.trainer.synthetic_clips import write_synthetic_clips
@@ -257,6 +258,52 @@ def test_raised_gait_ramp_applies_from_the_raise(tmp_path, motions):
     quiet_learn(runner, 1)  # the second iteration's scores raise the weight
     assert runner.env.goal_rewards.cfg.gait_ramp == (False, True)
     assert runner.env.cfg.rewards is runner.env.goal_rewards.cfg
+
+
+def test_raised_gait_schedule_shows_the_clock_and_pays_from_the_raise(tmp_path, motions):
+    cfg = small_cfg()
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, gait_clock_hz=1.67), amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2,
+        gait_schedule_raised=0.5))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    env = runner.env
+
+    def clock_columns():
+        with torch.inference_mode():
+            obs = env.step(torch.zeros(env.num_envs, env.num_actions))[0]["policy"]
+        return obs[:, -2:], gait_clock(env._clock_seconds(), 1.67)
+
+    logged = quiet_learn(runner, 1)
+    assert env.cfg.rewards.w_gait_schedule == 0.0 and "/reward/gait_schedule" not in logged
+    seen, truth = clock_columns()
+    # a random phase: unit [sin, cos], not the clock's
+    assert torch.allclose(seen.norm(dim=-1), torch.ones(env.num_envs), atol=1e-5)
+    assert (seen - truth).abs().max() > 0.5
+    logged = quiet_learn(runner, 1)  # the second iteration's scores raise the weight
+    assert env.cfg.rewards.w_gait_schedule == 0.5
+    seen, truth = clock_columns()
+    assert torch.allclose(seen, truth, atol=1e-6)
+    logged = quiet_learn(runner, 1)
+    assert len(logged["/reward/gait_schedule"]) == 1 and logged["/reward/gait_schedule"][0] >= 0
+    path = tmp_path / "ckpt.pt"
+    runner.save(str(path))
+    other = build_runner(cfg, motions, log_dir=tmp_path / "b")
+    assert not other.env.gait_clock_observed and other.env.cfg.rewards.w_gait_schedule == 0.0
+    other.load(str(path))
+    assert other.env.gait_clock_observed and other.env.cfg.rewards.w_gait_schedule == 0.5
+
+
+def test_raised_gait_schedule_needs_the_clock_and_no_schedule_from_the_start():
+    cfg = preset("smsl", "cpu")
+    with pytest.raises(InputError, match="gait_clock_hz > 0"):
+        dataclasses.replace(cfg, amp=dataclasses.replace(cfg.amp, gait_schedule_raised=1.0))
+    with pytest.raises(InputError, match="set one of the two"):
+        with_overrides(cfg, ["env.gait_clock_hz=1.67", "env.rewards.w_gait_schedule=0.5",
+                             "amp.gait_schedule_raised=1.0"])
+    with pytest.raises(InputError, match="negative"):
+        AmpConfig(gait_schedule_raised=-1.0)
+    ok = with_overrides(cfg, ["amp.gait_schedule_raised=1.0", "env.gait_clock_hz=1.67"])
+    assert ok.amp.gait_schedule_raised == 1.0
 
 
 def test_raised_reward_options_need_valid_values():
