@@ -38,13 +38,18 @@ bench: $(STAMP)
 	  $(PY) $$script > $$out || exit 1; cat $$out; done
 	$(PY) bench/write_docs_table.py runs/bench docs/benchmarks.md
 
-# The shipped policy (policies/solo8_smsl): the smsl preset's own command (1,700 iterations, about
-# an hour on 2 cores), then packaged with its report, check, exports and videos (tools/ship_policy.py).
-POLICY_TRAIN := smsl-train train --preset smsl --size cpu --seed 0
+# The shipped policy (policies/solo8_smsl): the smsl preset as it was before the gait clock's
+# contact schedule and smoothness from the style raise on (the --set values give it back; 1,700
+# iterations, about an hour on 2 cores), then packaged with its report, check, exports and videos
+# (tools/ship_policy.py). Kept while the preset's seed 0 does not improve on it in every goal
+# (docs/experiments/gait-quality.md).
+POLICY_TRAIN := smsl-train train --preset smsl --size cpu --seed 0 --set env.gait_clock_hz=0 \
+  --set amp.gait_schedule_raised=null --set "amp.switches_raised=[150,150]" \
+  --set amp.smoothness_raised=null --set "env.rewards.smoothness_skills=[\"biped\",\"quadruped\"]"
 policy: $(STAMP)
 	rm -rf runs/policy-solo8_smsl
 	$(VENV)/bin/$(POLICY_TRAIN) --out runs/policy-solo8_smsl
-	$(PY) tools/ship_policy.py runs/policy-solo8_smsl policies/solo8_smsl --command "$(POLICY_TRAIN)"
+	$(PY) tools/ship_policy.py runs/policy-solo8_smsl policies/solo8_smsl --command '$(POLICY_TRAIN)'
 
 # The user documentation (mkdocs.yml, docs/) into site/; --strict: a warning or broken link fails.
 docs: $(STAMP)

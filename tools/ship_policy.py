@@ -136,13 +136,14 @@ def _render(folder: Path) -> None:
 def readme(facts: dict, report: dict) -> str:
     flat = next(s for s in report["survival"] if s["terrain"] == "flat")
     minutes = "unknown" if facts["training_seconds"] is None else f"{facts['training_seconds'] / 60:.0f} min"
+    sets_note = ", with the command's `--set` values," if "--set" in (facts["command"] or "") else ""
     velocity = flat["velocity_abs_error_mps"]
     return "\n".join([
         "# solo8_smsl: the shipped policy",
         "",
         "![trot forward, biped, trot backward](solo8_smsl.gif)",
         "",
-        f"The `{facts['preset']}` preset trained for {facts['iterations']:,} iterations "
+        f"The `{facts['preset']}` preset{sets_note} trained for {facts['iterations']:,} iterations "
         f"({facts['num_envs']:,} environments, seed {facts['seed']}) on {facts['cores']} cores of "
         f"{facts['cpu']} in {minutes}, {facts['date_utc']}. Retrain it with `make policy`:",
         "",

@@ -235,8 +235,9 @@ def cpu_env_recipe() -> EnvConfig:
     """The environment of the ``cpu`` size: the paper's, plus the options (all off by default,
     each documented at its field) that gave the first 1-hour 2-core policy that trots both ways,
     stands, walks on its hind legs and switches both ways (three seeds, all with the biped up and
-    down 100/100: docs/experiments/grace-penalty.md, preset-seeds.md). The paper's values stay
-    the field defaults and the ``paper`` size keeps them."""
+    down 100/100: docs/experiments/grace-penalty.md, preset-seeds.md), and the gait clock that the
+    ``cpu`` size's contact schedule runs on (docs/experiments/gait-quality.md). The paper's values
+    stay the field defaults and the ``paper`` size keeps them."""
     return EnvConfig(
         num_envs=1024,
         policy_base_ang_vel=True,  # the IMU's gyro: balancing upright needs the pitch rate
@@ -244,6 +245,7 @@ def cpu_env_recipe() -> EnvConfig:
             w_biped_velocity=4.0,  # the biped's velocity term was ~6 % of its optimum
             biped_velocity_upright_only=True,  # no velocity pay for rocking between upright and tilted
             scale_to_optimum=True,  # both skills pay at most ~1 per step (ACSM compares them)
+            smoothness_skills=("quadruped",),  # the smoothness raised in preset() leaves the rise free
         ),
         terminations=TerminationConfig(
             biped_front_feet_end_after_standing=True,  # no tipping onto the front feet
@@ -251,6 +253,7 @@ def cpu_env_recipe() -> EnvConfig:
             contact_grace_penalty=1.0,  # the grace is not a cliff
         ),
         # (each option's experiment: docs/experiments/biped-stance.md, contact-grace.md, grace-penalty.md)
+        gait_clock_hz=1.67,  # Hz, the trot clips' stride (0.6 s); seen and paid from the style raise on
     )
 
 
@@ -304,13 +307,20 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # iteration 766), both at iteration 1,700: DTW to the clips 7.4 / 10.5 / 14.0 against
         # 23.7 / 17.3 / 22.1, 8.0 touchdowns per foot per second against 11-12, every skill kept
         # (docs/experiments/style-weight.md).
-        # switches_raised: from the same raise on, the skill command switches every 150 steps (six
-        # rises and come-downs per episode, not one). Seed 0 at iteration 1,700, 500 agents per
-        # pair: the rise 1.000 against 0.866 with a switch every 250 steps and 0.616 with the
-        # paper's one switch; the other pairs 1.000, both trots within 0.01 m/s of their commands
+        # switches_raised: from the same raise on, the skill command switches at step 150 and then
+        # every 145 steps (six rises and come-downs per episode, not one). Every 150 steps the rise
+        # went from 0.616 (the paper's one switch) to 1.000 on seed 0, 0.91 on seeds 1 and 2; 145
+        # puts the six switches at six phases of the gait clock, so no phase goes unpractised.
+        # gait_schedule_raised and smoothness_raised: from the raise on, the contact schedule on
+        # the gait clock (weight 1.0, the clock shown from then on) and the action-rate and
+        # joint-acceleration penalties on the quadruped command. On seeds 0-2 at iteration 1,700
+        # (100 agents per pair, flat): 1.7-2.7 touchdowns per foot per second against 7.5-14.2
+        # with neither, the diagonal pairs 0.72-0.83 of the steps, the rise 0.91-1.00, the
+        # come-down 0.99-1.00, DTW to the own clip 7.4-11.2, one command to one clip on every seed
         # (docs/experiments/gait-quality.md).
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
-                        w_style_raised=0.2, switches_raised=(150, 150))
+                        w_style_raised=0.2, switches_raised=(150, 145), gait_schedule_raised=1.0,
+                        smoothness_raised=(0.005, 1.25e-7))
         sta = StaConfig()
         # A CPU run of about 1 hour on 2 cores, stopped by its iteration count (not by the clock,
         # which would give a slower machine a shorter, different policy). Every schedule of this

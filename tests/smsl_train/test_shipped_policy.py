@@ -5,6 +5,7 @@ and its exported TorchScript and ONNX files give its checkpoint's actions on rea
 import dataclasses
 import json
 import math
+import shlex
 
 import numpy as np
 import pytest
@@ -83,13 +84,17 @@ def test_folder_is_small():
 
 
 def test_shipped_config_is_the_preset_its_command_names():
-    """`make policy` retrains the shipped policy: its config is the named preset's, with the seed."""
-    from smsl_train.trainer.config import preset, to_dict
+    """`make policy` retrains the shipped policy: its config is the named preset's, with the seed
+    and the command's --set values."""
+    from smsl_train.trainer.config import preset, to_dict, with_overrides
     from smsl_train.trainer.runner import read_run_config
 
     shipped = _read("shipped.json")
     cfg, _ = read_run_config(POLICY_DIR)
-    want = dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"])
+    words = shlex.split(shipped["command"])
+    assert words[:2] == ["smsl-train", "train"] and words[words.index("--seed") + 1] == str(shipped["seed"])
+    sets = [words[i + 1] for i, word in enumerate(words) if word == "--set"]
+    want = with_overrides(dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"]), sets)
     got, expected = to_dict(cfg), to_dict(want)
     assert got == expected, {k: (got[k], expected[k]) for k in got if got[k] != expected.get(k)}
 

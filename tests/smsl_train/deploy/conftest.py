@@ -15,8 +15,9 @@ from smsl_train.deploy.sweep import run_on_sim
 from smsl_train.trainer.play import parse_schedule
 
 
-def _train_and_export(root, **env_changes):
-    """policy.onnx (+ policy.json) of the cpu preset after one training iteration on 16 envs."""
+def _train_and_export(root, gait_clock_hz: float):
+    """policy.onnx (+ policy.json) of the cpu preset after one training iteration on 16 envs, with
+    a gait clock of this frequency (0: none, and so no contact schedule on it)."""
     from smsl_train.env.config import CommandConfig
     from smsl_train.trainer.config import preset
     from smsl_train.trainer.export import export_run
@@ -27,9 +28,10 @@ def _train_and_export(root, **env_changes):
     paths = sorted((root / "clips").glob("*.mcap"))
     cfg = preset("smsl", "cpu")
     env = dataclasses.replace(cfg.env, num_envs=16, commands=CommandConfig(episode_steps=40, switch_step=20),
-                              **env_changes)
-    cfg = dataclasses.replace(cfg, env=env, amp=dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096),
-                              ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=8), save_interval=1)
+                              gait_clock_hz=gait_clock_hz)
+    amp = dataclasses.replace(cfg.amp, mini_batch_size=256, replay_size=4096,
+                              gait_schedule_raised=cfg.amp.gait_schedule_raised if gait_clock_hz > 0 else None)
+    cfg = dataclasses.replace(cfg, env=env, amp=amp, ppo=dataclasses.replace(cfg.ppo, num_steps_per_env=8), save_interval=1)
     train(build_runner(cfg, load_motions(paths), root / "run", paths), 1)
     out, diffs = export_run(root / "run", out_dir=root / "exported")
     assert max(diffs.values()) < 1e-5
@@ -38,8 +40,8 @@ def _train_and_export(root, **env_changes):
 
 @pytest.fixture(scope="session")
 def exported(tmp_path_factory):
-    """The preset's policy after one iteration."""
-    return _train_and_export(tmp_path_factory.mktemp("policy"))
+    """The preset's policy after one iteration, without the gait clock."""
+    return _train_and_export(tmp_path_factory.mktemp("policy"), gait_clock_hz=0.0)
 
 
 @pytest.fixture(scope="session")

@@ -114,10 +114,11 @@ def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8, restarts):
 
 
 def test_the_schedule_needs_the_clock_and_sane_values():
-    cfg = with_overrides(preset(), ["env.rewards.w_gait_schedule=0.5", "env.gait_clock_hz=1.67"])
+    unscheduled = with_overrides(preset(), ["amp.gait_schedule_raised=null"])  # the preset pays it from the raise
+    cfg = with_overrides(unscheduled, ["env.rewards.w_gait_schedule=0.5", "env.gait_clock_hz=1.67"])
     assert cfg.env.rewards.w_gait_schedule == 0.5 and cfg.env.gait_clock_hz == 1.67
     with pytest.raises(InputError, match="needs the gait clock"):
-        with_overrides(preset(), ["env.rewards.w_gait_schedule=0.5"])
+        with_overrides(unscheduled, ["env.gait_clock_hz=0", "env.rewards.w_gait_schedule=0.5"])
     with pytest.raises(InputError, match=r"=1.0: rewards: gait_schedule_duty 1.0 must be in \(0, 1\)$"):
         with_overrides(preset(), ["env.rewards.gait_schedule_duty=1.0"])
     with pytest.raises(InputError, match=r"^rewards: w_gait_schedule -1.0 must be >= 0; gait_schedule_blend 0.0 "):

@@ -116,8 +116,9 @@ def test_cli_train_resume_export_play_end_to_end(tmp_path, clip_dir):
     meta = load_metadata(exp / "policy.onnx")
     assert meta == load_metadata(exp / "policy.pt")
     assert meta["joint_names"][0] == "FL_HFE" and meta["action_scale"] == 0.5
-    assert meta["observation_dim"] == 35  # the paper's 32 + the gyro of the cpu size
-    assert [f["name"] for f in meta["observation_layout"]][-2:] == ["command", "base_ang_vel"]
+    assert meta["observation_dim"] == 37  # the paper's 32 + the gyro and the gait clock of the cpu size
+    assert [f["name"] for f in meta["observation_layout"]][-3:] == ["command", "base_ang_vel", "gait_clock"]
+    assert meta["gait_clock_hz"] == 1.67
 
     mp4 = tmp_path / "play.mp4"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
@@ -294,7 +295,9 @@ def test_raised_gait_schedule_shows_the_clock_and_pays_from_the_raise(tmp_path, 
 
 
 def test_raised_gait_schedule_needs_the_clock_and_no_schedule_from_the_start():
-    cfg = preset("smsl", "cpu")
+    with pytest.raises(InputError, match="gait_clock_hz > 0"):  # the cpu preset's clock turned off alone
+        with_overrides(preset("smsl", "cpu"), ["env.gait_clock_hz=0"])
+    cfg = with_overrides(preset("smsl", "cpu"), ["amp.gait_schedule_raised=null", "env.gait_clock_hz=0"])
     with pytest.raises(InputError, match="gait_clock_hz > 0"):
         dataclasses.replace(cfg, amp=dataclasses.replace(cfg.amp, gait_schedule_raised=1.0))
     with pytest.raises(InputError, match="set one of the two"):
