@@ -313,11 +313,12 @@ def preset(name: str = "smsl", size: str = "cpu", **changes) -> TrainConfig:
         # puts the six switches at six phases of the gait clock, so no phase goes unpractised.
         # gait_schedule_raised and smoothness_raised: from the raise on, the contact schedule on
         # the gait clock (weight 1.0, the clock shown from then on) and the action-rate and
-        # joint-acceleration penalties on the quadruped command. On seeds 0-2 at iteration 1,700
-        # (100 agents per pair, flat): 1.7-2.7 touchdowns per foot per second against 7.5-14.2
-        # with neither, the diagonal pairs 0.72-0.83 of the steps, the rise 0.91-1.00, the
-        # come-down 0.99-1.00, DTW to the own clip 7.4-11.2, one command to one clip on every seed
-        # (docs/experiments/gait-quality.md).
+        # joint-acceleration penalties on the quadruped command (half of legged_gym's ratio to the
+        # velocity term). On seeds 0-2 at iteration 1,700 (100 agents per pair, flat): 1.7-2.7
+        # touchdowns per foot per second against 7.5-14.2 with neither, the diagonal pairs
+        # 0.72-0.83 of the steps, the rise 0.91-1.00, the come-down 0.99-1.00, DTW to the own clip
+        # 7.4-11.2, one command to one clip on every seed; the cost is tracking, 0.062-0.086 m/s
+        # against 0.013-0.084 (docs/experiments/gait-quality.md).
         amp = AmpConfig(hidden_dims=(256, 128), replay_size=50_000, num_mini_batches=2, mini_batch_size=4096,
                         w_style_raised=0.2, switches_raised=(150, 145), gait_schedule_raised=1.0,
                         smoothness_raised=(0.005, 1.25e-7))
