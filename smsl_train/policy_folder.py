@@ -25,6 +25,21 @@ def check_config():
                                dtw_steps=100, tsne_agents=0)
 
 
+def command_overrides(command: str | None) -> list[str]:
+    """The KEY=VALUE of each ``--set`` in a ``smsl-train`` command line, in order, as the shell
+    would split it (``--set K=V`` and ``--set=K=V``); none for no command."""
+    import shlex
+
+    words = shlex.split(command or "")
+    sets = []
+    for i, word in enumerate(words):
+        if word == "--set" and i + 1 < len(words):
+            sets.append(words[i + 1])
+        elif word.startswith("--set="):
+            sets.append(word[len("--set="):])
+    return sets
+
+
 def cpu_name() -> str:
     """The CPU's model name and a hash of its instruction-set flags: the check's numbers are equal
     only on the same kind of CPU (the vector kernels of matrix products differ between CPUs, and

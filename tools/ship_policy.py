@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from dataset_tools.files import InputError, write_text_atomic  # noqa: E402
-from smsl_train.policy_folder import CHECK_AGENTS, check_config, cpu_name  # noqa: E402
+from smsl_train.policy_folder import CHECK_AGENTS, check_config, command_overrides, cpu_name  # noqa: E402
 
 # The video: the three skills of the README's tour, at the commands the acceptance names
 # (trot +0.3 m/s, the biped walking backward, trot -0.2 m/s).
@@ -136,7 +136,7 @@ def _render(folder: Path) -> None:
 def readme(facts: dict, report: dict) -> str:
     flat = next(s for s in report["survival"] if s["terrain"] == "flat")
     minutes = "unknown" if facts["training_seconds"] is None else f"{facts['training_seconds'] / 60:.0f} min"
-    sets_note = ", with the command's `--set` values," if "--set" in (facts["command"] or "") else ""
+    sets_note = ", with the command's `--set` values," if command_overrides(facts["command"]) else ""
     velocity = flat["velocity_abs_error_mps"]
     return "\n".join([
         "# solo8_smsl: the shipped policy",

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from smsl_train.policy_folder import CHECK_AGENTS, POLICY_DIR, check_config, cpu_name
+from smsl_train.policy_folder import CHECK_AGENTS, POLICY_DIR, check_config, command_overrides, cpu_name
 
 pytestmark = pytest.mark.skipif(not (POLICY_DIR / "config.json").is_file(), reason="no shipped policy folder")
 
@@ -93,8 +93,8 @@ def test_shipped_config_is_the_preset_its_command_names():
     cfg, _ = read_run_config(POLICY_DIR)
     words = shlex.split(shipped["command"])
     assert words[:2] == ["smsl-train", "train"] and words[words.index("--seed") + 1] == str(shipped["seed"])
-    sets = [words[i + 1] for i, word in enumerate(words) if word == "--set"]
-    want = with_overrides(dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"]), sets)
+    want = with_overrides(dataclasses.replace(preset(shipped["preset"], "cpu"), seed=shipped["seed"]),
+                          command_overrides(shipped["command"]))
     got, expected = to_dict(cfg), to_dict(want)
     assert got == expected, {k: (got[k], expected[k]) for k in got if got[k] != expected.get(k)}
 
