@@ -350,9 +350,10 @@ class FakeBoard:
         pass
 
 
-def parse_udp(text: str) -> tuple[str, int]:
+def parse_udp(text: str, *, listen: bool = False) -> tuple[str, int]:
+    """HOST:PORT; port 0 only where the bridge listens (the system picks a free port)."""
     host, _, port = text.rpartition(":")
-    if not port.isdigit() or not 0 < int(port) < 65536:
+    if not port.isdigit() or not (0 if listen else 1) <= int(port) < 65536:
         raise SystemExit(f"solo8_masterboard_bridge: '{text}' is not HOST:PORT")
     return host or "127.0.0.1", int(port)
 
@@ -366,7 +367,8 @@ def main(argv=None) -> int:
     p.add_argument("--gear-ratio", type=float, default=GEAR_RATIO)
     p.add_argument("--fake", action="store_true", help="no hardware: stream a generated motion")
     p.add_argument("--control", metavar="HOST:PORT",
-                   help="control mode: listen here for smsl-train deploy's control lines (PD targets)")
+                   help="control mode: listen here for smsl-train deploy's control lines (PD targets); "
+                        "port 0 picks a free one, printed on the first line")
     p.add_argument("--max-position", type=float, default=MAX_POSITION, help="rad, joint-side target limit")
     p.add_argument("--max-torque", type=float, default=MAX_TORQUE, help="N m, joint-side torque limit")
     p.add_argument("--max-current", type=float, default=MAX_CURRENT, help="A, motor current limit")
@@ -375,7 +377,7 @@ def main(argv=None) -> int:
     if not args.fake and not args.interface:
         p.error("--interface is needed (or --fake)")
     if args.control:
-        control_address = parse_udp(args.control)
+        control_address = parse_udp(args.control, listen=True)
     board = FakeBoard() if args.fake else open_board(args.interface)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     if args.control:
@@ -384,6 +386,9 @@ def main(argv=None) -> int:
         except OSError as exc:
             board.Stop()
             raise SystemExit(f"solo8_masterboard_bridge: cannot listen on {args.control} ({exc.strerror})") from None
+        # The bound address, so that a caller can give port 0 and learn which port it got.
+        host, port = sock.getsockname()[:2]
+        print(f"solo8_masterboard_bridge: listening on udp://{host}:{port}", flush=True)
         controller = Controller(max_position=args.max_position, max_torque=args.max_torque,
                                 max_current=args.max_current, watchdog_s=args.watchdog_ms / 1e3,
                                 gear_ratio=args.gear_ratio)

@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import ast
 import signal
-import socket
 import subprocess
 import sys
-import time
 
 from conftest import REPO
 
@@ -20,22 +18,19 @@ MAPPING = REPO / "tools" / "solo8_masterboard_mapping.toml"
 
 
 def test_deploy_drives_the_fake_bridge_in_control_mode(tmp_path, exported, capsys):
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    bridge = subprocess.Popen([sys.executable, str(BRIDGE), "--fake", "--control", f"127.0.0.1:{port}",
+    # Port 0: the bridge binds a free port and names it on its first line (no port picked here
+    # and freed again, which another process could take in between).
+    bridge = subprocess.Popen([sys.executable, str(BRIDGE), "--fake", "--control", "127.0.0.1:0",
                                "--duration", "300", "--rate", "500", "--watchdog-ms", "200"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     schedule = tmp_path / "s.txt"
     schedule.write_text("quadruped:0.0:0.6\n")
     try:
-        rc = 2
-        for _ in range(20):  # bounded: the bridge needs a moment to bind its port
-            rc = train_main(["deploy", str(exported), "--robot", f"udp://127.0.0.1:{port}", "--mapping", str(MAPPING),
-                             "--schedule", str(schedule), "--startup-s", "0.2", "--connect-timeout", "1"])
-            if rc != 2 or bridge.poll() is not None:
-                break
-            time.sleep(0.5)
+        first = bridge.stdout.readline()  # the bridge's first line, or "" if it exited
+        assert first.startswith("solo8_masterboard_bridge: listening on udp://127.0.0.1:"), first
+        port = int(first.rsplit(":", 1)[1])
+        rc = train_main(["deploy", str(exported), "--robot", f"udp://127.0.0.1:{port}", "--mapping", str(MAPPING),
+                         "--schedule", str(schedule), "--startup-s", "0.2", "--connect-timeout", "1"])
     finally:
         bridge.send_signal(signal.SIGINT)
         _, err = bridge.communicate(timeout=60)
