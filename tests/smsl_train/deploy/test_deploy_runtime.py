@@ -234,16 +234,15 @@ def _bad(tmp_path, exported, how):
 def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, capsys, how, words):
     import socket
 
-    sim, thread = _serve()
-    port = sim.address[1]
-    silent = None
-    if how == "unreachable":  # a port where nothing answers: it only counts what arrives
-        sim.close()
-        thread.join(5)
+    sim = thread = silent = None
+    if how == "unreachable":  # a port where nothing answers (a socket of its own): it only counts what arrives
         silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        silent.bind(("127.0.0.1", port))
+        silent.bind(("127.0.0.1", 0))
+        port = silent.getsockname()[1]
         policy = exported
     else:
+        sim, thread = _serve()
+        port = sim.address[1]
         policy = _bad(tmp_path, exported, how)
     schedule = tmp_path / "s.txt"
     schedule.write_text("quadruped:0.0:1\n")
@@ -251,8 +250,9 @@ def test_bad_input_is_one_line_exit_2_and_no_target_is_sent(tmp_path, exported, 
         rc = train_main(["deploy", str(policy), "--robot", f"udp://127.0.0.1:{port}", "--schedule", str(schedule),
                          "--sim-clock", "--connect-timeout", "0.3"])
     finally:
-        sim.close()
-        thread.join(5)
+        if sim is not None:
+            sim.close()
+            thread.join(5)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and words in err[0], err
     if silent is not None:
