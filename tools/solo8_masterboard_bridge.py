@@ -353,7 +353,8 @@ class FakeBoard:
 def parse_udp(text: str, *, listen: bool = False) -> tuple[str, int]:
     """HOST:PORT; port 0 only where the bridge listens (the system picks a free port)."""
     host, _, port = text.rpartition(":")
-    if not port.isdigit() or not (0 if listen else 1) <= int(port) < 65536:
+    lowest = 0 if listen else 1
+    if not port.isdigit() or not lowest <= int(port) < 65536:
         raise SystemExit(f"solo8_masterboard_bridge: '{text}' is not HOST:PORT")
     return host or "127.0.0.1", int(port)
 
