@@ -125,12 +125,22 @@ class GoalRewardConfig:
     # turns into swing: 0.07 x 0.6 s = 42 ms, two policy steps, so a touchdown a step early or
     # late costs a little, not all.
     gait_schedule_blend: float = 0.07
+    # Not in the paper (off): the contact schedule's pay is multiplied by eq. 11's kernel
+    # exp(-|c_v - v| / sigma^v). Without it a trot in place earns the whole schedule, as much per
+    # step as eq. 11's best, and the scheduled policies reached 0.6-0.8 of c_v over [-0.5, 0.5]
+    # (docs/experiments/gait-quality.md); with it the schedule pays the trot at the commanded speed.
+    gait_schedule_tracks_velocity: bool = False
+    # Not in the paper (0 = off): one more eq. 11 term, w x exp(-|c_v - v| / sigma^v), on steps
+    # under the quadruped command, outside r^G like the schedule (ACSM's scores and the optimum
+    # r*_x keep eq. 11 alone): a larger weight on tracking that leaves the method's bookkeeping be.
+    w_quad_velocity_extra: float = 0.0
 
     def __post_init__(self):
         wrong = [f"{name} {value} must be {rule}" for name, value, rule, ok in (
             ("w_gait_schedule", self.w_gait_schedule, ">= 0", self.w_gait_schedule >= 0),
             ("gait_schedule_duty", self.gait_schedule_duty, "in (0, 1)", 0 < self.gait_schedule_duty < 1),
             ("gait_schedule_blend", self.gait_schedule_blend, "> 0", self.gait_schedule_blend > 0),
+            ("w_quad_velocity_extra", self.w_quad_velocity_extra, ">= 0", self.w_quad_velocity_extra >= 0),
         ) if not ok]
         if wrong:  # name only what is wrong
             raise InputError("rewards: " + "; ".join(wrong))

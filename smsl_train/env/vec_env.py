@@ -23,7 +23,9 @@ at the switch step -> subset resets -> observations. No per-environment Python l
                            "/penalty/<name>" mean of each enabled smoothness penalty (GoalRewardConfig),
                            "/gait_schedule/agreement" the quadruped rows' mean agreement with the
                            gait clock's contact schedule and "/reward/gait_schedule" its mean
-                           pay over all rows, when w_gait_schedule > 0
+                           pay over all rows, when w_gait_schedule > 0; "/reward/quad_velocity_extra"
+                           the mean pay of the second quadruped velocity term, when
+                           w_quad_velocity_extra > 0
 """
 
 from __future__ import annotations
@@ -51,6 +53,7 @@ from smsl_train.env.rewards import (
     joint_acceleration_penalty,
     optimal_goal_rewards,
     scheduled_stance,
+    velocity_tracking,
 )
 from smsl_train.env.state import RobotState
 from smsl_train.env.terminations import TerminationRule
@@ -259,19 +262,28 @@ class SkillEnv(VecEnv):
             reward = reward - penalty
             extras["log"][f"/penalty/{name}"] = penalty.mean()
         if self.cfg.rewards.w_gait_schedule > 0:
-            reward = reward + self._gait_schedule_pay(state, skill, clock_s, extras["log"])
+            reward = reward + self._gait_schedule_pay(state, skill, clock_s, velocity_command, extras["log"])
+        if self.cfg.rewards.w_quad_velocity_extra > 0:
+            pay = (velocity_tracking(state.forward_velocity, velocity_command, self.cfg.rewards.w_quad_velocity_extra,
+                                     self.cfg.rewards) * (skill == QUADRUPED).float())
+            extras["log"]["/reward/quad_velocity_extra"] = pay.mean()
+            reward = reward + pay
         return obs, reward, dones, extras
 
     def _gait_schedule_pay(self, state: RobotState, skill: torch.Tensor, clock_s: torch.Tensor,
-                           log: dict) -> torch.Tensor:
+                           velocity_command: torch.Tensor, log: dict) -> torch.Tensor:
         """w_gait_schedule x the feet's agreement with the gait clock's schedule at the clock
         time ``clock_s`` the step ended on (the step's own, where a switch or reset then restarts
         the clock), on the rows under the quadruped command; zero on the others
-        (GoalRewardConfig.w_gait_schedule)."""
-        stance = scheduled_stance(clock_s, self.cfg.gait_clock_hz, self.cfg.rewards)
+        (GoalRewardConfig.w_gait_schedule). With ``gait_schedule_tracks_velocity`` also times
+        eq. 11's kernel of the step's c_v."""
+        r = self.cfg.rewards
+        stance = scheduled_stance(clock_s, self.cfg.gait_clock_hz, r)
         agreement = gait_schedule_agreement(state.foot_contact, stance)
         quad = (skill == QUADRUPED).float()
-        pay = self.cfg.rewards.w_gait_schedule * agreement * quad
+        pay = r.w_gait_schedule * agreement * quad
+        if r.gait_schedule_tracks_velocity:
+            pay = pay * velocity_tracking(state.forward_velocity, velocity_command, 1.0, r)
         log["/gait_schedule/agreement"] = (agreement * quad).sum() / quad.sum().clamp_min(1)
         log["/reward/gait_schedule"] = pay.mean()
         return pay

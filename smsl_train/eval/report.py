@@ -217,11 +217,14 @@ def _velocity_section(results, figs: dict[str, Path]) -> list[str]:
     md = ["## Velocity tracking", "",
           f"Mean |v - target| over living agents' steps, leaving out {cfg.settle_steps} steps after the start and "
           "after the switch (target c_v for the quadruped, -|c_v| for the biped, eq. 16).", ""]
-    rows = [[s.terrain, name, _fmt(s.velocity_abs_error[name]), str(s.velocity_samples[name])]
-            for s in results.survival for name in s.skills]
+    rows = [[s.terrain, name, _fmt(s.velocity_abs_error[name]), _fmt(fit[name][0], ".2f"),
+             _fmt(fit[name][1], "+.3f"), str(s.velocity_samples[name])]
+            for s in results.survival for fit in [s.velocity_fit()] for name in s.skills]
     if rows:
-        md += ["From the survival runs (c_v uniform in the range):", "",
-               _table(["terrain", "skill", "mean abs error (m/s)", "agent-steps"], rows), ""]
+        md += ["From the survival runs (c_v uniform in the range). Gain and offset: the least-squares line "
+               "through each agent's mean velocity per half against its target (gain 1, offset 0: tracking; "
+               "a gain of 0.6 reaches 60 % of every command):", "",
+               _table(["terrain", "skill", "mean abs error (m/s)", "gain", "offset (m/s)", "agent-steps"], rows), ""]
     clean = results.rollouts[0]
     rows = [[c.name, f"{t:+.2f}", _fmt(m, "+.3f"), _fmt(e), f"{s}/{clean.agents}"]
             for c, t, m, e, s in zip(clean.commands, clean.velocity_target, clean.velocity_mean,

@@ -61,6 +61,18 @@ class SurvivalResult:
     gait: dict[str, GaitStats]  # per commanded skill, over the same steady living steps
     rollout: Rollout
 
+    def velocity_fit(self) -> dict[str, tuple[float, float, int]]:
+        """Per commanded skill: (gain, offset m/s, halves) of the least-squares line through the
+        agents' half means against their targets (velocity_target: c_v, or -|c_v| for the biped).
+        The mean error mixes a policy that reaches part of every command with one that misses
+        some; gain 1 and offset 0 is tracking, a gain of 0.6 reaches 60 % of every command."""
+        target = velocity_target(self.half_skill, self.half_command, BIPED)
+        out = {}
+        for s, name in enumerate(self.skills):
+            m = (self.half_skill == s) & np.isfinite(self.half_velocity)
+            out[name] = (*tracking_line(target[m], self.half_velocity[m]), int(m.sum()))
+        return out
+
     def to_json(self) -> dict:
         names = list(self.skills)
         return {
@@ -79,6 +91,8 @@ class SurvivalResult:
             "mean_rate": float(self.rate.mean()),
             "velocity_abs_error_mps": self.velocity_abs_error,
             "velocity_samples": self.velocity_samples,
+            "velocity_fit": {k: {"gain": _finite(g, 4), "offset_mps": _finite(b, 4), "halves": n}
+                             for k, (g, b, n) in self.velocity_fit().items()},
             "gait": {name: g.to_json() for name, g in self.gait.items()},
         }
 
@@ -177,6 +191,20 @@ def steady_velocity_error(ro: Rollout, cfg: EvalConfig) -> tuple[dict[str, float
         counts[name] = int(m.sum())
         out[name] = float(err[m].mean()) if m.any() else float("nan")
     return out, counts
+
+
+def tracking_line(target: np.ndarray, velocity: np.ndarray) -> tuple[float, float]:
+    """(gain, offset) of the least-squares line velocity = gain x target + offset; NaN for both
+    where the targets do not spread (fewer than two distinct values)."""
+    target, velocity = np.asarray(target, np.float64), np.asarray(velocity, np.float64)
+    if target.size < 2 or np.ptp(target) < 1e-9:
+        return float("nan"), float("nan")
+    gain, offset = np.polyfit(target, velocity, 1)
+    return float(gain), float(offset)
+
+
+def _finite(v: float, digits: int) -> float | None:
+    return round(float(v), digits) if np.isfinite(v) else None
 
 
 def half_means(ro: Rollout, cfg: EvalConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -245,8 +245,9 @@ class AMPPPO(PPO):
     def _apply_raised_env_settings(self) -> None:
         """From the style raise on, the env's skill command switches at ``amp.switches_raised``,
         its smoothness penalties take ``amp.smoothness_raised``, its gait ramp
-        ``amp.gait_ramp_raised``, and its contact schedule ``amp.gait_schedule_raised`` with the
-        clock observed (every rank agrees: the raise follows the all-reduced ACSM scores)."""
+        ``amp.gait_ramp_raised``, its second quadruped velocity term
+        ``amp.quad_velocity_extra_raised``, and its contact schedule ``amp.gait_schedule_raised``
+        with the clock observed (every rank agrees: the raise follows the all-reduced ACSM scores)."""
         if not self.style_weight.raised or self.env is None:
             return
         cfg = self.amp_cfg
@@ -257,6 +258,8 @@ class AMPPPO(PPO):
             rewards.update(w_action_rate=cfg.smoothness_raised[0], w_joint_acceleration=cfg.smoothness_raised[1])
         if cfg.gait_ramp_raised is not None:
             rewards["gait_ramp"] = tuple(cfg.gait_ramp_raised)
+        if cfg.quad_velocity_extra_raised is not None:
+            rewards["w_quad_velocity_extra"] = cfg.quad_velocity_extra_raised
         if cfg.gait_schedule_raised is not None:
             rewards["w_gait_schedule"] = cfg.gait_schedule_raised
             self.env.set_gait_clock_observed(True)

@@ -79,6 +79,10 @@ class AmpConfig:
     # preset's 428-676, and the rise after the switch followed the raise
     # (docs/experiments/gait-quality.md).
     gait_schedule_raised: float | None = None
+    # Not in the paper (None: off): from the style raise on, GoalRewardConfig.w_quad_velocity_extra
+    # (a second eq. 11 term under the quadruped command, outside r^G) takes this weight. From the
+    # first iteration on it would change the stage that learns the biped's stance.
+    quad_velocity_extra_raised: float | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
     # in the episode. One 50 Hz transition of a fast shuffle can look like a clip's; a window of
@@ -97,6 +101,9 @@ class AmpConfig:
                              "[w_action_rate, w_joint_acceleration]")
         if self.gait_schedule_raised is not None and self.gait_schedule_raised < 0:
             raise InputError(f"amp.gait_schedule_raised: {self.gait_schedule_raised} is negative (a weight >= 0)")
+        if self.quad_velocity_extra_raised is not None and self.quad_velocity_extra_raised < 0:
+            raise InputError(f"amp.quad_velocity_extra_raised: {self.quad_velocity_extra_raised} is negative "
+                             "(a weight >= 0)")
         if self.gait_ramp_raised is not None and len(self.gait_ramp_raised) != 2:
             raise InputError(f"amp.gait_ramp_raised: {list(self.gait_ramp_raised)} needs one entry per skill "
                              "[biped, quadruped]")

@@ -64,11 +64,12 @@ def test_the_clips_feet_agree_with_the_schedule_and_a_shuffle_does_not():
     torch.testing.assert_close(grid.mean(0), torch.full((4,), 0.5), atol=1e-3, rtol=0)
 
 
-def _env(solo8, w_gait_schedule: float, restarts: bool) -> SkillEnv:
+def _env(solo8, w_gait_schedule: float, restarts: bool, **rewards) -> SkillEnv:
     cfg = EnvConfig(num_envs=2, seed=5, gait_clock_hz=1.67, commands=CommandConfig(episode_steps=60, switch_step=24),
                     # all feet in phase: unlike the trot's, this schedule's mean stance moves with the
                     # clock, so the pay shows the clock's phase even where all four feet are down
-                    rewards=GoalRewardConfig(w_gait_schedule=w_gait_schedule, gait_schedule_offsets=(0.0,) * 4),
+                    rewards=GoalRewardConfig(w_gait_schedule=w_gait_schedule, gait_schedule_offsets=(0.0,) * 4,
+                                             **rewards),
                     gait_clock_restarts_at_switch=restarts)
     return SkillEnv(cfg, expert=[trot_motion(solo8.default_pose), biped_motion()],
                     skill_sampler=FixedSkillSampler(QUADRUPED, BIPED))
@@ -113,6 +114,35 @@ def test_the_env_pays_the_agreement_on_quadruped_rows_only(solo8, restarts):
     assert restarted == (1 if restarts else 0)  # the switch to biped changes the quadruped row's skill
 
 
+@pytest.mark.parametrize("option", ["gait_schedule_tracks_velocity", "w_quad_velocity_extra"])
+def test_the_quadruped_velocity_pays_outside_the_goal_reward(solo8, option):
+    """The schedule times eq. 11's kernel, or a second eq. 11 term: on quadruped rows only, with
+    r^G (what ACSM and STA see) and the physics unchanged."""
+    w = 0.5
+    extra = {"gait_schedule_tracks_velocity": True} if option.startswith("gait") else {"w_quad_velocity_extra": 0.7}
+    envs = [_env(solo8, w, False), _env(solo8, w, False, **extra)]
+    for env in envs:
+        env.set_commands(torch.tensor([BIPED, QUADRUPED]), torch.tensor([-0.2, 0.3]))
+    gen = torch.Generator().manual_seed(2)
+    actions = [0.3 * torch.randn(2, 8, generator=gen) for _ in range(30)]
+    kernels = []
+    with torch.inference_mode():
+        for a in actions:
+            (_, r0, d0, e0), (_, r1, d1, e1) = (env.step(a) for env in envs)
+            assert torch.equal(d0, d1) and torch.equal(e0["foot_contact"], e1["foot_contact"])
+            assert torch.equal(e0["goal"], e1["goal"]) and torch.equal(e0["goal_paid"], e1["goal_paid"])
+            quad = (e1["skill"] == QUADRUPED).float()
+            kernel = torch.exp(-(e1["velocity_command"] - e1["forward_velocity"]).abs() / 0.25)
+            schedule = e0["log"]["/reward/gait_schedule"] * 2  # two rows: the mean pay over rows, per quadruped row
+            if option.startswith("gait"):  # the schedule's pay x the kernel
+                torch.testing.assert_close(r1 - r0, schedule * (kernel - 1.0) * quad, rtol=1e-4, atol=1e-6)
+            else:
+                torch.testing.assert_close(r1 - r0, 0.7 * kernel * quad, rtol=1e-5, atol=1e-6)
+                torch.testing.assert_close(e1["log"]["/reward/quad_velocity_extra"], (0.7 * kernel * quad).mean())
+            kernels += kernel[quad > 0].tolist()
+    assert max(kernels) < 1.0 and max(kernels) - min(kernels) > 0.2  # the kernel varies: the check tells it from 1
+
+
 def test_the_schedule_needs_the_clock_and_sane_values():
     unscheduled = with_overrides(preset(), ["amp.gait_schedule_raised=null"])  # the preset pays it from the raise
     cfg = with_overrides(unscheduled, ["env.rewards.w_gait_schedule=0.5", "env.gait_clock_hz=1.67"])
@@ -125,3 +155,5 @@ def test_the_schedule_needs_the_clock_and_sane_values():
         GoalRewardConfig(w_gait_schedule=-1.0, gait_schedule_blend=0.0)
     with pytest.raises(InputError, match="gait_clock_hz"):
         EnvConfig(gait_clock_hz=-1.0)
+    with pytest.raises(InputError, match=r"^rewards: w_quad_velocity_extra -0.5 must be >= 0$"):
+        GoalRewardConfig(w_quad_velocity_extra=-0.5)

@@ -4,6 +4,7 @@ synthetic trajectories, velocity targets, samplers, aggregation."""
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,7 +16,7 @@ from smsl_train.env.config import CommandConfig, EnvConfig
 from smsl_train.eval.ablation import aggregate
 from smsl_train.eval.dtw import correspondence, dtw_distance, resample
 from smsl_train.eval.rollout import PerEnvSkillSampler, velocity_target
-from smsl_train.eval.survival import eval_env_config, steady_mask
+from smsl_train.eval.survival import SurvivalResult, eval_env_config, steady_mask, tracking_line
 
 
 def dtw_by_hand(a: np.ndarray, b: np.ndarray) -> float:
@@ -103,6 +104,22 @@ def test_velocity_target_follows_eqs_11_and_16():
     skill = np.array([QUADRUPED, QUADRUPED, BIPED, BIPED])
     c_v = np.array([0.3, -0.2, 0.3, -0.2])
     np.testing.assert_allclose(velocity_target(skill, c_v, BIPED), [0.3, -0.2, -0.3, -0.2])
+
+
+def test_velocity_fit_recovers_each_skills_gain_and_offset():
+    rng = np.random.default_rng(3)
+    command = rng.uniform(-0.5, 0.5, (40, 2))
+    skill = np.array([[QUADRUPED, BIPED]] * 40)  # every agent: quadruped, then biped
+    velocity = np.where(skill == QUADRUPED, 0.6 * command + 0.03, 0.9 * -np.abs(command) - 0.01)
+    velocity[5, 0] = np.nan  # a half the agent did not live through: left out
+    result = SimpleNamespace(skills=("biped", "quadruped"), half_skill=skill, half_command=command,
+                             half_velocity=velocity)
+    fit = SurvivalResult.velocity_fit(result)
+    assert fit["quadruped"][2] == 39 and fit["biped"][2] == 40
+    np.testing.assert_allclose(fit["quadruped"][:2], (0.6, 0.03), atol=1e-9)
+    np.testing.assert_allclose(fit["biped"][:2], (0.9, -0.01), atol=1e-9)  # against its target -|c_v|
+    assert all(np.isnan(tracking_line(np.full(5, 0.2), np.arange(5.0))))  # one target: no line
+    assert all(np.isnan(tracking_line(np.array([]), np.array([]))))
 
 
 def test_steady_mask_leaves_out_the_settle_windows():

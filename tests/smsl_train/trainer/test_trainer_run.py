@@ -261,6 +261,22 @@ def test_raised_gait_ramp_applies_from_the_raise(tmp_path, motions):
     assert runner.env.cfg.rewards is runner.env.goal_rewards.cfg
 
 
+def test_raised_quadruped_velocity_term_pays_from_the_raise(tmp_path, motions):
+    cfg = small_cfg()
+    cfg = dataclasses.replace(cfg, amp=dataclasses.replace(
+        cfg.amp, w_style_raised=0.5, style_raise_scores=(0.0, 0.0), style_raise_patience=2,
+        quad_velocity_extra_raised=1.5))
+    runner = build_runner(cfg, motions, log_dir=tmp_path / "a")
+    logged = quiet_learn(runner, 1)
+    assert runner.env.cfg.rewards.w_quad_velocity_extra == 0.0 and "/reward/quad_velocity_extra" not in logged
+    logged = quiet_learn(runner, 2)  # the second iteration's scores raise the weight, the third rollout pays it
+    assert runner.env.cfg.rewards.w_quad_velocity_extra == 1.5
+    assert len(logged["/reward/quad_velocity_extra"]) == 1 and logged["/reward/quad_velocity_extra"][0] > 0
+    assert runner.env.cfg.rewards is runner.env.goal_rewards.cfg
+    with pytest.raises(InputError, match="quad_velocity_extra_raised: -1.0 is negative"):
+        AmpConfig(quad_velocity_extra_raised=-1.0)
+
+
 def test_raised_gait_schedule_shows_the_clock_and_pays_from_the_raise(tmp_path, motions):
     cfg = small_cfg()
     cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, gait_clock_hz=1.67), amp=dataclasses.replace(
