@@ -119,7 +119,7 @@ def velocity_tracking(results: Sequence, path: Path) -> Path:
             if np.isfinite(gain):
                 x = np.array([target[r.half_skill == SKILLS.index(name)].min(),
                               target[r.half_skill == SKILLS.index(name)].max()])
-                ax.plot(x, gain * x + offset, lw=1.2, color=LABEL_COLOURS.get(name))
+                ax.plot(x, gain * x + offset, lw=1.0, color="k", zorder=3)  # over the points it fits
         ax.plot([-0.5, 0.5], [-0.5, 0.5], "k--", lw=0.8)
         ax.set_xlabel("target forward velocity (m/s)")
         ax.set_ylabel("mean forward velocity (m/s)")
