@@ -60,6 +60,9 @@ def summary_metrics(report: dict) -> dict[str, float]:
                     m[f"upright/{s['terrain']}/{first}->{second}"] = upright[a][b][1]
         for skill, v in s["velocity_abs_error_mps"].items():
             m[f"velocity_error/{s['terrain']}/{skill}"] = v
+        for skill, fit in s.get("velocity_fit", {}).items():  # absent in older reports
+            m[f"velocity_gain/{s['terrain']}/{skill}"] = fit["gain"]
+            m[f"velocity_offset/{s['terrain']}/{skill}"] = fit["offset_mps"]
         for skill, g in s.get("gait", {}).items():
             m[f"gait/{s['terrain']}/{skill}/upright_fraction"] = g["upright_fraction"]
             m[f"gait/{s['terrain']}/{skill}/phase_switches_per_s"] = g["phase_switches_per_s"]

@@ -173,7 +173,7 @@ def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     assert m["gait/flat/biped/upright_fraction"] == 0.63 and m["gait/flat/biped/phase_switches_per_s"] == 1.8
     assert "gait/flat/quadruped/upright_fraction" not in m and m["gait/flat/quadruped/phase_switches_per_s"] == 0.2
     assert m["survival/flat/biped->quadruped"] == 0.8
-    assert not any(k.startswith(("upright/", "velocity/", "alive/")) for k in m)  # an older report has none
+    assert not any(k.startswith(("upright/", "velocity/", "alive/", "velocity_gain/")) for k in m)  # older: none
     # the upright share of each pair's second half, and each command's velocity and alive share
     report["survival"][0]["upright_share_first_second_half"] = [[[1.0, 0.9], [1.0, None]], [[None, 0.4], [0.0, 0.0]]]
     report["command_rollouts"] = [{"condition": "clean", "agents_per_command": 16, "commands": [
@@ -184,6 +184,11 @@ def test_ablation_summary_metrics_include_the_gait_and_drop_missing_values():
     assert "upright/flat/biped->quadruped" not in m  # None: no agent was alive in that half
     assert m["velocity/clean/biped_walk"] == -0.15 and m["alive/clean/biped_walk"] == 0.75
     assert "velocity/clean/trot_forward" not in m and m["alive/clean/trot_forward"] == 1.0
+    report["survival"][0]["velocity_fit"] = {"biped": {"gain": None, "offset_mps": None, "halves": 0},
+                                             "quadruped": {"gain": 0.76, "offset_mps": 0.043, "halves": 399}}
+    m = summary_metrics(report)
+    assert m["velocity_gain/flat/quadruped"] == 0.76 and m["velocity_offset/flat/quadruped"] == 0.043
+    assert "velocity_gain/flat/biped" not in m  # no line: left out
 
 
 def test_summary_metrics_carry_the_gait_goals_per_foot_and_pattern():
