@@ -75,6 +75,9 @@ def summary_metrics(report: dict) -> dict[str, float]:
             clip = c["name"].split(" (")[-1].rstrip(")")
             m[f"velocity/{ro['condition']}/{clip}"] = c["velocity_mean_mps"]
             m[f"alive/{ro['condition']}/{clip}"] = c["survived"] / ro["agents_per_command"]
+    for sweep in report.get("velocity_sweep", []):
+        m[f"velocity_sweep_gain/{sweep['skill']}"] = sweep["gain"]
+        m[f"velocity_sweep_offset/{sweep['skill']}"] = sweep["offset_mps"]
     for cond, c in report["correspondence"].items():
         if c["correct"] is not None:
             m[f"correspondence/{cond}/matched_fraction"] = float(np.mean(c["correct"]))

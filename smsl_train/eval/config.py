@@ -60,6 +60,9 @@ class EvalConfig:
     transition_steps: int = 100
     tsne_perplexity: float = 30.0
     seed: int = 0
+    # Not in the paper (0: off): per skill, this many c_v evenly over the training range, each held
+    # by dtw_agents agents for dtw_steps on dtw_terrain (clean): the tracking curve and its gain.
+    velocity_sweep: int = 0
 
     def __post_init__(self):
         if self.agents < 1 or self.dtw_agents < 1:
@@ -68,5 +71,7 @@ class EvalConfig:
             raise InputError(f"switch step {self.switch_step} must lie inside the {self.steps} steps")
         if self.start not in ("expert", "stand"):
             raise InputError(f"unknown start '{self.start}' (known: expert, stand)")
+        if self.velocity_sweep != 0 and self.velocity_sweep < 2:
+            raise InputError(f"a velocity sweep needs at least 2 commands per skill (0: none), got {self.velocity_sweep}")
         if self.dtw_steps < 2:
             raise InputError("dtw_steps must be at least 2")

@@ -28,9 +28,11 @@ from smsl_train.eval.tracking import (
     CommandRollouts,
     ReferenceClip,
     SkillCommand,
+    VelocitySweep,
     command_rollouts,
     commands_for,
     load_references,
+    velocity_sweep,
     window_length,
 )
 from smsl_train.eval.tsne import TsnePoints, collect_points, embed
@@ -54,6 +56,7 @@ class EvalResults:
     tsne: TsneResult | None
     scalars: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # training logs
     seconds: dict[str, float] = field(default_factory=dict)  # wall time per part
+    sweeps: list[VelocitySweep] = field(default_factory=list)  # EvalConfig.velocity_sweep, per skill
 
     def own_clip_dtw(self) -> np.ndarray:
         """(conditions, commands) mean DTW of each command against its own clip (Tables 3-4)."""
@@ -86,6 +89,11 @@ def evaluate_policy(policy: Policy, train_env: EnvConfig, motions: Sequence[Expe
         corrs.append(correspondence(ro.trajectories, [r.q[:window] for r in references], [c.name for c in commands],
                                     [r.name for r in references], expected=[c.clip for c in commands]))
         seconds[f"commands_{cond.name}"] = time.perf_counter() - t0
+    sweeps = []
+    if cfg.velocity_sweep:
+        t0 = time.perf_counter()
+        sweeps = velocity_sweep(policy, train_env, motions, cfg, progress=progress)
+        seconds["velocity_sweep"] = time.perf_counter() - t0
     tsne = None
     if tsne_terrain is not None and cfg.tsne_agents > 0:
         t0 = time.perf_counter()
@@ -98,7 +106,7 @@ def evaluate_policy(policy: Policy, train_env: EnvConfig, motions: Sequence[Expe
         tsne = TsneResult(pts, y, kl)
         seconds["tsne"] = time.perf_counter() - t0
     scalars = read_scalars(run_dir) if run_dir is not None else {}
-    return EvalResults(cfg, results, commands, list(references), rollouts, corrs, tsne, scalars, seconds)
+    return EvalResults(cfg, results, commands, list(references), rollouts, corrs, tsne, scalars, seconds, sweeps)
 
 
 def resolve_eval_target(target: str | Path) -> tuple[Path, Path]:

@@ -71,6 +71,8 @@ def results_json(results, info: dict) -> dict:
                          for i, ro in enumerate(results.rollouts)},
         "training_logs": curves_json(results.scalars),
     }
+    if results.sweeps:
+        out["velocity_sweep"] = [sw.to_json() for sw in results.sweeps]
     if results.tsne is not None:
         t = results.tsne
         labels = sorted(set(t.points.label))
@@ -231,6 +233,15 @@ def _velocity_section(results, figs: dict[str, Path]) -> list[str]:
                                      clean.velocity_abs_error, clean.survived, strict=True)]
     md += [f"Per command ({cfg.dtw_terrain} terrain, {clean.condition}, {cfg.dtw_steps} steps):", "",
            _table(["command", "target (m/s)", "mean v (m/s)", "mean abs error (m/s)", "survived"], rows), ""]
+    for sw in results.sweeps:
+        ro = sw.rollouts
+        gain, offset = sw.line()
+        md += [f"Velocity sweep, {sw.skill} ({cfg.dtw_terrain} terrain, clean, {ro.agents} agents per command, "
+               f"{cfg.dtw_steps} steps): gain {_fmt(gain, '.3f')}, offset {_fmt(offset, '+.3f')} m/s.", "",
+               _table(["c_v (m/s)", *[f"{c.velocity:+.2f}" for c in ro.commands]],
+                      [["target", *[f"{t + 0.0:+.2f}" for t in ro.velocity_target]],  # + 0.0: no "-0.00"
+                       ["mean v", *[_fmt(m, "+.3f") for m in ro.velocity_mean]],
+                       ["survived", *[str(s) for s in ro.survived]]]), ""]
     if "velocity_tracking" in figs:
         md += ["![velocity tracking](figures/velocity_tracking.png)", ""]
     return md

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from smsl_train.env import BIPED, SKILLS, ExpertMotion, SkillEnv
+from smsl_train.env import BIPED, QUADRUPED, SKILLS, ExpertMotion, SkillEnv
 from smsl_train.env.config import EnvConfig, ObservationNoise
 from smsl_train.eval.config import EvalConfig, NoiseCondition
 from smsl_train.eval.dtw import resample
 from smsl_train.eval.rollout import PerEnvSkillSampler, Policy, run_rollout, velocity_target
-from smsl_train.eval.survival import eval_env_config
+from smsl_train.eval.survival import eval_env_config, tracking_line
 
 
 @dataclass(frozen=True)
@@ -125,3 +125,42 @@ def command_rollouts(policy: Policy, train_env: EnvConfig, motions: Sequence[Exp
         mean_v.append(float(v.mean()) if v.size else float("nan"))
         err.append(float(np.abs(v - tgt).mean()) if v.size else float("nan"))
     return CommandRollouts(condition.name, list(commands), m, window, trajs, survived, err, mean_v, target)
+
+
+@dataclass
+class VelocitySweep:
+    """One skill's velocity sweep: mean forward velocity at evenly spaced c_v, and its line."""
+
+    skill: str
+    rollouts: CommandRollouts
+
+    def line(self) -> tuple[float, float]:
+        """(gain, offset m/s) of the least-squares line through the commands' mean velocities."""
+        pairs = [(t, m) for t, m in zip(self.rollouts.velocity_target, self.rollouts.velocity_mean, strict=True)
+                 if np.isfinite(m)]
+        return tracking_line(np.array([t for t, _ in pairs]), np.array([m for _, m in pairs]))
+
+    def to_json(self) -> dict:
+        gain, offset = self.line()
+        ro = self.rollouts
+        return {"skill": self.skill, "agents_per_command": ro.agents, "c_v": [c.velocity for c in ro.commands],
+                "velocity_target_mps": ro.velocity_target, "velocity_mean_mps": ro.velocity_mean,
+                "survived": ro.survived, "gain": gain, "offset_mps": offset}
+
+
+def sweep_commands(skill: int, count: int, velocity_range: tuple[float, float]) -> list[SkillCommand]:
+    """``count`` commands of one skill with c_v evenly over the range, ends included."""
+    return [SkillCommand(f"{SKILLS[skill]} {v:+.2f} m/s", skill, float(v), 0)
+            for v in np.linspace(*velocity_range, count)]
+
+
+def velocity_sweep(policy: Policy, train_env: EnvConfig, motions: Sequence[ExpertMotion] | None, cfg: EvalConfig,
+                   progress: bool = True) -> list[VelocitySweep]:
+    """Per skill (quadruped, then biped), ``cfg.velocity_sweep`` commands over the training range,
+    one batch each, on the clean DTW runs' terrain and length."""
+    out = []
+    for skill in (QUADRUPED, BIPED):
+        commands = sweep_commands(skill, cfg.velocity_sweep, train_env.commands.velocity_range)
+        ro = command_rollouts(policy, train_env, motions, commands, 2, cfg, NoiseCondition("clean"), progress=progress)
+        out.append(VelocitySweep(SKILLS[skill], ro))
+    return out

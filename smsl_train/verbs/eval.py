@@ -28,6 +28,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dtw-agents", type=int, default=_DEFAULTS.dtw_agents, help="agents per command for DTW")
     p.add_argument("--dtw-steps", type=int, default=_DEFAULTS.dtw_steps, help="steps per command (paper: 500)")
     p.add_argument("--tsne-agents", type=int, default=_DEFAULTS.tsne_agents, help="recorded agents per pair (0: no t-SNE)")
+    p.add_argument("--velocity-sweep", type=int, default=_DEFAULTS.velocity_sweep, metavar="N",
+                   help="per skill, N commands evenly over the c_v range, --dtw-agents agents each: the tracking "
+                        "curve and its gain (default 0: none)")
     p.add_argument("--seed", type=int, default=_DEFAULTS.seed, help=f"seed of the evaluation (default {_DEFAULTS.seed})")
     p.add_argument("--video", action="store_true", help="also render play.mp4 of the policy into the report folder")
     p.add_argument("--video-schedule", default=None,
@@ -38,7 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def config_from_args(args: argparse.Namespace) -> EvalConfig:
     return EvalConfig(agents=args.agents, steps=args.steps, switch_step=args.switch_step, terrains=tuple(args.terrains),
                       start=args.start, dtw_agents=args.dtw_agents, dtw_steps=args.dtw_steps,
-                      tsne_agents=args.tsne_agents, seed=args.seed)
+                      tsne_agents=args.tsne_agents, seed=args.seed, velocity_sweep=args.velocity_sweep)
 
 
 def run(args: argparse.Namespace) -> int:

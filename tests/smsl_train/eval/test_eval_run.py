@@ -28,7 +28,7 @@ from smsl_train.eval.ablation import AblationConfig, run_ablation, summary_metri
 from smsl_train.eval.logs import read_scalars
 from smsl_train.eval.report import FIGURES
 from smsl_train.eval.survival import survival
-from smsl_train.eval.tracking import command_rollouts, commands_for, load_references, window_length
+from smsl_train.eval.tracking import command_rollouts, commands_for, load_references, velocity_sweep, window_length
 from smsl_train.trainer.config import preset
 from smsl_train.trainer.runner import (
     build_runner,
@@ -121,6 +121,23 @@ def test_velocity_tracking_of_a_robot_that_stands_still(motions, clip_paths):
     assert all(t.shape == (80, 8) for trajs in ro.trajectories for t in trajs)
 
 
+def test_velocity_sweep_of_a_robot_that_stands_still(motions):
+    """Zero actions: at every c_v the robot stands, so each skill's line is flat (gain and offset
+    near 0) and the biped's targets are -|c_v|."""
+    cfg = dataclasses.replace(TINY, dtw_steps=60, settle_steps=20, velocity_sweep=3)
+    quad, biped = velocity_sweep(zero_policy, EnvConfig(), motions, cfg, progress=False)
+    assert (quad.skill, biped.skill) == ("quadruped", "biped")
+    assert [c.velocity for c in quad.rollouts.commands] == [-0.5, 0.0, 0.5]
+    assert quad.rollouts.velocity_target == [-0.5, 0.0, 0.5] and biped.rollouts.velocity_target == [-0.5, 0.0, -0.5]
+    assert quad.rollouts.survived == [3, 3, 3]
+    gain, offset = quad.line()
+    assert abs(gain) < 0.05 and abs(offset) < 0.02
+    data = quad.to_json()
+    assert data["c_v"] == [-0.5, 0.0, 0.5] and data["gain"] == gain and len(data["velocity_mean_mps"]) == 3
+    with pytest.raises(InputError, match="at least 2 commands"):
+        dataclasses.replace(TINY, velocity_sweep=1)
+
+
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory, clip_paths, motions):
     """A 2-iteration smsl run on the shipped clips (16 envs, short episodes)."""
@@ -208,7 +225,7 @@ def test_cli_eval_writes_the_report_with_all_figures(trained_run, tmp_path):
 def test_cli_eval_last_compares_the_newest_checkpoints(trained_run, tmp_path, capsys):
     """`eval RUN --last 2`: each checkpoint's numbers are those of its own evaluation."""
     small = ["--agents", "3", "--steps", "60", "--switch-step", "30", "--dtw-agents", "3", "--dtw-steps", "40",
-             "--tsne-agents", "0", "--terrains", "flat"]
+             "--tsne-agents", "0", "--terrains", "flat", "--velocity-sweep", "2"]
     out = tmp_path / "last"
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         assert cli_main(["eval", str(trained_run), "--last", "2", "--out", str(out), *small]) == 0
@@ -217,8 +234,9 @@ def test_cli_eval_last_compares_the_newest_checkpoints(trained_run, tmp_path, ca
     assert data["checkpoints"] == ["model_0", "model_1"] and data["iterations"] == [0, 1]
     alone = json.loads((tmp_path / "alone" / "report.json").read_text())
     own = [json.loads((out / name / "report.json").read_text()) for name in data["checkpoints"]]
+    assert "Velocity sweep, quadruped" in (tmp_path / "alone" / "report.md").read_text()
     for key in ("survival/flat/biped->quadruped", "survival/flat/mean", "velocity/clean/trot_forward",
-                "alive/clean/biped_walk"):
+                "alive/clean/biped_walk", "velocity_sweep_gain/quadruped"):
         m = data["metrics"][key]
         assert m["values"][1] == pytest.approx(summary_metrics(alone)[key])  # the same as an eval of its own
         assert m["values"] == pytest.approx([summary_metrics(r)[key] for r in own])
