@@ -127,7 +127,7 @@ class GoalRewardConfig:
     gait_schedule_blend: float = 0.07
     # Not in the paper (off): the contact schedule's pay is multiplied by eq. 11's kernel
     # exp(-|c_v - v| / sigma^v). Without it a trot in place earns the whole schedule, as much per
-    # step as eq. 11's best, and the scheduled policies reached 0.6-0.8 of c_v over [-0.5, 0.5]
+    # step as eq. 11's best, and the scheduled policies reach 0.6-0.9 of every c_v in [-0.5, 0.5]
     # (docs/experiments/gait-quality.md); with it the schedule pays the trot at the commanded speed.
     gait_schedule_tracks_velocity: bool = False
     # Not in the paper (0 = off): one more eq. 11 term, w x exp(-|c_v - v| / sigma^v), on steps

@@ -80,8 +80,8 @@ class AmpConfig:
     # (docs/experiments/gait-quality.md).
     gait_schedule_raised: float | None = None
     # Not in the paper (None: off): from the style raise on, GoalRewardConfig.w_quad_velocity_extra
-    # (a second eq. 11 term under the quadruped command, outside r^G) takes this weight. From the
-    # first iteration on it would change the stage that learns the biped's stance.
+    # (a second eq. 11 term under the quadruped command, outside r^G) takes this weight, so the
+    # stage before the raise, where the biped learns to stand, trains as without it.
     quad_velocity_extra_raised: float | None = None
     # Not in the paper (1 = its pair (s, s')): the discriminator sees H + 1 consecutive joint-position
     # frames at the policy rate, the expert's cut from the clips, the policy's from its last states
