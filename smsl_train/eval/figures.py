@@ -115,16 +115,17 @@ def velocity_tracking(results: Sequence, path: Path) -> Path:
             m = (r.half_skill == s) & np.isfinite(r.half_velocity)
             ax.scatter(target[m], r.half_velocity[m], s=6, alpha=0.5, label=name,
                        color=LABEL_COLOURS.get(name))
-        for name, (gain, offset, _) in r.velocity_fit().items():
+        fit = r.velocity_fit()
+        for name, (gain, offset, _) in fit.items():
             if np.isfinite(gain):
-                x = np.array([target[r.half_skill == SKILLS.index(name)].min(),
-                              target[r.half_skill == SKILLS.index(name)].max()])
+                x = target[r.half_skill == SKILLS.index(name)]
+                x = np.array([x.min(), x.max()])
                 ax.plot(x, gain * x + offset, lw=1.0, color="k", zorder=3)  # over the points it fits
         ax.plot([-0.5, 0.5], [-0.5, 0.5], "k--", lw=0.8)
         ax.set_xlabel("target forward velocity (m/s)")
         ax.set_ylabel("mean forward velocity (m/s)")
         err = ", ".join(f"{k} {v:.2f}" for k, v in r.velocity_abs_error.items() if np.isfinite(v))
-        gains = ", ".join(f"{k} {g:.2f}" for k, (g, _, _) in r.velocity_fit().items() if np.isfinite(g))
+        gains = ", ".join(f"{k} {g:.2f}" for k, (g, _, _) in fit.items() if np.isfinite(g))
         ax.set_title(f"{r.terrain}: mean |error| (m/s)\n{err}\ngain (lines) {gains}", fontsize=9)
         ax.legend(fontsize=8)
     return _save(fig, path)

@@ -136,9 +136,9 @@ class VelocitySweep:
 
     def line(self) -> tuple[float, float]:
         """(gain, offset m/s) of the least-squares line through the commands' mean velocities."""
-        pairs = [(t, m) for t, m in zip(self.rollouts.velocity_target, self.rollouts.velocity_mean, strict=True)
-                 if np.isfinite(m)]
-        return tracking_line(np.array([t for t, _ in pairs]), np.array([m for _, m in pairs]))
+        target, mean = np.array(self.rollouts.velocity_target), np.array(self.rollouts.velocity_mean)
+        alive = np.isfinite(mean)  # a command no agent lived through has no mean
+        return tracking_line(target[alive], mean[alive])
 
     def to_json(self) -> dict:
         gain, offset = self.line()

@@ -120,7 +120,8 @@ def test_the_quadruped_velocity_pays_outside_the_goal_reward(solo8, option):
     r^G (what ACSM and STA see) and the physics unchanged."""
     w = 0.5
     extra = {"gait_schedule_tracks_velocity": True} if option.startswith("gait") else {"w_quad_velocity_extra": 0.7}
-    envs = [_env(solo8, w, False), _env(solo8, w, False, **extra)]
+    # no schedule, the schedule, the schedule with the option
+    envs = [_env(solo8, 0.0, False), _env(solo8, w, False), _env(solo8, w, False, **extra)]
     for env in envs:
         env.set_commands(torch.tensor([BIPED, QUADRUPED]), torch.tensor([-0.2, 0.3]))
     gen = torch.Generator().manual_seed(2)
@@ -128,12 +129,12 @@ def test_the_quadruped_velocity_pays_outside_the_goal_reward(solo8, option):
     kernels = []
     with torch.inference_mode():
         for a in actions:
-            (_, r0, d0, e0), (_, r1, d1, e1) = (env.step(a) for env in envs)
+            (_, r_none, _, _), (_, r0, d0, e0), (_, r1, d1, e1) = (env.step(a) for env in envs)
             assert torch.equal(d0, d1) and torch.equal(e0["foot_contact"], e1["foot_contact"])
             assert torch.equal(e0["goal"], e1["goal"]) and torch.equal(e0["goal_paid"], e1["goal_paid"])
             quad = (e1["skill"] == QUADRUPED).float()
             kernel = torch.exp(-(e1["velocity_command"] - e1["forward_velocity"]).abs() / 0.25)
-            schedule = e0["log"]["/reward/gait_schedule"] * 2  # two rows: the mean pay over rows, per quadruped row
+            schedule = r0 - r_none  # each row's schedule pay
             if option.startswith("gait"):  # the schedule's pay x the kernel
                 torch.testing.assert_close(r1 - r0, schedule * (kernel - 1.0) * quad, rtol=1e-4, atol=1e-6)
             else:
